@@ -1,0 +1,35 @@
+# Unit tests of the core (no server): tests/unit/<name>_test.cc, one binary each.
+# Server tests (a real rubid on 127.0.0.1:0): tests/server/<name>_test.cc.
+# Foreign-client tests (Python grpcio): tests/python/test_*.py.
+include(GoogleTest)
+
+set(RUBI_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH
+    "Shared datasets and models (tests that need them skip when absent)")
+
+file(GLOB RUBI_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*_test.cc)
+foreach(src ${RUBI_UNIT_TESTS})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE rubi_models GTest::gtest_main GTest::gmock)
+  target_compile_definitions(${name} PRIVATE RUBI_SHARED_DIR="${RUBI_SHARED_DIR}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES LABELS unit)
+endforeach()
+
+file(GLOB RUBI_SERVER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*_test.cc)
+foreach(src ${RUBI_SERVER_TESTS})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE rubi_server rubi_client GTest::gtest_main GTest::gmock)
+  target_compile_definitions(${name} PRIVATE RUBI_SHARED_DIR="${RUBI_SHARED_DIR}"
+    RUBID_PATH="$<TARGET_FILE:rubid>" RUBICTL_PATH="$<TARGET_FILE:rubictl>")
+  add_dependencies(${name} rubid rubictl)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES LABELS server)
+endforeach()
+
+file(GLOB RUBI_PY_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/test_*.py)
+foreach(src ${RUBI_PY_TESTS})
+  get_filename_component(name ${src} NAME_WE)
+  add_test(NAME python.${name} COMMAND /usr/bin/python3 ${src})
+  set_tests_properties(python.${name} PROPERTIES LABELS python TIMEOUT 120
+    ENVIRONMENT "RUBID=$<TARGET_FILE:rubid>;RUBI_SIM=$<TARGET_FILE:rubi-sim>;RUBI_PROTO_DIR=${PROJECT_SOURCE_DIR}/proto")
+endforeach()
