@@ -1,1 +1,10 @@
-# filled in by its component
+# rubi_client: C++ client library for rubid; rubictl: its command-line tool.
+add_library(rubi_client STATIC rubi_client.cc)
+target_include_directories(rubi_client PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(rubi_client PUBLIC rubi_proto gRPC::grpc++ absl::status absl::statusor)
+
+add_executable(rubictl rubictl.cc)
+target_link_libraries(rubictl PRIVATE rubi_client rubi_models CLI11::CLI11 absl::strings
+  absl::str_format)
+# The end-to-end tests and the demo need rubi-sim whenever they need rubictl.
+add_dependencies(rubictl rubi-sim)

@@ -1,1 +1,27 @@
-# filled in by its component
+# rubi-bench-aor: rubid's Observe against a bare gRPC echo floor, in one run.
+set(BENCH_PROTO_GEN ${CMAKE_CURRENT_BINARY_DIR}/gen)
+file(MAKE_DIRECTORY ${BENCH_PROTO_GEN}/proto)
+set(bench_out ${BENCH_PROTO_GEN}/proto/bench_echo)
+add_custom_command(
+  OUTPUT ${bench_out}.pb.cc ${bench_out}.pb.h ${bench_out}.grpc.pb.cc ${bench_out}.grpc.pb.h
+  COMMAND protobuf::protoc
+    -I ${CMAKE_CURRENT_SOURCE_DIR}
+    --cpp_out ${BENCH_PROTO_GEN}
+    --grpc_out ${BENCH_PROTO_GEN}
+    --plugin=protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>
+    ${CMAKE_CURRENT_SOURCE_DIR}/proto/bench_echo.proto
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/proto/bench_echo.proto protobuf::protoc
+    gRPC::grpc_cpp_plugin
+  COMMENT "protoc bench_echo.proto"
+  VERBATIM)
+
+add_library(rubi_bench_proto STATIC ${bench_out}.pb.cc ${bench_out}.grpc.pb.cc)
+target_link_libraries(rubi_bench_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+target_include_directories(rubi_bench_proto SYSTEM PUBLIC ${BENCH_PROTO_GEN})
+target_compile_options(rubi_bench_proto PRIVATE -w)
+
+add_executable(rubi-bench-aor bench_aor.cc)
+target_link_libraries(rubi-bench-aor PRIVATE rubi_bench_proto rubi_proto rubi_models
+  CLI11::CLI11 absl::strings absl::str_format Threads::Threads)
+# The bench execs rubid from next to itself by default.
+add_dependencies(rubi-bench-aor rubid)

@@ -18,3 +18,7 @@ foreach(tool_src ${RUBI_MODEL_TOOLS})
   add_executable(${tool_name} ${tool_src})
   target_link_libraries(${tool_name} PRIVATE rubi_models CLI11::CLI11 spdlog::spdlog)
 endforeach()
+
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/faces/CMakeLists.txt)
+  add_subdirectory(faces)
+endif()

@@ -1,1 +1,28 @@
-# filled in by its component
+# rubi_server: everything rubid is made of except main(), so tests can run the
+# service in-process. rubid: the daemon.
+add_library(rubi_server STATIC
+  config.cc
+  episode_store.cc
+  handlers.cc
+  metrics.cc
+  model_registry.cc
+  active_recognition_service.cc
+  episode_stream.cc
+  rubid_server.cc)
+target_include_directories(rubi_server PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(rubi_server PUBLIC
+  rubi_proto
+  rubi_models
+  gRPC::grpc++
+  gRPC::grpc++_reflection
+  prometheus-cpp::core
+  prometheus-cpp::pull
+  spdlog::spdlog
+  yaml-cpp
+  CLI11::CLI11
+  absl::flat_hash_map absl::synchronization absl::time absl::status absl::statusor
+  absl::strings absl::str_format
+  Threads::Threads)
+
+add_executable(rubid main.cc)
+target_link_libraries(rubid PRIVATE rubi_server)

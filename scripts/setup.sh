@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Installs everything rubi needs to build and test on Debian 12 (bookworm).
+# Idempotent: a machine that already has the packages spends a few seconds here.
+# Needs root (or sudo) for apt-get; a fresh minimal Debian 12 has neither a
+# compiler nor git, so this installs those too.
+set -euo pipefail
+
+packages=(
+  # toolchain
+  build-essential cmake git pkg-config ca-certificates clang-format
+  # gRPC + protobuf
+  libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libabsl-dev
+  # core libraries
+  libeigen3-dev libspdlog-dev prometheus-cpp-dev libyaml-cpp-dev libcli11-dev nlohmann-json3-dev
+  libsqlite3-dev libopencv-dev opencv-data
+  # tests and benchmarks
+  libgtest-dev libgmock-dev libbenchmark-dev
+  # foreign client test (Python grpcio)
+  python3 python3-grpcio python3-grpc-tools
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "setup: all ${#packages[@]} packages present"
+  exit 0
+fi
+
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then
+  command -v sudo >/dev/null || { echo "setup: need root or sudo to install: ${missing[*]}" >&2; exit 1; }
+  SUDO=sudo
+fi
+echo "setup: installing ${#missing[@]} packages: ${missing[*]}"
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"

@@ -1,0 +1,56 @@
+#include "server/active_recognition_service.h"
+
+#include "server/episode_stream.h"
+#include "server/status.h"
+
+namespace rubi::server {
+
+grpc::ServerUnaryReactor* ActiveRecognitionService::Finish(grpc::CallbackServerContext* context,
+                                                           Method method, absl::Time started,
+                                                           const absl::Status& status) {
+  grpc::Status grpc_status = ToGrpcStatus(status);
+  metrics_->RecordRpc(method, grpc_status.error_code(), absl::Now() - started);
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  reactor->Finish(grpc_status);
+  return reactor;
+}
+
+grpc::ServerUnaryReactor* ActiveRecognitionService::StartEpisode(
+    grpc::CallbackServerContext* context, const v1::StartEpisodeRequest* request,
+    v1::StartEpisodeResponse* response) {
+  absl::Time started = absl::Now();
+  return Finish(context, Method::kStartEpisode, started,
+                handlers_->StartEpisode(*request, Access::kUnary, response));
+}
+
+grpc::ServerUnaryReactor* ActiveRecognitionService::Observe(grpc::CallbackServerContext* context,
+                                                            const v1::ObserveRequest* request,
+                                                            v1::ObserveResponse* response) {
+  absl::Time started = absl::Now();
+  return Finish(context, Method::kObserve, started,
+                handlers_->Observe(*request, request->episode_id(), Access::kUnary, response));
+}
+
+grpc::ServerUnaryReactor* ActiveRecognitionService::EndEpisode(grpc::CallbackServerContext* context,
+                                                               const v1::EndEpisodeRequest* request,
+                                                               v1::EndEpisodeResponse* response) {
+  absl::Time started = absl::Now();
+  return Finish(
+      context, Method::kEndEpisode, started,
+      handlers_->EndEpisode(request->episode_id(), Access::kUnary, EndReason::kEnded, response));
+}
+
+grpc::ServerUnaryReactor* ActiveRecognitionService::GetModelInfo(
+    grpc::CallbackServerContext* context, const v1::GetModelInfoRequest* request,
+    v1::GetModelInfoResponse* response) {
+  absl::Time started = absl::Now();
+  return Finish(context, Method::kGetModelInfo, started,
+                handlers_->GetModelInfo(*request, response));
+}
+
+grpc::ServerBidiReactor<v1::EpisodeStreamRequest, v1::EpisodeStreamResponse>*
+ActiveRecognitionService::StreamEpisode(grpc::CallbackServerContext* /*context*/) {
+  return new EpisodeStreamReactor(handlers_, metrics_);
+}
+
+}  // namespace rubi::server

@@ -1,0 +1,57 @@
+// rubid's configuration: a YAML file (--config) with command-line flags
+// overriding it. Every key, its default and its flag is documented in
+// docs/configuration.md. Unknown YAML keys are an error (a typo must not
+// silently fall back to a default).
+#ifndef RUBI_SERVER_CONFIG_H_
+#define RUBI_SERVER_CONFIG_H_
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+
+namespace rubi::server {
+
+struct Config {
+  std::string listen = "127.0.0.1:50051";
+  std::string metrics_listen = "127.0.0.1:9464";  // "" disables
+  std::string port_file;                          // gRPC port written here once serving
+  std::string metrics_port_file;                  // metrics port written here once serving
+  std::string log_level = "info";
+  std::vector<std::string> model_dirs;
+  // episodes
+  double idle_timeout_seconds = 60.0;
+  int64_t max_episodes = 10000;
+  int default_max_steps = 6;
+  int64_t tombstones = 100000;
+  // grpc
+  int64_t max_message_bytes = 4 * 1024 * 1024;
+  double shutdown_grace_seconds = 5.0;
+};
+
+// Flags as given on the command line; unset ones leave the file's value.
+struct Flags {
+  std::string config_path;
+  std::optional<std::string> listen, metrics_listen, port_file, metrics_port_file, log_level;
+  std::vector<std::string> model_dirs;  // non-empty replaces the file's list
+  std::optional<double> idle_timeout, shutdown_grace;
+  std::optional<int64_t> max_episodes, max_message_bytes;
+};
+
+// Parses argv. Returns nullopt to go on; otherwise the process exit code
+// (0 after --help, non-zero after a usage error, already printed).
+std::optional<int> ParseFlags(int argc, char** argv, Flags* flags);
+
+// Reads the YAML file (if any) and applies the flags, then validates.
+absl::StatusOr<Config> BuildConfig(const Flags& flags);
+absl::StatusOr<Config> ParseConfigYaml(const std::string& yaml_text, const std::string& origin);
+absl::Status ValidateConfig(const Config& config);
+
+// One line for the startup log.
+std::string ConfigSummary(const Config& config);
+
+}  // namespace rubi::server
+
+#endif  // RUBI_SERVER_CONFIG_H_

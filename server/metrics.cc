@@ -1,0 +1,160 @@
+#include "server/metrics.h"
+
+#include <exception>
+
+#include "absl/strings/str_format.h"
+#include "prometheus/text_serializer.h"
+
+namespace rubi::server {
+namespace {
+
+const char* CodeName(int code) {
+  static constexpr const char* kNames[] = {"OK",
+                                           "CANCELLED",
+                                           "UNKNOWN",
+                                           "INVALID_ARGUMENT",
+                                           "DEADLINE_EXCEEDED",
+                                           "NOT_FOUND",
+                                           "ALREADY_EXISTS",
+                                           "PERMISSION_DENIED",
+                                           "RESOURCE_EXHAUSTED",
+                                           "FAILED_PRECONDITION",
+                                           "ABORTED",
+                                           "OUT_OF_RANGE",
+                                           "UNIMPLEMENTED",
+                                           "INTERNAL",
+                                           "UNAVAILABLE",
+                                           "DATA_LOSS",
+                                           "UNAUTHENTICATED"};
+  return kNames[code];
+}
+
+}  // namespace
+
+const char* MethodName(Method method) {
+  switch (method) {
+    case Method::kStartEpisode:
+      return "StartEpisode";
+    case Method::kObserve:
+      return "Observe";
+    case Method::kEndEpisode:
+      return "EndEpisode";
+    case Method::kGetModelInfo:
+      return "GetModelInfo";
+    case Method::kStreamEpisode:
+      return "StreamEpisode";
+  }
+  return "unknown";
+}
+
+Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()) {
+  auto& requests = prometheus::BuildCounter()
+                       .Name("rubi_rpc_requests_total")
+                       .Help("Finished RPCs by method and gRPC status code (a stream counts once)")
+                       .Register(*registry_);
+  auto& duration = prometheus::BuildHistogram()
+                       .Name("rubi_rpc_duration_seconds")
+                       .Help("Server time per RPC; for StreamEpisode the stream's lifetime")
+                       .Register(*registry_);
+  // Unary handlers take tens of microseconds; streams last seconds.
+  const prometheus::Histogram::BucketBoundaries buckets = {
+      25e-6, 50e-6, 100e-6, 250e-6, 500e-6, 1e-3, 2.5e-3, 5e-3, 10e-3, 25e-3,
+      50e-3, 0.1,   0.25,   0.5,    1,      2.5,  5,      10,   30,    60};
+  for (int m = 0; m < kNumMethods; ++m) {
+    const char* method = MethodName(static_cast<Method>(m));
+    for (int c = 0; c < kNumCodes; ++c) {
+      requests_[m][c] = &requests.Add({{"method", method}, {"code", CodeName(c)}});
+    }
+    duration_[m] = &duration.Add({{"method", method}}, buckets);
+  }
+  active_ = &prometheus::BuildGauge()
+                 .Name("rubi_episodes_active")
+                 .Help("Open episodes")
+                 .Register(*registry_)
+                 .Add({});
+  started_ = &prometheus::BuildCounter()
+                  .Name("rubi_episodes_started_total")
+                  .Help("Episodes started")
+                  .Register(*registry_)
+                  .Add({});
+  auto& ended = prometheus::BuildCounter()
+                    .Name("rubi_episodes_ended_total")
+                    .Help("Episodes closed, by reason")
+                    .Register(*registry_);
+  for (EndReason r : {EndReason::kEnded, EndReason::kExpired, EndReason::kStreamClosed}) {
+    ended_[static_cast<int>(r)] = &ended.Add({{"reason", EndReasonName(r)}});
+  }
+  auto& observations = prometheus::BuildCounter()
+                           .Name("rubi_observations_total")
+                           .Help("Observations applied, by belief update")
+                           .Register(*registry_);
+  for (aor::BeliefUpdateKind k :
+       {aor::BeliefUpdateKind::kNaiveBayes, aor::BeliefUpdateKind::kDirichlet}) {
+    observations_[static_cast<int>(k)] =
+        &observations.Add({{"belief_update", aor::BeliefUpdateName(k)}});
+  }
+  models_loaded_ = &prometheus::BuildGauge()
+                        .Name("rubi_models_loaded")
+                        .Help("Object models served")
+                        .Register(*registry_)
+                        .Add({});
+}
+
+Metrics::~Metrics() = default;
+
+absl::Status Metrics::Serve(const std::string& listen) {
+  try {
+    exposer_ = std::make_unique<prometheus::Exposer>(listen);
+  } catch (const std::exception& e) {
+    return absl::UnavailableError(absl::StrFormat(
+        "cannot serve metrics on %s (%s); is the port busy? Set metrics_listen to another "
+        "address or \"\" to disable",
+        listen, e.what()));
+  }
+  exposer_->RegisterCollectable(registry_);
+  return absl::OkStatus();
+}
+
+int Metrics::port() const {
+  if (!exposer_) return 0;
+  auto ports = exposer_->GetListeningPorts();
+  return ports.empty() ? 0 : ports.front();
+}
+
+void Metrics::RecordRpc(Method method, grpc::StatusCode code, absl::Duration elapsed) {
+  int m = static_cast<int>(method);
+  int c = static_cast<int>(code);
+  if (c < 0 || c >= kNumCodes) c = static_cast<int>(grpc::StatusCode::UNKNOWN);
+  requests_[m][c]->Increment();
+  duration_[m]->Observe(absl::ToDoubleSeconds(elapsed));
+}
+
+void Metrics::EpisodeStarted() {
+  started_->Increment();
+  active_->Increment();
+}
+
+void Metrics::EpisodeEnded(EndReason reason) {
+  ended_[static_cast<int>(reason)]->Increment();
+  active_->Decrement();
+}
+
+void Metrics::Observation(aor::BeliefUpdateKind kind) {
+  observations_[static_cast<int>(kind)]->Increment();
+}
+
+void Metrics::SetModelsLoaded(int n) { models_loaded_->Set(n); }
+
+std::string Metrics::Scrape() const {
+  prometheus::TextSerializer serializer;
+  return serializer.Serialize(registry_->Collect());
+}
+
+EpisodeStoreHooks Metrics::StoreHooks() {
+  EpisodeStoreHooks hooks;
+  hooks.on_start = [this] { EpisodeStarted(); };
+  hooks.on_end = [this](EndReason reason) { EpisodeEnded(reason); };
+  return hooks;
+}
+
+}  // namespace rubi::server

@@ -1,0 +1,76 @@
+// Metrics: rubid's Prometheus series (all prefixed rubi_), served on
+// metrics_listen by prometheus-cpp's Exposer when that is non-empty.
+//
+//   rubi_rpc_requests_total{method,code}      finished RPCs (a stream counts once)
+//   rubi_rpc_duration_seconds{method}         handler time; a stream's lifetime
+//   rubi_episodes_active                      open episodes
+//   rubi_episodes_started_total
+//   rubi_episodes_ended_total{reason}         ended | expired | stream_closed
+//   rubi_observations_total{belief_update}    naive_bayes | dirichlet
+//   rubi_models_loaded
+//
+// Every labelled child is created in the constructor and cached, so the hot
+// path is an atomic add with no hashing; label values come from fixed sets
+// (never episode ids or client-supplied strings). Thread-safe.
+#ifndef RUBI_SERVER_METRICS_H_
+#define RUBI_SERVER_METRICS_H_
+
+#include <array>
+#include <memory>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "absl/time/time.h"
+#include "grpcpp/support/status.h"
+#include "models/aor/belief.h"
+#include "prometheus/counter.h"
+#include "prometheus/exposer.h"
+#include "prometheus/gauge.h"
+#include "prometheus/histogram.h"
+#include "prometheus/registry.h"
+#include "server/episode_store.h"
+
+namespace rubi::server {
+
+enum class Method { kStartEpisode, kObserve, kEndEpisode, kGetModelInfo, kStreamEpisode };
+inline constexpr int kNumMethods = 5;
+const char* MethodName(Method method);
+
+class Metrics {
+ public:
+  Metrics();
+  ~Metrics();
+
+  // Starts serving /metrics on `listen` ("host:port", port 0 picks one).
+  // UNAVAILABLE when the address cannot be bound.
+  absl::Status Serve(const std::string& listen);
+  // The bound metrics port, 0 when not serving.
+  int port() const;
+
+  void RecordRpc(Method method, grpc::StatusCode code, absl::Duration elapsed);
+  void EpisodeStarted();
+  void EpisodeEnded(EndReason reason);
+  void Observation(aor::BeliefUpdateKind kind);
+  void SetModelsLoaded(int n);
+
+  // Text exposition format, as /metrics would serve it.
+  std::string Scrape() const;
+  // Hooks that keep the episode gauges and counters in step with the store.
+  EpisodeStoreHooks StoreHooks();
+
+ private:
+  static constexpr int kNumCodes = 17;  // grpc::StatusCode 0..16
+  std::shared_ptr<prometheus::Registry> registry_;
+  std::unique_ptr<prometheus::Exposer> exposer_;
+  std::array<std::array<prometheus::Counter*, kNumCodes>, kNumMethods> requests_{};
+  std::array<prometheus::Histogram*, kNumMethods> duration_{};
+  prometheus::Gauge* active_ = nullptr;
+  prometheus::Counter* started_ = nullptr;
+  std::array<prometheus::Counter*, 3> ended_{};
+  std::array<prometheus::Counter*, 2> observations_{};
+  prometheus::Gauge* models_loaded_ = nullptr;
+};
+
+}  // namespace rubi::server
+
+#endif  // RUBI_SERVER_METRICS_H_

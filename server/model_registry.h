@@ -1,0 +1,41 @@
+// ModelRegistry: the object models rubid serves, loaded once at startup and
+// immutable afterwards (safe to read from any thread without locking).
+// Model names must be unique; a duplicate is a startup error naming both
+// directories.
+#ifndef RUBI_SERVER_MODEL_REGISTRY_H_
+#define RUBI_SERVER_MODEL_REGISTRY_H_
+
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "models/aor/object_model.h"
+
+namespace rubi::server {
+
+class ModelRegistry {
+ public:
+  // Loads every directory with LoadObjectModel, in order.
+  static absl::StatusOr<std::unique_ptr<ModelRegistry>> Load(
+      const std::vector<std::filesystem::path>& dirs);
+  // For tests and embedders that build models in memory.
+  static absl::StatusOr<std::unique_ptr<ModelRegistry>> FromModels(
+      std::vector<std::shared_ptr<const aor::ObjectModel>> models);
+
+  // NOT_FOUND listing the available models when `name` is unknown.
+  absl::StatusOr<std::shared_ptr<const aor::ObjectModel>> Find(std::string_view name) const;
+  const std::vector<std::shared_ptr<const aor::ObjectModel>>& models() const { return models_; }
+  // "a, b, c" (or "none").
+  std::string NameList() const;
+
+ private:
+  ModelRegistry() = default;
+  std::vector<std::shared_ptr<const aor::ObjectModel>> models_;
+};
+
+}  // namespace rubi::server
+
+#endif  // RUBI_SERVER_MODEL_REGISTRY_H_

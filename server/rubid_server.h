@@ -1,0 +1,69 @@
+// RubidServer: a running rubid - models, episode store, metrics, the gRPC
+// server with health checking and reflection, and the reaper thread that
+// expires idle episodes. main.cc runs one; tests run one in-process (with a
+// FakeClock) on 127.0.0.1:0.
+//
+// Start() fails (no half-started server) when the address cannot be bound or
+// the metrics port is busy. Shutdown() marks health NOT_SERVING, gives
+// in-flight calls `shutdown_grace_seconds`, then cancels the rest; it is
+// idempotent and also run by the destructor.
+#ifndef RUBI_SERVER_RUBID_SERVER_H_
+#define RUBI_SERVER_RUBID_SERVER_H_
+
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "absl/status/statusor.h"
+#include "absl/synchronization/notification.h"
+#include "grpcpp/grpcpp.h"
+#include "server/active_recognition_service.h"
+#include "server/clock.h"
+#include "server/config.h"
+#include "server/episode_store.h"
+#include "server/handlers.h"
+#include "server/metrics.h"
+#include "server/model_registry.h"
+
+namespace rubi::server {
+
+class RubidServer {
+ public:
+  static absl::StatusOr<std::unique_ptr<RubidServer>> Start(
+      const Config& config, std::unique_ptr<ModelRegistry> models,
+      const Clock* clock = SystemClock::Get());
+  ~RubidServer();
+
+  int port() const { return port_; }
+  int metrics_port() const { return metrics_.port(); }
+  Metrics& metrics() { return metrics_; }
+  EpisodeStore& store() { return *store_; }
+  const ModelRegistry& models() const { return *models_; }
+
+  void Shutdown();
+
+ private:
+  RubidServer(const Config& config, std::unique_ptr<ModelRegistry> models, const Clock* clock);
+  void ReaperLoop();
+
+  Config config_;
+  std::unique_ptr<ModelRegistry> models_;
+  const Clock* clock_;
+  Metrics metrics_;
+  std::unique_ptr<EpisodeStore> store_;
+  std::unique_ptr<Handlers> handlers_;
+  std::unique_ptr<ActiveRecognitionService> service_;
+  std::unique_ptr<grpc::Server> server_;
+  int port_ = 0;
+  absl::Notification stop_reaper_;
+  std::thread reaper_;
+  bool shut_down_ = false;
+};
+
+// Writes `port` followed by a newline to `path` via a temporary file and a
+// rename, so a reader never sees a partial number.
+absl::Status WritePortFile(const std::string& path, int port);
+
+}  // namespace rubi::server
+
+#endif  // RUBI_SERVER_RUBID_SERVER_H_

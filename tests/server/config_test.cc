@@ -1,0 +1,78 @@
+// Config: YAML parsing, unknown keys, flag overrides, validation messages.
+#include "server/config.h"
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+
+namespace rubi::server {
+namespace {
+
+using ::testing::HasSubstr;
+
+TEST(ConfigTest, ParsesEveryKey) {
+  auto c = ParseConfigYaml(R"(
+listen: 0.0.0.0:6000
+metrics_listen: ""
+port_file: /tmp/p
+log_level: debug
+models: [/a, /b]
+episodes: {idle_timeout_seconds: 2.5, capacity: 7, default_max_steps: 9, tombstones: 3}
+grpc: {max_message_bytes: 2048, shutdown_grace_seconds: 1}
+)",
+                           "test.yaml");
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->listen, "0.0.0.0:6000");
+  EXPECT_EQ(c->metrics_listen, "");
+  EXPECT_EQ(c->port_file, "/tmp/p");
+  EXPECT_EQ(c->log_level, "debug");
+  EXPECT_THAT(c->model_dirs, ::testing::ElementsAre("/a", "/b"));
+  EXPECT_DOUBLE_EQ(c->idle_timeout_seconds, 2.5);
+  EXPECT_EQ(c->max_episodes, 7);
+  EXPECT_EQ(c->default_max_steps, 9);
+  EXPECT_EQ(c->tombstones, 3);
+  EXPECT_EQ(c->max_message_bytes, 2048);
+  EXPECT_DOUBLE_EQ(c->shutdown_grace_seconds, 1.0);
+  EXPECT_TRUE(ValidateConfig(*c).ok());
+}
+
+TEST(ConfigTest, UnknownKeysAreNamed) {
+  auto c = ParseConfigYaml("listn: x\ngrpc: {max_msg: 1}\n", "deploy.yaml");
+  ASSERT_FALSE(c.ok());
+  EXPECT_EQ(c.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(c.status().message(),
+              HasSubstr("deploy.yaml: unknown configuration key(s): listn, grpc.max_msg"));
+}
+
+TEST(ConfigTest, WrongTypeIsAnError) {
+  auto c = ParseConfigYaml("episodes: {capacity: lots}\n", "x.yaml");
+  ASSERT_FALSE(c.ok());
+  EXPECT_THAT(c.status().message(), HasSubstr("x.yaml"));
+}
+
+TEST(ConfigTest, FlagsOverrideAndValidate) {
+  Flags flags;
+  flags.model_dirs = {"/m"};
+  flags.idle_timeout = 1.0;
+  flags.max_episodes = 5;
+  flags.listen = "127.0.0.1:0";
+  auto c = BuildConfig(flags);
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->listen, "127.0.0.1:0");
+  EXPECT_DOUBLE_EQ(c->idle_timeout_seconds, 1.0);
+  EXPECT_EQ(c->max_episodes, 5);
+  EXPECT_EQ(c->metrics_listen, "127.0.0.1:9464");
+
+  flags.max_episodes = 0;
+  EXPECT_THAT(BuildConfig(flags).status().message(),
+              HasSubstr("episodes.capacity (--max-episodes) must be >= 1, got 0"));
+  flags.max_episodes = 5;
+  flags.max_message_bytes = 10;
+  EXPECT_THAT(BuildConfig(flags).status().message(),
+              HasSubstr("grpc.max_message_bytes (--max-message-bytes) must be in"));
+  flags.max_message_bytes.reset();
+  flags.model_dirs.clear();
+  EXPECT_THAT(BuildConfig(flags).status().message(), HasSubstr("no object models configured"));
+}
+
+}  // namespace
+}  // namespace rubi::server
