@@ -116,7 +116,8 @@ absl::StatusOr<HealthStatus> ParseHealthResponse(const std::string& bytes) {
     const int field = static_cast<int>(key >> 3), wire = static_cast<int>(key & 7);
     if (wire == 0) {
       if (!ReadVarint(bytes, &pos, &value)) break;
-      if (field == 1) status = value <= 3 ? static_cast<HealthStatus>(value) : HealthStatus::kUnknown;
+      if (field == 1)
+        status = value <= 3 ? static_cast<HealthStatus>(value) : HealthStatus::kUnknown;
     } else if (wire == 2) {
       if (!ReadVarint(bytes, &pos, &value) || value > bytes.size() - pos) break;
       pos += value;
@@ -152,8 +153,8 @@ absl::StatusOr<HealthStatus> RubiClient::Health(const std::string& service) {
   SetDeadline(&ctx);
   grpc::GenericStub generic(channel_);
   std::promise<grpc::Status> done;
-  generic.UnaryCall(&ctx, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request,
-                    &response, [&done](grpc::Status s) { done.set_value(std::move(s)); });
+  generic.UnaryCall(&ctx, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request, &response,
+                    [&done](grpc::Status s) { done.set_value(std::move(s)); });
   grpc::Status s = done.get_future().get();
   if (!s.ok()) return ToAbslStatus(s);
   std::vector<grpc::Slice> slices;

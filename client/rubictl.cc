@@ -11,9 +11,9 @@
 // `run` prints comes from the daemon's answers.
 #include <chrono>
 #include <cmath>
-#include <functional>
 #include <cstdio>
 #include <fstream>
+#include <functional>
 #include <memory>
 #include <random>
 #include <string>
@@ -168,12 +168,12 @@ int CmdModels(RubiClient& client, const std::string& model) {
   if (!info.ok()) return Fail(info.status());
   for (const v1::ModelInfo& m : info->models()) {
     std::printf("model %s\n  description: %s\n  provenance: %s\n  labels (%u): %s\n",
-                m.name().c_str(), m.description().c_str(), m.provenance().c_str(),
-                m.num_labels(), absl::StrJoin(m.labels(), ", ").c_str());
+                m.name().c_str(), m.description().c_str(), m.provenance().c_str(), m.num_labels(),
+                absl::StrJoin(m.labels(), ", ").c_str());
     std::printf("  actions (%s): %s\n", m.action_kind().c_str(),
-                absl::StrJoin(m.action_values(), " ",
-                              [](std::string* o, double v) { absl::StrAppend(o, absl::StrFormat("%+.4f", v)); })
-                    .c_str());
+                absl::StrJoin(m.action_values(), " ", [](std::string* o, double v) {
+                  absl::StrAppend(o, absl::StrFormat("%+.4f", v));
+                }).c_str());
     for (const v1::ArmRange& r : m.arms()) {
       std::printf("  arm %s: [%.4f, %.4f]\n", v1::Arm_Name(r.arm()).c_str(), r.min_angle(),
                   r.max_angle());
@@ -198,16 +198,16 @@ int CmdEpisode(RubiClient& client, const EpisodeArgs& args, const std::string& t
     if (t.id == track_id) track = &t;
   }
   if (track == nullptr) {
-    return Fail(absl::NotFoundError(
-        absl::StrCat(args.tracks_file, " has no track '", track_id, "'")));
+    return Fail(
+        absl::NotFoundError(absl::StrCat(args.tracks_file, " has no track '", track_id, "'")));
   }
   v1::Arm arm = ToProtoArm(track->arm);
   if (arm_name == "left") arm = v1::ARM_LEFT;
   if (arm_name == "right") arm = v1::ARM_RIGHT;
   if (std::isnan(start_angle)) start_angle = track->frames[track->frames.size() / 2].angle;
-  std::printf("track %s (true label %s, %s arm), policy %s, start angle %.4f\n",
-              track->id.c_str(), model->labels(track->label).c_str(),
-              rubi::aor::ArmName(track->arm), args.policy.c_str(), start_angle);
+  std::printf("track %s (true label %s, %s arm), policy %s, start angle %.4f\n", track->id.c_str(),
+              model->labels(track->label).c_str(), rubi::aor::ArmName(track->arm),
+              args.policy.c_str(), start_angle);
   auto out = RunEpisode(
       client, args, *update, *track, arm, start_angle, args.seed,
       [](const v1::ObserveResponse& r, double angle) {
@@ -265,9 +265,9 @@ int CmdRun(RubiClient& client, const EpisodeArgs& base, const std::string& polic
       auto out = RunEpisode(client, args, *update, t, ToProtoArm(t.arm),
                             t.frames[starts[e].frame].angle, base.seed * 1000003 + e, {});
       if (!out.ok()) {
-        return Fail(absl::Status(out.status().code(),
-                                 absl::StrCat("policy ", policies[p], ", episode ", e, ": ",
-                                              out.status().message())));
+        return Fail(absl::Status(
+            out.status().code(),
+            absl::StrCat("policy ", policies[p], ", episode ", e, ": ", out.status().message())));
       }
       for (int a = 0; a < k; ++a) correct[a] += out->predicted[a] == t.label;
       total_s += out->seconds;
@@ -351,8 +351,7 @@ int main(int argc, char** argv) {
   run_cmd->add_option("--max-steps", run.max_steps, "Observations per episode (K)")
       ->check(CLI::Range(1, 1000))
       ->capture_default_str();
-  run_cmd->add_option("--seed", run.seed, "Seed of the starts and policies")
-      ->capture_default_str();
+  run_cmd->add_option("--seed", run.seed, "Seed of the starts and policies")->capture_default_str();
   run_cmd->add_option("--update", run.update, "naive_bayes or dirichlet")->capture_default_str();
   run_cmd->add_flag("--stream", run.stream, "Use StreamEpisode instead of unary calls");
   run_cmd->add_option("--csv", csv_out, "Also write the table as CSV");

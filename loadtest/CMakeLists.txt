@@ -20,7 +20,8 @@ target_link_libraries(rubi_bench_proto PUBLIC protobuf::libprotobuf gRPC::grpc++
 target_include_directories(rubi_bench_proto SYSTEM PUBLIC ${BENCH_PROTO_GEN})
 target_compile_options(rubi_bench_proto PRIVATE -w)
 
-add_executable(rubi-bench-aor bench_aor.cc)
+add_executable(rubi-bench-aor bench_aor.cc echo_floor.cc)
+target_include_directories(rubi-bench-aor PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(rubi-bench-aor PRIVATE rubi_bench_proto rubi_proto rubi_models
   CLI11::CLI11 absl::strings absl::str_format Threads::Threads)
 # The bench execs rubid from next to itself by default.

@@ -34,9 +34,9 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "grpcpp/grpcpp.h"
+#include "loadtest/echo_floor.h"
 #include "models/aor/object_model.h"
 #include "models/aor/sim.h"
-#include "proto/bench_echo.grpc.pb.h"
 #include "rubi/v1/active_recognition.grpc.pb.h"
 
 namespace {
@@ -46,62 +46,9 @@ namespace v1 = rubi::v1;
 namespace bench = rubi::bench;
 
 constexpr int kLabels = 136;
-constexpr int kEchoReplyFloats = 150;
+using rubi::bench::kEchoReplyFloats;
+using rubi::bench::Record;
 const char kModelName[] = "bench136";
-
-// ---- the echo floor -------------------------------------------------------
-
-class EchoService final : public bench::BenchEcho::CallbackService {
-  grpc::ServerUnaryReactor* Echo(grpc::CallbackServerContext* ctx, const bench::EchoRequest* req,
-                                 bench::EchoResponse* resp) override {
-    Fill(*req, resp);
-    grpc::ServerUnaryReactor* r = ctx->DefaultReactor();
-    r->Finish(grpc::Status::OK);
-    return r;
-  }
-
-  class StreamReactor final
-      : public grpc::ServerBidiReactor<bench::EchoRequest, bench::EchoResponse> {
-   public:
-    StreamReactor() { StartRead(&req_); }
-    void OnReadDone(bool ok) override {
-      if (!ok) {
-        Finish(grpc::Status::OK);
-        return;
-      }
-      Fill(req_, &resp_);
-      StartWrite(&resp_);
-    }
-    void OnWriteDone(bool ok) override {
-      if (!ok) {
-        Finish(grpc::Status(grpc::StatusCode::CANCELLED, "write failed"));
-        return;
-      }
-      StartRead(&req_);
-    }
-    void OnDone() override { delete this; }
-
-   private:
-    bench::EchoRequest req_;
-    bench::EchoResponse resp_;
-  };
-
-  grpc::ServerBidiReactor<bench::EchoRequest, bench::EchoResponse>* EchoStream(
-      grpc::CallbackServerContext*) override {
-    return new StreamReactor();
-  }
-
-  // A reply as long as Observe's (top-k, posterior-sized payload).
-  static void Fill(const bench::EchoRequest& req, bench::EchoResponse* resp) {
-    resp->Clear();
-    resp->set_step(req.step());
-    auto* out = resp->mutable_values();
-    out->Reserve(kEchoReplyFloats);
-    for (int i = 0; i < kEchoReplyFloats; ++i) {
-      out->Add(req.values_size() ? req.values(i % req.values_size()) : 0.f);
-    }
-  }
-};
 
 // ---- measurement ----------------------------------------------------------
 
@@ -113,14 +60,13 @@ struct CellResult {
 // Runs `callers` threads of `body(thread, record)` for warm-up + duration;
 // body calls record(latency) after each measured round trip and returns when
 // `stop` is set.
-using Record = std::function<void(Clock::duration)>;
 CellResult RunCell(int callers, double warmup_s, double seconds,
                    const std::function<long(int, const std::atomic<bool>&, const Record&)>& body) {
   std::atomic<bool> stop{false};
-  const Clock::time_point t_measure =
-      Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(warmup_s));
-  const Clock::time_point t_end =
-      t_measure + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+  const Clock::time_point t_measure = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                                         std::chrono::duration<double>(warmup_s));
+  const Clock::time_point t_end = t_measure + std::chrono::duration_cast<Clock::duration>(
+                                                  std::chrono::duration<double>(seconds));
   std::vector<std::vector<double>> samples(callers);
   std::vector<long> errors(callers, 0);
   std::vector<std::thread> threads;
@@ -185,44 +131,6 @@ std::vector<std::vector<float>> MakeBeliefs() {
 }
 
 // ---- callers ----------------------------------------------------------------
-
-long EchoUnary(bench::BenchEcho::Stub* stub, const std::atomic<bool>& stop, const Record& rec,
-               const std::vector<float>& payload) {
-  bench::EchoRequest req;
-  req.mutable_values()->Add(payload.begin(), payload.end());
-  bench::EchoResponse resp;
-  long errors = 0;
-  while (!stop) {
-    grpc::ClientContext ctx;
-    SetDeadline(&ctx);
-    const Clock::time_point t0 = Clock::now();
-    grpc::Status s = stub->Echo(&ctx, req, &resp);
-    if (s.ok()) rec(Clock::now() - t0); else ++errors;
-  }
-  return errors;
-}
-
-long EchoBidi(bench::BenchEcho::Stub* stub, const std::atomic<bool>& stop, const Record& rec,
-              const std::vector<float>& payload) {
-  bench::EchoRequest req;
-  req.mutable_values()->Add(payload.begin(), payload.end());
-  bench::EchoResponse resp;
-  grpc::ClientContext ctx;
-  SetDeadline(&ctx, 3600);
-  auto stream = stub->EchoStream(&ctx);
-  long errors = 0;
-  while (!stop) {
-    const Clock::time_point t0 = Clock::now();
-    if (!stream->Write(req) || !stream->Read(&resp)) {
-      ++errors;
-      break;
-    }
-    rec(Clock::now() - t0);
-  }
-  stream->WritesDone();
-  if (!stream->Finish().ok()) ++errors;
-  return errors;
-}
 
 v1::StartEpisodeRequest BenchStart(uint64_t seed) {
   v1::StartEpisodeRequest s;
@@ -359,27 +267,34 @@ int main(int argc, char** argv) {
   int channels = 4, idle_episodes = 10000;
   std::vector<int> concurrency = {1, 8, 64};
   app.add_option("--rubid", rubid, "rubid binary (default: ../server/rubid next to this binary)");
-  app.add_option("--seconds", seconds, "Measured seconds per cell")->check(CLI::Range(0.1, 600.0))
+  app.add_option("--seconds", seconds, "Measured seconds per cell")
+      ->check(CLI::Range(0.1, 600.0))
       ->capture_default_str();
   app.add_option("--warmup", warmup, "Warm-up seconds per cell")->capture_default_str();
   app.add_option("--channels", channels, "Client channels (callers spread over them)")
-      ->check(CLI::Range(1, 64))->capture_default_str();
-  app.add_option("--concurrency", concurrency, "Concurrent callers per cell")->capture_default_str();
+      ->check(CLI::Range(1, 64))
+      ->capture_default_str();
+  app.add_option("--concurrency", concurrency, "Concurrent callers per cell")
+      ->capture_default_str();
   app.add_option("--idle-episodes", idle_episodes, "Episodes opened for the memory measurement")
-      ->check(CLI::Range(0, 1000000))->capture_default_str();
-  app.add_option("--work-dir", work_dir, "Where the 136-label model is written (default: a temp dir)");
+      ->check(CLI::Range(0, 1000000))
+      ->capture_default_str();
+  app.add_option("--work-dir", work_dir,
+                 "Where the 136-label model is written (default: a temp dir)");
   app.add_option("--out", out_file, "Also write the markdown report here");
   CLI11_PARSE(app, argc, argv);
   if (rubid.empty()) {
     rubid = (std::filesystem::read_symlink("/proc/self/exe").parent_path().parent_path() /
-             "server" / "rubid").string();
+             "server" / "rubid")
+                .string();
   }
   if (!std::filesystem::exists(rubid)) {
     std::fprintf(stderr, "rubi-bench-aor: rubid not found at %s (use --rubid)\n", rubid.c_str());
     return 1;
   }
   if (work_dir.empty()) {
-    work_dir = (std::filesystem::temp_directory_path() / absl::StrCat("rubi-bench-", getpid())).string();
+    work_dir =
+        (std::filesystem::temp_directory_path() / absl::StrCat("rubi-bench-", getpid())).string();
   }
   std::filesystem::create_directories(work_dir);
 
@@ -402,7 +317,7 @@ int main(int argc, char** argv) {
   std::fprintf(stderr, "model %s written to %s\n", kModelName, model_dir.c_str());
 
   // Echo floor, in process.
-  EchoService echo_service;
+  bench::EchoService echo_service;
   int echo_port = 0;
   grpc::ServerBuilder builder;
   builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &echo_port);
@@ -448,16 +363,18 @@ int main(int argc, char** argv) {
     for (int n : concurrency) {
       Row row{stream ? "stream" : "unary", n, {}, {}};
       std::fprintf(stderr, "cell %s x %d ...\n", row.shape.c_str(), n);
-      row.echo = RunCell(n, warmup, seconds, [&](int i, const std::atomic<bool>& stop, const Record& rec) {
-        auto stub = bench::BenchEcho::NewStub(echo_ch[i % echo_ch.size()]);
-        return stream ? EchoBidi(stub.get(), stop, rec, beliefs[0])
-                      : EchoUnary(stub.get(), stop, rec, beliefs[0]);
-      });
-      row.rubid = RunCell(n, warmup, seconds, [&](int i, const std::atomic<bool>& stop, const Record& rec) {
-        auto stub = v1::ActiveRecognition::NewStub(rubid_ch[i % rubid_ch.size()]);
-        return stream ? RubidStream(stub.get(), i, stop, rec, beliefs)
-                      : RubidUnary(stub.get(), i, stop, rec, beliefs);
-      });
+      row.echo =
+          RunCell(n, warmup, seconds, [&](int i, const std::atomic<bool>& stop, const Record& rec) {
+            auto stub = bench::BenchEcho::NewStub(echo_ch[i % echo_ch.size()]);
+            return stream ? bench::EchoBidi(stub.get(), stop, rec, beliefs[0])
+                          : bench::EchoUnary(stub.get(), stop, rec, beliefs[0]);
+          });
+      row.rubid =
+          RunCell(n, warmup, seconds, [&](int i, const std::atomic<bool>& stop, const Record& rec) {
+            auto stub = v1::ActiveRecognition::NewStub(rubid_ch[i % rubid_ch.size()]);
+            return stream ? RubidStream(stub.get(), i, stop, rec, beliefs)
+                          : RubidUnary(stub.get(), i, stop, rec, beliefs);
+          });
       rows.push_back(row);
     }
   }
@@ -477,7 +394,10 @@ int main(int argc, char** argv) {
           v1::StartEpisodeResponse resp;
           grpc::ClientContext ctx;
           SetDeadline(&ctx);
-          if (stub->StartEpisode(&ctx, req, &resp).ok()) ++opened; else ++start_errors;
+          if (stub->StartEpisode(&ctx, req, &resp).ok())
+            ++opened;
+          else
+            ++start_errors;
         }
       });
     }
@@ -499,13 +419,13 @@ int main(int argc, char** argv) {
   for (const Row& r : rows) {
     const double tr = r.echo.calls_per_s > 0 ? r.rubid.calls_per_s / r.echo.calls_per_s : 0;
     const double pr = r.echo.p99_ms > 0 ? r.rubid.p99_ms / r.echo.p99_ms : 0;
-    absl::StrAppend(&report,
-                    absl::StrFormat("| %s | %d | %s | %.3f | %.3f | %s | %.3f | %.3f | %.2f | %.2f "
-                                    "| %d/%d |\n",
-                                    r.shape == "stream" ? "stream (echo: bidi ping-pong)" : "unary",
-                                    r.callers, Fmt(r.echo.calls_per_s), r.echo.p50_ms,
-                                    r.echo.p99_ms, Fmt(r.rubid.calls_per_s), r.rubid.p50_ms,
-                                    r.rubid.p99_ms, tr, pr, r.echo.errors, r.rubid.errors));
+    absl::StrAppend(
+        &report, absl::StrFormat("| %s | %d | %s | %.3f | %.3f | %s | %.3f | %.3f | %.2f | %.2f "
+                                 "| %d/%d |\n",
+                                 r.shape == "stream" ? "stream (echo: bidi ping-pong)" : "unary",
+                                 r.callers, Fmt(r.echo.calls_per_s), r.echo.p50_ms, r.echo.p99_ms,
+                                 Fmt(r.rubid.calls_per_s), r.rubid.p50_ms, r.rubid.p99_ms, tr, pr,
+                                 r.echo.errors, r.rubid.errors));
   }
   const double delta_mb = (rss_after - rss_before) / 1024.0;
   absl::StrAppend(

@@ -22,3 +22,7 @@ endforeach()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/faces/CMakeLists.txt)
   add_subdirectory(faces)
 endif()
+
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/aor_learn/CMakeLists.txt)
+  add_subdirectory(aor_learn)
+endif()

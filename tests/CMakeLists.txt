@@ -6,11 +6,20 @@ include(GoogleTest)
 set(RUBI_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH
     "Shared datasets and models (tests that need them skip when absent)")
 
+# Every core library that exists (faces and AOR learning arrive as their own
+# targets under models/).
+set(RUBI_CORE_LIBS rubi_models)
+foreach(lib rubi_faces rubi_aor_learn)
+  if(TARGET ${lib})
+    list(APPEND RUBI_CORE_LIBS ${lib})
+  endif()
+endforeach()
+
 file(GLOB RUBI_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*_test.cc)
 foreach(src ${RUBI_UNIT_TESTS})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE rubi_models GTest::gtest_main GTest::gmock)
+  target_link_libraries(${name} PRIVATE ${RUBI_CORE_LIBS} GTest::gtest_main GTest::gmock)
   target_compile_definitions(${name} PRIVATE RUBI_SHARED_DIR="${RUBI_SHARED_DIR}")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES LABELS unit)
 endforeach()

@@ -134,12 +134,11 @@ int Argmax(const std::vector<float>& v) {
 
 std::vector<std::string> ToyNames(int n) {
   static const char* const kNames[] = {
-      "teddy_bear", "giraffe", "elephant", "duck",     "penguin",  "lion",        "monkey",
-      "frog",       "owl",     "turtle",   "dolphin",  "zebra",    "hippo",       "koala",
-      "panda",      "bunny",   "puppy",    "kitten",   "dinosaur", "octopus",     "ladybug",
-      "bee",        "fox",     "hedgehog", "pig",      "cow",      "sheep",       "horse",
-      "tiger",      "whale",   "crab",     "snail",    "dragon",   "caterpillar", "unicorn",
-      "robot",      "rocket",  "train",    "ball",     "star"};
+      "teddy_bear", "giraffe",     "elephant", "duck",    "penguin", "lion",  "monkey", "frog",
+      "owl",        "turtle",      "dolphin",  "zebra",   "hippo",   "koala", "panda",  "bunny",
+      "puppy",      "kitten",      "dinosaur", "octopus", "ladybug", "bee",   "fox",    "hedgehog",
+      "pig",        "cow",         "sheep",    "horse",   "tiger",   "whale", "crab",   "snail",
+      "dragon",     "caterpillar", "unicorn",  "robot",   "rocket",  "train", "ball",   "star"};
   constexpr int kCount = sizeof(kNames) / sizeof(kNames[0]);
   std::vector<std::string> out;
   out.reserve(n);
@@ -190,18 +189,19 @@ absl::StatusOr<SimWorld> GenerateSimWorld(const SimOptions& opt) {
     for (int o = 0; o < c; ++o) {
       for (int a = 0; a < kNumArms; ++a) {
         for (int k = 0; k < per_arm; ++k) {
-          std::mt19937_64 rng(Mix(opt.seed, 2 + split, (static_cast<uint64_t>(o) << 20) |
-                                                           (static_cast<uint64_t>(a) << 16) | k));
+          std::mt19937_64 rng(
+              Mix(opt.seed, 2 + split,
+                  (static_cast<uint64_t>(o) << 20) | (static_cast<uint64_t>(a) << 16) | k));
           const double max_shift = test ? 0.4 : 0.2;
           Nuisance nz;
           nz.shift = std::uniform_real_distribution<double>(-max_shift, max_shift)(rng);
           nz.quality = std::uniform_real_distribution<double>(test ? 0.6 : 0.8, 1.1)(rng);
           nz.concentration = std::uniform_real_distribution<double>(0.7, 1.3)(rng);
           const Arm arm = static_cast<Arm>(a);
-          out.push_back(MakeTrack(opt, objects, o, arm, nz,
-                                  absl::StrCat(test ? "test-" : "train-", world.labels[o], "-",
-                                               ArmName(arm), "-", k),
-                                  rng));
+          out.push_back(MakeTrack(
+              opt, objects, o, arm, nz,
+              absl::StrCat(test ? "test-" : "train-", world.labels[o], "-", ArmName(arm), "-", k),
+              rng));
         }
       }
     }
@@ -257,7 +257,8 @@ absl::StatusOr<ObjectModel> BuildSimModel(const SimWorld& world, const SimOption
     for (size_t row = 0; row < static_cast<size_t>(bins) * c; ++row) {
       double sum = 0;
       for (int p = 0; p < c; ++p) sum += counts[row * c + p];
-      for (int p = 0; p < c; ++p) om.probs[row * c + p] = static_cast<float>(counts[row * c + p] / sum);
+      for (int p = 0; p < c; ++p)
+        om.probs[row * c + p] = static_cast<float>(counts[row * c + p] / sum);
     }
     m.observation[a] = std::move(om);
   }
@@ -288,8 +289,8 @@ absl::StatusOr<ObjectModel> BuildSimModel(const SimWorld& world, const SimOption
             beliefs.push_back(t.Observe(target).belief);
           }
         }
-        std::vector<double> alpha = FitDirichlet(beliefs, std::vector<double>(c, 1.0),
-                                                 opt.dirichlet_iterations);
+        std::vector<double> alpha =
+            FitDirichlet(beliefs, std::vector<double>(c, 1.0), opt.dirichlet_iterations);
         std::copy(alpha.begin(), alpha.end(),
                   dp.alpha.begin() + (static_cast<size_t>(slot) * c + o) * c);
       }

@@ -4,12 +4,12 @@
 #include <cmath>
 #include <fstream>
 #include <map>
-#include "absl/strings/string_view.h"
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
+#include "absl/strings/string_view.h"
 #include "absl/strings/strip.h"
 
 namespace rubi::aor {
@@ -74,9 +74,9 @@ absl::StatusOr<std::vector<BeliefTrack>> ReadBeliefTracks(const std::filesystem:
       }
       for (size_t i = 4; i < cols.size(); ++i) {
         if (cols[i] != absl::StrCat("p", i - 4)) {
-          return LineError(path, line_no,
-                           absl::StrCat("belief column ", i + 1, " is '", cols[i], "', expected p",
-                                        i - 4));
+          return LineError(
+              path, line_no,
+              absl::StrCat("belief column ", i + 1, " is '", cols[i], "', expected p", i - 4));
         }
       }
       have_header = true;
@@ -104,9 +104,9 @@ absl::StatusOr<std::vector<BeliefTrack>> ReadBeliefTracks(const std::filesystem:
     for (size_t i = 0; i < num_labels; ++i) {
       float v;
       if (!absl::SimpleAtof(cols[4 + i], &v) || !std::isfinite(v) || v < 0.0f) {
-        return LineError(path, line_no,
-                         absl::StrCat("p", i, " = '", cols[4 + i],
-                                      "' is not a finite non-negative number"));
+        return LineError(
+            path, line_no,
+            absl::StrCat("p", i, " = '", cols[4 + i], "' is not a finite non-negative number"));
       }
       frame.belief[i] = v;
     }
@@ -153,8 +153,8 @@ absl::Status WriteBeliefTracks(const std::filesystem::path& path,
           absl::StrCat("track id '", t.id, "' is empty or contains a comma or newline"));
     }
     if (t.label < 0 || static_cast<size_t>(t.label) >= labels.size()) {
-      return absl::InvalidArgumentError(absl::StrCat("track '", t.id, "' has label index ",
-                                                     t.label, ", model has ", labels.size()));
+      return absl::InvalidArgumentError(absl::StrCat("track '", t.id, "' has label index ", t.label,
+                                                     ", model has ", labels.size()));
     }
     for (const BeliefFrame& f : t.frames) {
       if (f.belief.size() != labels.size()) {

@@ -41,7 +41,9 @@ struct BeliefTrack {
   size_t NearestFrame(double angle) const;
   // GERMS-style action simulation: the frame observed after moving to
   // `target_angle`.
-  const BeliefFrame& Observe(double target_angle) const { return frames[NearestFrame(target_angle)]; }
+  const BeliefFrame& Observe(double target_angle) const {
+    return frames[NearestFrame(target_angle)];
+  }
 };
 
 // Reads a track file. `labels` is the model's label list: it maps the label

@@ -16,8 +16,9 @@ int main(int argc, char** argv) {
   rubi::aor::SimOptions opt;
   std::string out_model, out_tracks, out_train_tracks;
   bool no_dirichlet = false;
-  CLI::App app{"Generate a simulated active-recognition world: an object model directory and "
-               "belief tracks (see models/aor/sim.h and docs/belief-tracks.md)"};
+  CLI::App app{
+      "Generate a simulated active-recognition world: an object model directory and "
+      "belief tracks (see models/aor/sim.h and docs/belief-tracks.md)"};
   app.add_option("--out-model", out_model, "Model directory to write (replaced if present)")
       ->required();
   app.add_option("--out-tracks", out_tracks, "CSV file for the test tracks")->required();
@@ -30,8 +31,7 @@ int main(int argc, char** argv) {
                  "Train tracks per object and arm")
       ->check(CLI::Range(1, 100))
       ->capture_default_str();
-  app.add_option("--test-tracks-per-arm", opt.test_tracks_per_arm,
-                 "Test tracks per object and arm")
+  app.add_option("--test-tracks-per-arm", opt.test_tracks_per_arm, "Test tracks per object and arm")
       ->check(CLI::Range(1, 100))
       ->capture_default_str();
   app.add_option("--concentration", opt.concentration,
@@ -53,8 +53,7 @@ int main(int argc, char** argv) {
     return 2;
   }
   spdlog::info("{} train tracks, {} test tracks; single-view accuracy train {:.3f}, test {:.3f}",
-               world->train.size(), world->test.size(),
-               rubi::aor::SingleViewAccuracy(world->train),
+               world->train.size(), world->test.size(), rubi::aor::SingleViewAccuracy(world->train),
                rubi::aor::SingleViewAccuracy(world->test));
   auto model = rubi::aor::BuildSimModel(*world, opt,
                                         [](std::string_view line) { spdlog::info("{}", line); });

@@ -51,9 +51,9 @@ class RubictlTest : public ::testing::Test {
     // rubi-sim lives in <build>/models/, rubid in <build>/server/.
     const fs::path sim = fs::path(RUBID_PATH).parent_path().parent_path() / "models" / "rubi-sim";
     ASSERT_TRUE(fs::exists(sim)) << sim << " is missing: build the rubi-sim target";
-    CommandResult gen = RunCommand(sim.string() + " --out-model " + (dir_ / "model").string() +
-                                   " --out-tracks " + (dir_ / "tracks.csv").string() +
-                                   " --objects 12 --seed 3 --name e2e");
+    CommandResult gen =
+        RunCommand(sim.string() + " --out-model " + (dir_ / "model").string() + " --out-tracks " +
+                   (dir_ / "tracks.csv").string() + " --objects 12 --seed 3 --name e2e");
     ASSERT_EQ(gen.exit_code, 0) << gen.output;
 
     const std::string port_file = (dir_ / "port").string();

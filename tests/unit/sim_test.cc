@@ -49,10 +49,9 @@ TEST(Sim, ShapesFollowTheOptions) {
   EXPECT_EQ(w->test.size(), 12u * 2 * 1);
   for (const BeliefTrack& t : w->test) {
     ASSERT_EQ(t.frames.size(), 65u);
-    EXPECT_TRUE(std::is_sorted(t.frames.begin(), t.frames.end(),
-                               [](const BeliefFrame& a, const BeliefFrame& b) {
-                                 return a.angle < b.angle;
-                               }));
+    EXPECT_TRUE(std::is_sorted(
+        t.frames.begin(), t.frames.end(),
+        [](const BeliefFrame& a, const BeliefFrame& b) { return a.angle < b.angle; }));
     EXPECT_GE(t.frames.front().angle, 0.0);
     EXPECT_LE(t.frames.back().angle, 3.14159266);
     for (const BeliefFrame& f : t.frames) {
