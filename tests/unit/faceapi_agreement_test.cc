@@ -1,7 +1,8 @@
 // Numerical agreement of rubi's native face-api nets (models/faces) with the JS library itself:
 // @vladmandic/face-api 1.7.15 on @tensorflow/tfjs-backend-wasm 4.22.0 in Node, run by
-// tests/node/reference.mjs on the *same preprocessed input floats* (so only the networks and the
-// decoding are compared, not image decoding or resizing).
+// tests/node/reference.mjs on the *same preprocessed input floats* (so the networks and the
+// decoding are compared exactly), plus whole images through the detectors' BGR conveniences (which
+// checks rubi's padding/resizing against the package's own).
 //
 // Needs (each missing piece skips with a message saying what to do):
 // - the weights: scripts/fetch-face-models.sh (${RUBI_MODELS:-<repo>/var/models}/face-api);
@@ -10,7 +11,9 @@
 // - node on PATH and the npm packages: the test copies tests/node into
 //   <cwd>/faceapi-node and runs `npm ci` there when node_modules is absent (needs the npm registry
 //   or a warm npm cache once); RUBI_FACEAPI_NODE_DIR may point at a ready copy instead.
+// Each test runs the reference only for its own net (~1-10 s of Node per test).
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -21,6 +24,7 @@
 #include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -66,6 +70,8 @@ struct Suite {
   std::string skip;  // non-empty: why every test skips
   fs::path model_dir;
   std::vector<Case> cases;
+  fs::path node_dir;
+  std::set<std::string> ran;            // nets the reference has been run for
   std::map<std::string, json> results;  // by case id
 };
 
@@ -143,27 +149,36 @@ Suite BuildSuite() {
     return s;
   }
 
-  fs::path node_dir = EnvOr("RUBI_FACEAPI_NODE_DIR", fs::current_path() / "faceapi-node");
-  fs::create_directories(node_dir);
-  for (const char* f : {"package.json", "package-lock.json", "reference.mjs"}) {
-    fs::copy_file(kRepo / "tests/node" / f, node_dir / f, fs::copy_options::overwrite_existing);
+  s.node_dir = EnvOr("RUBI_FACEAPI_NODE_DIR", fs::current_path() / "faceapi-node");
+  fs::create_directories(s.node_dir);
+  // ctest runs each test in its own process, possibly in parallel: the copy + npm ci happen under
+  // an flock, and every process uses its own work directory.
+  const std::string dir = "'" + s.node_dir.string() + "'";
+  const std::string cmd = "cd " + dir + " && flock .install.lock sh -c '" + "cp " +
+                          (kRepo / "tests/node").string() + "/package.json " +
+                          (kRepo / "tests/node").string() + "/package-lock.json " +
+                          (kRepo / "tests/node").string() +
+                          "/reference.mjs . && (test -d node_modules/@vladmandic/face-api || " +
+                          "npm ci --no-audit --no-fund --loglevel=error > npm-ci.log 2>&1)'";
+  if (std::system(cmd.c_str()) != 0) {
+    s.skip = "installing the Node reference failed in " + s.node_dir.string() +
+             " (see npm-ci.log there; npm ci needs the npm registry or a warm cache once)";
   }
-  if (!fs::exists(node_dir / "node_modules/@vladmandic/face-api")) {
-    const std::string cmd = "cd '" + node_dir.string() +
-                            "' && npm ci --no-audit --no-fund --loglevel=error > npm-ci.log 2>&1";
-    if (std::system(cmd.c_str()) != 0) {
-      s.skip = "npm ci failed in " + node_dir.string() + " (see npm-ci.log there; needs the npm " +
-               "registry or cache once)";
-      return s;
-    }
-  }
-  const fs::path work = node_dir / "work";
+  return s;
+}
+
+// Runs the reference on every case of `net` (once per process and net).
+absl::Status RunReference(Suite& s, const std::string& net) {
+  if (s.ran.count(net)) return absl::OkStatus();
+  s.ran.insert(net);
+  const fs::path work = s.node_dir / ("work-" + std::to_string(::getpid()) + "-" + net);
   fs::create_directories(work);
   json job = {{"model_dir", s.model_dir.string()}, {"cases", json::array()}};
   for (size_t i = 0; i < s.cases.size(); ++i) {
-    const fs::path raw = work / ("case" + std::to_string(i) + ".f32");
-    WriteRaw(s.cases[i].input, raw);
     const Case& c = s.cases[i];
+    if (c.net != net) continue;
+    const fs::path raw = work / ("case" + std::to_string(i) + ".f32");
+    WriteRaw(c.input, raw);
     json entry = {{"id", c.id},
                   {"net", c.net},
                   {"raw", raw.string()},
@@ -176,17 +191,18 @@ Suite BuildSuite() {
     job["cases"].push_back(entry);
   }
   std::ofstream(work / "job.json") << job.dump();
-  const std::string cmd = "node '" + (node_dir / "reference.mjs").string() + "' '" +
+  const std::string cmd = "node '" + (s.node_dir / "reference.mjs").string() + "' '" +
                           (work / "job.json").string() + "' '" + (work / "out.json").string() +
                           "' > '" + (work / "node.log").string() + "' 2>&1";
   if (std::system(cmd.c_str()) != 0) {
-    s.skip = "reference.mjs failed; see " + (work / "node.log").string();
-    return s;
+    return absl::InternalError("reference.mjs failed; see " + (work / "node.log").string());
   }
   std::ifstream in(work / "out.json");
-  const json out = json::parse(in);
+  const json out = json::parse(in, nullptr, false);
+  if (out.is_discarded()) return absl::InternalError("unparsable " + (work / "out.json").string());
   for (const json& r : out["results"]) s.results[r["id"].get<std::string>()] = r;
-  return s;
+  fs::remove_all(work);
+  return absl::OkStatus();
 }
 
 Suite& GetSuite() {
@@ -231,6 +247,7 @@ void ExpectSameDetections(const std::string& id, const std::vector<FaceDetection
 template <typename RunFn>
 void CompareFlat(const std::string& net, double scale, double tol, RunFn run) {
   REQUIRE_SUITE();
+  REQUIRE_REFERENCE(net);
   double max_diff = 0.0;
   int n = 0;
   for (const Case& c : suite.cases) {
@@ -370,6 +387,8 @@ TEST(FaceApiAgreement, SsdMobilenetV1) {
 // image, as the package's relativeBox.
 TEST(FaceApiAgreement, DetectorsOnWholeImages) {
   REQUIRE_SUITE();
+  REQUIRE_REFERENCE("tiny");
+  REQUIRE_REFERENCE("ssd");
   auto tiny = TinyFaceDetector::Create(suite.model_dir);
   auto ssd = SsdMobilenetV1::Create(suite.model_dir);
   ASSERT_TRUE(tiny.ok() && ssd.ok());
