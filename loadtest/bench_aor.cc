@@ -3,9 +3,11 @@
 // machine shifts both sides alike).
 //
 // Cells: {unary, stream} x {1, 8, 64} concurrent callers, each for a fixed
-// duration after a warm-up, against (a) an in-process bare echo service
-// (callback API, Observe-shaped messages: 136 floats in, 150 out) and (b) a
-// real rubid exec'd as a child process serving a 136-label simulated model.
+// duration after a warm-up, against (a) a bare echo service (callback API,
+// Observe-shaped messages: 136 floats in, 150 out) and (b) a real rubid
+// serving a 136-label simulated model. Both servers are child processes of
+// the bench (the echo is this binary re-exec'd with --serve-echo), so they
+// pay the same process and wake-up costs.
 // Callers are threads with the synchronous API, spread over a few channels.
 // rubid episodes use policy "random" and max_steps 1000 without
 // non-repeated visits; a finished episode is ended and a new one started
@@ -241,22 +243,66 @@ long ReadRssKb(pid_t pid) {
   return -1;
 }
 
-pid_t SpawnRubid(const std::string& rubid, const std::vector<std::string>& args) {
+pid_t SpawnChild(const std::string& binary, const std::vector<std::string>& args) {
   pid_t pid = fork();
   if (pid == 0) {
     prctl(PR_SET_PDEATHSIG, SIGTERM);  // never outlive the bench
     std::vector<char*> argv;
-    argv.push_back(const_cast<char*>(rubid.c_str()));
+    argv.push_back(const_cast<char*>(binary.c_str()));
     for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
     argv.push_back(nullptr);
-    execv(rubid.c_str(), argv.data());
-    std::perror("execv rubid");
+    execv(binary.c_str(), argv.data());
+    std::perror("execv");
     _exit(127);
   }
   return pid;
 }
 
 std::string Fmt(double v, const char* f = "%.0f") { return absl::StrFormat(f, v); }
+
+// Waits up to 10 s for a child to write its port file; "" on failure.
+std::string WaitForPortFile(const std::string& port_file, pid_t pid, const char* what) {
+  std::string port;
+  for (int i = 0; i < 200 && port.empty(); ++i) {
+    std::ifstream in(port_file);
+    std::getline(in, port);
+    if (!port.empty()) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    int wstatus;
+    if (waitpid(pid, &wstatus, WNOHANG) == pid) {
+      std::fprintf(stderr, "%s exited during start-up\n", what);
+      return "";
+    }
+  }
+  if (port.empty()) std::fprintf(stderr, "%s wrote no port file in 10 s\n", what);
+  return port;
+}
+
+// The echo floor's process: serve until SIGTERM.
+int ServeEcho(const std::string& port_file) {
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, SIGTERM);
+  sigaddset(&set, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &set, nullptr);
+  bench::EchoService service;
+  int port = 0;
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+  builder.SetMaxReceiveMessageSize(16 << 20);
+  builder.RegisterService(&service);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (!server || port == 0) return std::fprintf(stderr, "echo server failed\n"), 1;
+  {
+    std::ofstream out(port_file + ".tmp");
+    out << port << "\n";
+  }
+  std::filesystem::rename(port_file + ".tmp", port_file);
+  int sig = 0;
+  sigwait(&set, &sig);
+  server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
+  return 0;
+}
 
 }  // namespace
 
@@ -282,7 +328,11 @@ int main(int argc, char** argv) {
   app.add_option("--work-dir", work_dir,
                  "Where the 136-label model is written (default: a temp dir)");
   app.add_option("--out", out_file, "Also write the markdown report here");
+  std::string serve_echo;
+  app.add_option("--serve-echo", serve_echo,
+                 "Internal: run only the echo server, writing its port to this file");
   CLI11_PARSE(app, argc, argv);
+  if (!serve_echo.empty()) return ServeEcho(serve_echo);
   if (rubid.empty()) {
     rubid = (std::filesystem::read_symlink("/proc/self/exe").parent_path().parent_path() /
              "server" / "rubid")
@@ -316,40 +366,31 @@ int main(int argc, char** argv) {
   }
   std::fprintf(stderr, "model %s written to %s\n", kModelName, model_dir.c_str());
 
-  // Echo floor, in process.
-  bench::EchoService echo_service;
-  int echo_port = 0;
-  grpc::ServerBuilder builder;
-  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &echo_port);
-  builder.RegisterService(&echo_service);
-  std::unique_ptr<grpc::Server> echo_server = builder.BuildAndStart();
-  if (!echo_server || echo_port == 0) return std::fprintf(stderr, "echo server failed\n"), 1;
+  // Echo floor: this binary again, as a child process.
+  const std::string echo_port_file = work_dir + "/echo.port";
+  std::filesystem::remove(echo_port_file);
+  const pid_t echo_pid = SpawnChild(std::filesystem::read_symlink("/proc/self/exe").string(),
+                                    {"--serve-echo", echo_port_file});
+  const std::string echo_port = WaitForPortFile(echo_port_file, echo_pid, "echo server");
+  if (echo_port.empty()) return kill(echo_pid, SIGTERM), 1;
 
   // rubid, exec'd.
   const std::string port_file = work_dir + "/rubid.port";
   std::filesystem::remove(port_file);
-  const pid_t pid = SpawnRubid(
+  const pid_t pid = SpawnChild(
       rubid, {"--listen", "127.0.0.1:0", "--port-file", port_file, "--metrics-listen", "",
               "--model-dir", model_dir, "--max-episodes", std::to_string(idle_episodes + 10000),
               "--idle-timeout", "3600", "--log-level", "warn"});
-  std::string rubid_port;
-  for (int i = 0; i < 200 && rubid_port.empty(); ++i) {
-    std::ifstream in(port_file);
-    std::getline(in, rubid_port);
-    if (rubid_port.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    int wstatus;
-    if (waitpid(pid, &wstatus, WNOHANG) == pid) {
-      return std::fprintf(stderr, "rubid exited during start-up\n"), 1;
-    }
-  }
+  const std::string rubid_port = WaitForPortFile(port_file, pid, "rubid");
   if (rubid_port.empty()) {
     kill(pid, SIGTERM);
-    return std::fprintf(stderr, "rubid wrote no port file in 10 s\n"), 1;
+    kill(echo_pid, SIGTERM);
+    return 1;
   }
-  std::fprintf(stderr, "rubid pid %d on port %s; echo on port %d\n", pid, rubid_port.c_str(),
-               echo_port);
+  std::fprintf(stderr, "rubid pid %d on port %s; echo pid %d on port %s\n", pid,
+               rubid_port.c_str(), echo_pid, echo_port.c_str());
 
-  auto echo_ch = MakeChannels(absl::StrCat("127.0.0.1:", echo_port), channels);
+  auto echo_ch = MakeChannels("127.0.0.1:" + echo_port, channels);
   auto rubid_ch = MakeChannels("127.0.0.1:" + rubid_port, channels);
   const auto beliefs = MakeBeliefs();
 
@@ -409,7 +450,7 @@ int main(int argc, char** argv) {
   std::string report = absl::StrFormat(
       "# rubid Observe vs bare gRPC echo (%d labels)\n\n"
       "%.1f s per cell after %.1f s warm-up, %d client channels, one thread per caller (sync "
-      "API), %u hardware threads. Echo: in-process callback service, %d floats in / %d out. "
+      "API), %u hardware threads. Echo: callback service in its own process, %d floats in / %d out. "
       "rubid: exec'd child, policy random, max_steps 1000, belief input, naive Bayes.\n\n"
       "| shape | callers | echo calls/s | echo p50 ms | echo p99 ms | rubid calls/s | rubid p50 "
       "ms | rubid p99 ms | throughput ratio | p99 ratio | errors (echo/rubid) |\n"
@@ -442,7 +483,8 @@ int main(int argc, char** argv) {
   kill(pid, SIGTERM);
   int wstatus = 0;
   waitpid(pid, &wstatus, 0);
-  echo_server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
+  kill(echo_pid, SIGTERM);
+  waitpid(echo_pid, nullptr, 0);
   std::printf("%s", report.c_str());
   if (!out_file.empty()) {
     std::ofstream out(out_file);

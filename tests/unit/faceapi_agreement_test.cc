@@ -214,6 +214,12 @@ Suite& GetSuite() {
   Suite& suite = GetSuite(); \
   if (!suite.skip.empty()) GTEST_SKIP() << suite.skip
 
+#define REQUIRE_REFERENCE(net)                          \
+  do {                                                  \
+    absl::Status ref_status = RunReference(suite, net); \
+    ASSERT_TRUE(ref_status.ok()) << ref_status;         \
+  } while (0)
+
 std::vector<float> Floats(const json& j) { return j.get<std::vector<float>>(); }
 
 double Iou(const cv::Rect2f& a, const cv::Rect2f& b) {

@@ -1,0 +1,63 @@
+// COIL-20 -> a GERMS-like image track benchmark (docs/aor-learning.md,
+// ../shared/docs/algorithms.md section 10).
+//
+// COIL-20 has 72 turntable views (5 degrees apart) of 20 objects on black.
+// Views 0-175 degrees become training grasps, 180-355 degrees test grasps, so
+// a test track never shows a training view. Each half (36 views) is one wrist
+// sweep: view k of the half is wrist angle k * pi / 35 in [0, pi]. Per object
+// and arm there are `train_grasps` training tracks and `test_grasps` test
+// tracks; a grasp is one draw of nuisances:
+//   - the object (scaled to `object_scale` +- 8% of the image, shifted a few
+//     pixels per grasp and jittered per frame) pasted on a crop of a real photo
+//     (the opencv-doc sample images; training and test grasps use disjoint
+//     photos; procedural clutter when none is installed);
+//   - a gripper bar over the object from the arm's side (left arm: from the
+//     left, right arm: from the right, plus a finger from the top for the
+//     right arm) whose width depends on the wrist angle only - identical for
+//     every grasp: `occluder_min` of the object width mid-range rising to
+//     `occluder_max` at both ends;
+//   - per-grasp contrast / brightness and per-frame Gaussian noise.
+// Everything is drawn from cv::RNG seeded with (seed, track index): the same
+// seed gives byte-identical images.
+#ifndef RUBI_MODELS_AOR_LEARN_COIL_H_
+#define RUBI_MODELS_AOR_LEARN_COIL_H_
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "models/aor_learn/dataset.h"
+
+namespace rubi::aor::learn {
+
+struct CoilOptions {
+  std::filesystem::path coil_dir;
+  std::filesystem::path out_dir;  // dataset directory to create
+  uint64_t seed = 1;
+  int num_objects = 20;  // the first n objects
+  int train_grasps = 3;  // per object and arm
+  int test_grasps = 2;
+  int image_size = 96;
+  double object_scale = 0.5;
+  double occluder_min = 0.15;
+  double occluder_max = 0.6;
+  double noise_sigma = 22.0;
+  // Photo directory for clutter; empty: the opencv-doc samples if installed.
+  std::filesystem::path photo_dir;
+};
+
+// Occluded share of the object's width at wrist angle `angle` in [0, pi].
+double OccluderFraction(const CoilOptions& o, double angle);
+
+// Writes out_dir/tracks.json and out_dir/img/*.png and returns the dataset.
+// NotFound naming the file when a COIL image is missing.
+absl::StatusOr<TrackDataset> BuildCoilDataset(const CoilOptions& options);
+
+// The clutter photos found (for the documentation and the model card).
+std::vector<std::filesystem::path> ClutterPhotos(const CoilOptions& options);
+
+}  // namespace rubi::aor::learn
+
+#endif  // RUBI_MODELS_AOR_LEARN_COIL_H_

@@ -1,0 +1,162 @@
+// Benchmark runs, tables and plots.
+#include "models/aor_learn/eval.h"
+
+#include <cmath>
+#include <fstream>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "models/aor/episode.h"
+#include "opencv2/imgcodecs.hpp"
+#include "opencv2/imgproc.hpp"
+
+namespace rubi::aor::learn {
+
+absl::StatusOr<EvalResult> Evaluate(const EvalRow& row, Arm arm, int max_actions, int seeds) {
+  EvalResult res;
+  res.name = row.name;
+  res.arm = static_cast<int>(arm);
+  const bool seeded = row.policy == "random";
+  res.seeds = seeded ? seeds : 1;
+  std::vector<std::vector<double>> acc(res.seeds, std::vector<double>(max_actions + 1, 0.0));
+  for (int s = 0; s < res.seeds; ++s) {
+    int starts = 0;
+    uint64_t k = 0;
+    for (const BeliefTrack& t : *row.test) {
+      if (t.arm != arm) continue;
+      if (!row.object_mask.empty() && !row.object_mask[t.label]) continue;
+      for (const BeliefFrame& f0 : t.frames) {
+        EpisodeOptions eo;
+        eo.arm = arm;
+        eo.policy = row.policy;
+        eo.belief_update = row.update;
+        eo.max_steps = max_actions + 1;
+        eo.seed = static_cast<uint64_t>(s + 1) * 1000003ULL + (k++);
+        eo.non_repeated_visits = row.non_repeated;
+        eo.initial_angle = f0.angle;
+        absl::StatusOr<std::unique_ptr<Episode>> ep = Episode::Create(row.model, eo);
+        if (!ep.ok()) return ep.status();
+        const BeliefFrame* f = &f0;
+        bool correct = false;
+        for (int n = 0; n <= max_actions; ++n) {
+          absl::StatusOr<StepResult> r = (*ep)->Observe(f->angle, f->belief);
+          if (!r.ok()) return r.status();
+          correct = r->predicted_label == t.label;
+          acc[s][n] += correct;
+          if (!r->next_action) {
+            for (int m = n + 1; m <= max_actions; ++m) acc[s][m] += correct;
+            break;
+          }
+          f = &t.Observe(r->next_action->target_angle);
+        }
+        ++starts;
+      }
+    }
+    res.starts = starts;
+    for (double& a : acc[s]) a /= std::max(1, starts);
+  }
+  res.mean.assign(max_actions + 1, 0.0);
+  res.std.assign(max_actions + 1, 0.0);
+  for (int n = 0; n <= max_actions; ++n) {
+    for (int s = 0; s < res.seeds; ++s) res.mean[n] += acc[s][n] / res.seeds;
+    for (int s = 0; s < res.seeds; ++s) {
+      res.std[n] += (acc[s][n] - res.mean[n]) * (acc[s][n] - res.mean[n]) /
+                    std::max(1, res.seeds - 1);
+    }
+    res.std[n] = std::sqrt(res.std[n]);
+  }
+  return res;
+}
+
+std::string ResultsMarkdown(const std::vector<EvalResult>& results) {
+  std::string out;
+  int arm = -1;
+  for (const auto& r : results) {
+    if (r.arm != arm) {
+      arm = r.arm;
+      absl::StrAppend(&out, "\n**", ArmName(static_cast<Arm>(arm)), " arm** (", r.starts,
+                      " test starts)\n\n| policy | seeds |");
+      for (size_t n = 0; n < r.mean.size(); ++n) absl::StrAppend(&out, " ", n, " |");
+      absl::StrAppend(&out, "\n|---|---|");
+      for (size_t n = 0; n < r.mean.size(); ++n) absl::StrAppend(&out, "---|");
+      absl::StrAppend(&out, "\n");
+    }
+    absl::StrAppend(&out, "| ", r.name, " | ", r.seeds, " |");
+    for (size_t n = 0; n < r.mean.size(); ++n) {
+      absl::StrAppend(&out, absl::StrFormat(" %.3f +- %.3f |", r.mean[n], r.std[n]));
+    }
+    absl::StrAppend(&out, "\n");
+  }
+  return out;
+}
+
+absl::Status WriteResultsCsv(const std::vector<EvalResult>& results,
+                             const std::filesystem::path& file) {
+  std::ofstream out(file);
+  out << "policy,arm,actions,mean,std,seeds,starts\n";
+  for (const auto& r : results) {
+    for (size_t n = 0; n < r.mean.size(); ++n) {
+      out << r.name << "," << ArmName(static_cast<Arm>(r.arm)) << "," << n << ","
+          << absl::StrFormat("%.4f,%.4f", r.mean[n], r.std[n]) << "," << r.seeds << ","
+          << r.starts << "\n";
+    }
+  }
+  if (!out) return absl::InternalError(absl::StrCat(file.string(), ": write failed"));
+  return absl::OkStatus();
+}
+
+absl::Status WriteResultsPlot(const std::vector<EvalResult>& results, int arm,
+                              const std::string& title, const std::filesystem::path& file) {
+  const int W = 900, H = 560, L = 70, R = 230, T = 50, B = 60;
+  cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
+  std::vector<const EvalResult*> rows;
+  double lo = 1, hi = 0;
+  size_t N = 0;
+  for (const auto& r : results) {
+    if (r.arm != arm) continue;
+    rows.push_back(&r);
+    for (double v : r.mean) lo = std::min(lo, v), hi = std::max(hi, v);
+    N = std::max(N, r.mean.size());
+  }
+  if (rows.empty() || N < 2) return absl::InvalidArgumentError("nothing to plot");
+  lo = std::floor(lo * 20) / 20, hi = std::ceil(hi * 20) / 20;
+  auto px = [&](double n) { return L + static_cast<int>(n * (W - L - R) / (N - 1)); };
+  auto py = [&](double v) { return H - B - static_cast<int>((v - lo) / (hi - lo) * (H - T - B)); };
+  cv::rectangle(img, cv::Point(L, T), cv::Point(W - R, H - B), cv::Scalar(0, 0, 0), 1);
+  for (double v = lo; v <= hi + 1e-9; v += 0.05) {
+    cv::line(img, cv::Point(L, py(v)), cv::Point(W - R, py(v)), cv::Scalar(225, 225, 225), 1);
+    cv::putText(img, absl::StrFormat("%.2f", v), cv::Point(L - 50, py(v) + 5),
+                cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+  }
+  for (size_t n = 0; n < N; ++n) {
+    cv::putText(img, absl::StrCat(n), cv::Point(px(n) - 4, H - B + 20), cv::FONT_HERSHEY_SIMPLEX,
+                0.5, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+  }
+  cv::putText(img, "actions taken", cv::Point((W - R) / 2 - 30, H - 15), cv::FONT_HERSHEY_SIMPLEX,
+              0.55, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+  cv::putText(img, title, cv::Point(L, 30), cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(0, 0, 0), 1,
+              cv::LINE_AA);
+  const cv::Scalar colours[] = {{60, 60, 60},  {200, 120, 0}, {0, 160, 0},   {0, 0, 220},
+                                {160, 0, 160}, {0, 140, 220}, {120, 60, 0},  {220, 0, 120},
+                                {0, 200, 200}, {100, 100, 255}, {150, 150, 0}, {0, 90, 60}};
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const cv::Scalar c = colours[i % 12];
+    for (size_t n = 0; n + 1 < rows[i]->mean.size(); ++n) {
+      cv::line(img, cv::Point(px(n), py(rows[i]->mean[n])),
+               cv::Point(px(n + 1), py(rows[i]->mean[n + 1])), c, 2, cv::LINE_AA);
+    }
+    for (size_t n = 0; n < rows[i]->mean.size(); ++n) {
+      cv::circle(img, cv::Point(px(n), py(rows[i]->mean[n])), 3, c, -1, cv::LINE_AA);
+    }
+    const int ly = T + 20 + static_cast<int>(i) * 22;
+    cv::line(img, cv::Point(W - R + 15, ly - 4), cv::Point(W - R + 40, ly - 4), c, 2);
+    cv::putText(img, rows[i]->name, cv::Point(W - R + 45, ly), cv::FONT_HERSHEY_SIMPLEX, 0.42, c, 1,
+                cv::LINE_AA);
+  }
+  if (!cv::imwrite(file.string(), img)) {
+    return absl::InternalError(absl::StrCat(file.string(), ": cannot write PNG"));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace rubi::aor::learn

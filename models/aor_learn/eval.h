@@ -1,0 +1,52 @@
+// The accuracy-vs-actions benchmark, run through the real core: every test
+// frame starts a rubi::aor::Episode on the saved model (the same code rubid
+// runs); the policy's requested target angle is simulated GERMS-style (the
+// nearest frame of the same test track) and fed back with Observe.
+#ifndef RUBI_MODELS_AOR_LEARN_EVAL_H_
+#define RUBI_MODELS_AOR_LEARN_EVAL_H_
+
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "models/aor/belief.h"
+#include "models/aor/object_model.h"
+#include "models/aor/tracks.h"
+
+namespace rubi::aor::learn {
+
+struct EvalRow {
+  std::string name;  // table row
+  std::shared_ptr<const ObjectModel> model;
+  const std::vector<BeliefTrack>* test = nullptr;
+  std::string policy;
+  BeliefUpdateKind update = BeliefUpdateKind::kNaiveBayes;
+  bool non_repeated = true;
+  std::vector<bool> object_mask;  // empty: all objects
+};
+
+struct EvalResult {
+  std::string name;
+  int arm = 0;
+  std::vector<double> mean, std;  // after 0..N actions
+  int seeds = 0;
+  int starts = 0;
+};
+
+// `seeds` runs (seed 1..seeds) for policies whose choices depend on the seed
+// (random); one run for the deterministic ones (their std is 0 by
+// construction, reported as such).
+absl::StatusOr<EvalResult> Evaluate(const EvalRow& row, Arm arm, int max_actions, int seeds);
+
+std::string ResultsMarkdown(const std::vector<EvalResult>& results);
+absl::Status WriteResultsCsv(const std::vector<EvalResult>& results,
+                             const std::filesystem::path& file);
+// Line plot of mean accuracy vs actions for one arm (OpenCV drawing).
+absl::Status WriteResultsPlot(const std::vector<EvalResult>& results, int arm,
+                              const std::string& title, const std::filesystem::path& file);
+
+}  // namespace rubi::aor::learn
+
+#endif  // RUBI_MODELS_AOR_LEARN_EVAL_H_

@@ -1,0 +1,109 @@
+// Policy learners on belief tracks (the per-frame view beliefs of the
+// observation model): deep Q-learning (chapter 4), Belief Tree Search with
+// delta-packing + BTS-driven rollouts + LSTM (chapter 6, Algorithm 3) and the
+// observation reweighting of eq. 6.15.
+//
+// The simulated environment is the one rubid's episodes implement: naive Bayes
+// fusion with floor kDefaultProbabilityFloor, GERMS-style action simulation
+// (the frame of the same track nearest to the clamped target angle) and
+// non-repeated visits (a target within model.angle_tolerance of a visited
+// angle is not allowed). Reward after each action: +R when the fused argmax is
+// the true label, -R otherwise.
+#ifndef RUBI_MODELS_AOR_LEARN_LEARNERS_H_
+#define RUBI_MODELS_AOR_LEARN_LEARNERS_H_
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "models/aor/object_model.h"
+#include "models/aor/tracks.h"
+
+namespace rubi::aor::learn {
+
+using Progress = std::function<void(const std::string&)>;
+
+// One simulated inspection state.
+struct SimState {
+  const BeliefTrack* track = nullptr;
+  size_t frame = 0;
+  std::vector<double> visited;
+  std::vector<double> log_post;  // max-normalised log posterior
+  std::vector<double> posterior;
+
+  void Start(const BeliefTrack* t, size_t f);
+  void Observe(size_t f);  // fuse frame f of the same track
+  bool Correct() const;    // argmax == track label
+};
+// Allowed actions from `s` under non-repeated visits.
+std::vector<bool> AllowedActions(const ObjectModel& m, const SimState& s);
+// Frame reached by action a from s.
+size_t ActionFrame(const ObjectModel& m, const SimState& s, int a);
+
+struct DqlOptions {
+  int iterations = 4000;  // game plays of length `play_length`
+  int play_length = 5;
+  int batch = 128;
+  int hidden = 64;
+  double gamma = 0.9;
+  double reward = 10.0;
+  double lr = 1e-3;
+  uint64_t seed = 1;
+};
+QNetworkWeights TrainDql(const ObjectModel& m, const std::vector<BeliefTrack>& train,
+                         const DqlOptions& o, const Progress& progress = {});
+
+struct BtsOptions {
+  double gamma = 0.5;
+  double epsilon = 2.0;  // Theorem 1's error bound
+  double reward = 10.0;  // R_max
+  int max_height = 5;    // cap on Theorem 1's h (the episode budget)
+  int max_neighbours = 16;
+  int rollouts_per_root = 2;
+  double softmax_temperature = 2.0;  // pi(b, a) ~ exp(Q / temperature)
+  uint64_t seed = 1;
+};
+// Theorem 1: delta = eps (1 - gamma)^2 / (2 R), h = ceil(log_gamma((1 - gamma) eps / (2 R))).
+double BtsDelta(const BtsOptions& o);
+int BtsHeight(const BtsOptions& o);
+
+struct Rollout {
+  std::vector<std::vector<float>> inputs;  // fused posterior after each observation
+  std::vector<int> actions;                // action chosen after that observation
+};
+
+struct BtsResult {
+  std::vector<Rollout> rollouts;
+  std::vector<double> root_values;                 // per root, V(delta(b0))
+  std::vector<std::vector<double>> root_q;         // per root, pooled Q (NaN: not allowed)
+  std::vector<std::vector<float>> image_weight;    // eq. 6.15 per track, per frame (>= 0)
+  double mean_nodes = 0, max_nodes = 0, ms_per_root = 0;
+  int height = 0;
+  double delta = 0;
+};
+
+// Algorithm 3 with every training frame as a root, then rollouts from every
+// root following softmax(Q / T) of the nearest tree node.
+BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train,
+                 const BtsOptions& o, const Progress& progress = {});
+
+// Q-values of a hand-made root for tests: expands exactly one image (no
+// neighbours) and returns Q per action (NaN where not allowed).
+std::vector<double> BtsRootQ(const ObjectModel& m, const std::vector<BeliefTrack>& train,
+                             size_t track, size_t frame, const BtsOptions& o);
+
+struct LstmOptions {
+  int hidden = 128;
+  int layers = 3;
+  int epochs = 3;
+  int batch = 64;
+  double lr = 2e-3;
+  uint64_t seed = 1;
+};
+LstmWeights TrainLstmPolicy(const std::vector<Rollout>& rollouts, int num_labels, int num_actions,
+                            const LstmOptions& o, const Progress& progress = {});
+
+}  // namespace rubi::aor::learn
+
+#endif  // RUBI_MODELS_AOR_LEARN_LEARNERS_H_

@@ -1,0 +1,109 @@
+// The image observation model: object crop -> HOG + intensity thumbnail ->
+// PCA (whitened) -> multinomial logistic regression -> temperature -> chapter
+// 6's class-normalised likelihood, renormalised into a view belief.
+//
+// Training (ObservationTrainer) works on feature matrices so the trainer can
+// refit cheaply (out-of-fold folds, eq. 6.15 reweighting). Inference
+// (ObservationModelRuntime) is what rubid calls: it reads
+// <model_dir>/observation_classifier.json and the obs_*.npy arrays it names
+// (docs/aor-learning.md "Observation classifier files"):
+//   {"format": "rubi.observation_classifier", "version": 1,
+//    "labels": [...], "crop_size": 64, "features": "hog64+thumb8",
+//    "temperature": T, "pca_mean": "obs_pca_mean.npy"           [D]
+//    "pca_projection": "obs_pca_projection.npy"                 [K, D] (whitening folded in)
+//    "lr_weight": "obs_lr_weight.npy" [C, K], "lr_bias": "obs_lr_bias.npy" [C],
+//    "class_mass": "obs_class_mass.npy" [C]}
+// belief(c) ~ softmax(W z + b)_c / T-scaled ... / class_mass(c), normalised.
+// A runtime is immutable after Create and safe to share between threads
+// (HOG descriptors are created per call).
+#ifndef RUBI_MODELS_AOR_LEARN_OBSERVATION_H_
+#define RUBI_MODELS_AOR_LEARN_OBSERVATION_H_
+
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "opencv2/core.hpp"
+
+namespace rubi::aor::learn {
+
+inline constexpr int kCropSize = 64;
+
+// Features of the object crop (box clipped to the image; whole image when
+// absent). InvalidArgument for an empty image or a box outside it.
+absl::StatusOr<Eigen::VectorXf> ImageFeatures(const cv::Mat& bgr, std::optional<cv::Rect> box);
+
+struct Pca {
+  Eigen::VectorXf mean;        // [D]
+  Eigen::MatrixXf projection;  // [K, D]; rows are whitened principal axes
+  Eigen::MatrixXf Apply(const Eigen::MatrixXf& x) const;  // x: [N, D] -> [N, K]
+};
+// Fits on the rows of x (at most max_rows of them, evenly spaced).
+Pca FitPca(const Eigen::MatrixXf& x, int components, int max_rows = 2500);
+
+struct LogReg {
+  Eigen::MatrixXf weight;  // [C, K]
+  Eigen::VectorXf bias;    // [C]
+  Eigen::MatrixXf Logits(const Eigen::MatrixXf& z) const;  // [N, C]
+};
+
+struct LogRegOptions {
+  double l2 = 1e-3;
+  int iterations = 300;
+  double learning_rate = 0.5;
+};
+// Weighted mean cross entropy + l2/2 |W|^2 and its gradient (for tests).
+double LogRegLoss(const LogReg& m, const Eigen::MatrixXf& z, const std::vector<int>& y,
+                  const std::vector<float>& w, double l2, LogReg* grad);
+// Nesterov-accelerated full-batch gradient descent. `w` empty: all ones.
+LogReg TrainLogReg(const Eigen::MatrixXf& z, const std::vector<int>& y, int num_classes,
+                   const std::vector<float>& w, const LogRegOptions& options);
+
+// Row-wise softmax of logits / t.
+Eigen::MatrixXf Softmax(const Eigen::MatrixXf& logits, double t);
+double MeanNll(const Eigen::MatrixXf& logits, const std::vector<int>& y, double t);
+// The temperature minimising MeanNll (golden section on log t in [-3, 3]).
+double FitTemperature(const Eigen::MatrixXf& logits, const std::vector<int>& y);
+
+// Chapter 6: divide each class column by its total over the training images
+// (class_mass) and renormalise each row.
+Eigen::MatrixXf ClassNormalised(const Eigen::MatrixXf& probs, const Eigen::VectorXf& class_mass);
+
+struct ObservationClassifier {
+  std::vector<std::string> labels;
+  Pca pca;
+  LogReg lr;
+  double temperature = 1.0;
+  Eigen::VectorXf class_mass;  // [C]
+
+  // [N, D] features -> [N, C] view beliefs.
+  Eigen::MatrixXf Beliefs(const Eigen::MatrixXf& features) const;
+};
+
+// Writes observation_classifier.json + obs_*.npy into `dir` (which must exist).
+absl::Status SaveObservationClassifier(const ObservationClassifier& c,
+                                       const std::filesystem::path& dir);
+
+class ObservationModelRuntime {
+ public:
+  // NotFound when the directory has no observation_classifier.json; other
+  // errors name the file and the problem (shapes, NaN, bad temperature).
+  static absl::StatusOr<std::unique_ptr<ObservationModelRuntime>> Create(
+      const std::filesystem::path& model_dir);
+  // View belief (length C, sums to 1) for one image and optional object box.
+  absl::StatusOr<std::vector<float>> BeliefFromImage(const cv::Mat& bgr,
+                                                     std::optional<cv::Rect> box) const;
+  const ObservationClassifier& classifier() const { return c_; }
+
+ private:
+  ObservationClassifier c_;
+};
+
+}  // namespace rubi::aor::learn
+
+#endif  // RUBI_MODELS_AOR_LEARN_OBSERVATION_H_
