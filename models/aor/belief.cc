@@ -6,22 +6,19 @@
 #include <algorithm>
 #include <cmath>
 
+#include "Eigen/Core"
 #include "absl/strings/str_cat.h"
 #include "models/common/special_functions.h"
 
 namespace rubi::aor {
 namespace {
 
-// out[i] = exp(log_w[i] - logsumexp(log_w)).
+// out[i] = exp(log_w[i] - logsumexp(log_w)), one exp per entry.
 template <typename Out>
 void SoftmaxInto(std::span<const double> log_w, Out* out) {
-  double mx = -INFINITY;
-  for (double v : log_w) mx = std::max(mx, v);
-  double sum = 0.0;
-  for (double v : log_w) sum += std::exp(v - mx);
-  for (size_t i = 0; i < log_w.size(); ++i) {
-    out[i] = static_cast<Out>(std::exp(log_w[i] - mx) / sum);
-  }
+  Eigen::Map<const Eigen::ArrayXd> w(log_w.data(), static_cast<Eigen::Index>(log_w.size()));
+  const Eigen::ArrayXd e = (w - w.maxCoeff()).exp();
+  Eigen::Map<Eigen::Array<Out, Eigen::Dynamic, 1>>(out, w.size()) = (e / e.sum()).cast<Out>();
 }
 
 // log of the floored, renormalised belief.
@@ -38,24 +35,31 @@ void FlooredLog(std::span<const float> belief, double floor, std::vector<double>
 class NaiveBayesBelief : public BeliefState {
  public:
   NaiveBayesBelief(int num_labels, double floor)
-      : floor_(floor),
-        log_post_(num_labels, 0.0),
-        posterior_(num_labels, 1.0 / num_labels),
-        features_(num_labels, 1.0f / num_labels) {}
+      : floor_(floor), log_post_(num_labels, 0.0), posterior_(num_labels, 1.0 / num_labels) {}
 
+  // Runs once per Observe on the request path: logs and exps in float with
+  // Eigen's packet math (~1 us at 136 labels; double-precision packet log/exp
+  // were 2-7x slower here), accumulation in double.
   void Update(std::span<const float> view, int /*slot*/) override {
-    double mx = -INFINITY;
-    for (size_t c = 0; c < log_post_.size(); ++c) {
-      log_post_[c] += std::log(std::max<double>(view[c], floor_));
-      mx = std::max(mx, log_post_[c]);
-    }
-    // Keep the maximum at 0 so the sum of logs cannot drift without bound.
-    for (double& v : log_post_) v -= mx;
-    SoftmaxInto<double>(log_post_, posterior_.data());
-    for (size_t c = 0; c < posterior_.size(); ++c) features_[c] = static_cast<float>(posterior_[c]);
+    const auto n = static_cast<Eigen::Index>(log_post_.size());
+    Eigen::Map<Eigen::ArrayXd> lp(log_post_.data(), n);
+    lp += Eigen::Map<const Eigen::ArrayXf>(view.data(), n)
+              .max(static_cast<float>(floor_))
+              .log()
+              .cast<double>();
+    // Top label at 0, the rest no lower than kNaiveBayesLogRatioFloor.
+    lp = (lp - lp.maxCoeff()).max(kNaiveBayesLogRatioFloor);
+    Eigen::Map<Eigen::ArrayXd> post(posterior_.data(), n);
+    post = lp.cast<float>().exp().cast<double>();
+    post /= post.sum();
   }
   std::span<const double> Posterior() const override { return posterior_; }
-  std::span<const float> PolicyFeatures(PolicyInput) override { return features_; }
+  // Built on demand: only learned policies read features.
+  std::span<const float> PolicyFeatures(PolicyInput) override {
+    features_.resize(posterior_.size());
+    for (size_t c = 0; c < posterior_.size(); ++c) features_[c] = static_cast<float>(posterior_[c]);
+    return features_;
+  }
   size_t MemoryBytes() const override {
     return sizeof(*this) + log_post_.capacity() * sizeof(double) +
            posterior_.capacity() * sizeof(double) + features_.capacity() * sizeof(float);

@@ -1,7 +1,8 @@
 // Belief state: how an episode fuses the per-view beliefs it observes.
 //
 // NaiveBayesBelief (eq. 4.1 / 5.4): log b_t = sum_i log max(B_i, floor),
-// normalised. Repeated views count again; the non-repeated-visits option of
+// normalised (log ratios to the top label floored at kNaiveBayesLogRatioFloor).
+// Repeated views count again; the non-repeated-visits option of
 // the episode is the remedy the dissertation uses.
 //
 // DirichletBelief (eq. 5.5-5.9): for every (object o, slot s) pair it keeps
@@ -33,6 +34,11 @@ const char* BeliefUpdateName(BeliefUpdateKind kind);  // "naive_bayes" / "dirich
 // Per-view probabilities below this are raised to it before taking logs, so
 // one confident wrong view cannot zero a label for the rest of the episode.
 inline constexpr double kDefaultProbabilityFloor = 1e-4;
+
+// Naive Bayes keeps every label's log posterior within this many nats of the
+// top label's: no label is ruled out for good (a mislabelled early view can be
+// outvoted), and exp() stays in float's normal range (no denormal slow path).
+inline constexpr double kNaiveBayesLogRatioFloor = -80.0;
 
 // Checks a raw view belief from the network and writes its normalised copy to
 // `out`. Rejects (InvalidArgument, naming the entry) a wrong length, NaN,

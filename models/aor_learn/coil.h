@@ -40,10 +40,10 @@ struct CoilOptions {
   int train_grasps = 3;  // per object and arm
   int test_grasps = 2;
   int image_size = 96;
-  double object_scale = 0.5;
-  double occluder_min = 0.15;
-  double occluder_max = 0.6;
-  double noise_sigma = 22.0;
+  double object_scale = 0.4;
+  double occluder_min = 0.2;
+  double occluder_max = 0.85;
+  double noise_sigma = 40.0;
   // Photo directory for clutter; empty: the opencv-doc samples if installed.
   std::filesystem::path photo_dir;
 };

@@ -57,13 +57,25 @@ TEST(NaiveBayes, HandComputedThreeLabelUpdate) {
 TEST(NaiveBayes, FloorKeepsZeroedLabelsAlive) {
   auto b = MakeNaiveBayesBelief(3, 1e-4);
   b->Update(std::vector<float>{1.0f, 0.0f, 0.0f}, 0);
-  // [1, 1e-4, 1e-4] normalised.
-  EXPECT_NEAR(b->Posterior()[1], 1e-4 / (1 + 2e-4), 1e-12);
+  // [1, 1e-4, 1e-4] normalised. Logs and exps run in float: 1e-6 relative.
+  EXPECT_NEAR(b->Posterior()[1], 1e-4 / (1 + 2e-4), 1e-4 * 1e-6);
   b->Update(std::vector<float>{0.0f, 1.0f, 0.0f}, 1);
   // [1e-4, 1e-4, 1e-8]: labels 0 and 1 tie; without a floor both would be 0.
   EXPECT_NEAR(b->Posterior()[0], 1e-4 / (2e-4 + 1e-8), 1e-9);
   EXPECT_NEAR(b->Posterior()[1], 1e-4 / (2e-4 + 1e-8), 1e-9);
-  EXPECT_NEAR(b->Posterior()[2], 1e-8 / (2e-4 + 1e-8), 1e-12);
+  EXPECT_NEAR(b->Posterior()[2], 1e-8 / (2e-4 + 1e-8), 5e-5 * 1e-6);
+}
+
+TEST(NaiveBayes, LogRatioFloorKeepsOutvotedLabelsRecoverable) {
+  auto b = MakeNaiveBayesBelief(2, 1e-4);
+  // 20 views at the floor put label 1 at 20 * log(1e-4) = -184 nats; the
+  // ratio floor holds it at -80. Each view for it moves the ratio by
+  // 2 * 9.21 nats, so 5 views (92 nats) bring it back on top; without the
+  // ratio floor it would need 10.
+  for (int i = 0; i < 20; ++i) b->Update(std::vector<float>{1.0f, 0.0f}, 0);
+  EXPECT_NEAR(b->Posterior()[1], std::exp(kNaiveBayesLogRatioFloor), 1e-40);
+  for (int i = 0; i < 5; ++i) b->Update(std::vector<float>{0.0f, 1.0f}, 0);
+  EXPECT_GT(b->Posterior()[1], 0.9);
 }
 
 TEST(NaiveBayes, ManyPeakedUpdatesStayFinite) {
@@ -76,7 +88,9 @@ TEST(NaiveBayes, ManyPeakedUpdatesStayFinite) {
 TEST(NaiveBayes, SmallMemoryAt136Labels) {
   auto b = MakeNaiveBayesBelief(136);
   EXPECT_LT(b->MemoryBytes(), 3000u);
-  EXPECT_GT(b->MemoryBytes(), 136u * 20);
+  // At least the log posterior and the posterior (two doubles per label):
+  // the accounting must not hide the state.
+  EXPECT_GE(b->MemoryBytes(), 136u * 2 * sizeof(double));
 }
 
 TEST(Digamma, KnownValues) {
