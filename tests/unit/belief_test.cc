@@ -70,11 +70,11 @@ TEST(NaiveBayes, LogRatioFloorKeepsOutvotedLabelsRecoverable) {
   auto b = MakeNaiveBayesBelief(2, 1e-4);
   // 20 views at the floor put label 1 at 20 * log(1e-4) = -184 nats; the
   // ratio floor holds it at -80. Each view for it moves the ratio by
-  // 2 * 9.21 nats, so 5 views (92 nats) bring it back on top; without the
-  // ratio floor it would need 10.
+  // 9.21 nats, so 9 views (82.9 nats) bring it back on top; without the
+  // ratio floor it would take 20.
   for (int i = 0; i < 20; ++i) b->Update(std::vector<float>{1.0f, 0.0f}, 0);
   EXPECT_NEAR(b->Posterior()[1], std::exp(kNaiveBayesLogRatioFloor), 1e-40);
-  for (int i = 0; i < 5; ++i) b->Update(std::vector<float>{0.0f, 1.0f}, 0);
+  for (int i = 0; i < 9; ++i) b->Update(std::vector<float>{0.0f, 1.0f}, 0);
   EXPECT_GT(b->Posterior()[1], 0.9);
 }
 
