@@ -1,0 +1,173 @@
+// Track datasets (reader errors), the COIL-20 adapter's determinism and the
+// image observation runtime's files.
+#include <filesystem>
+#include <fstream>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "models/aor_learn/coil.h"
+#include "models/aor_learn/dataset.h"
+#include "models/aor_learn/observation.h"
+#include "opencv2/imgcodecs.hpp"
+
+namespace rubi::aor::learn {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+
+class DatasetTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("rubi_aor_ds_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
+            "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_ / "img");
+    cv::Mat img(32, 32, CV_8UC3, cv::Scalar(10, 100, 200));
+    for (const char* n : {"a0", "a1", "b0", "b1"}) cv::imwrite((dir_ / "img" / (std::string(n) + ".png")).string(), img);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  void Write(const std::string& tracks) {
+    std::ofstream(dir_ / "tracks.json") << R"({"labels": ["a", "b"], "tracks": [)" << tracks << "]}";
+  }
+  static std::string Track(const std::string& id, const std::string& label,
+                           const std::string& split, const std::string& frames) {
+    return R"({"id": ")" + id + R"(", "label": ")" + label + R"(", "arm": "left", "split": ")" +
+           split + R"(", "frames": [)" + frames + "]}";
+  }
+  static std::string Frames(const std::string& prefix) {
+    return R"({"image": "img/)" + prefix + R"(0.png", "angle": 1.0, "bbox": [2, 2, 20, 20]},
+              {"image": "img/)" + prefix + R"(1.png", "angle": 0.5})";
+  }
+  fs::path dir_;
+};
+
+TEST_F(DatasetTest, ReadsAValidDatasetSortedByAngle) {
+  Write(Track("ta", "a", "train", Frames("a")) + "," + Track("tb", "b", "test", Frames("b")) + "," +
+        Track("tb2", "b", "train", Frames("b")));
+  auto ds = ReadTrackDataset(dir_);
+  ASSERT_TRUE(ds.ok()) << ds.status();
+  ASSERT_EQ(ds->tracks.size(), 3u);
+  EXPECT_EQ(ds->tracks[0].frames[0].angle, 0.5);  // sorted
+  EXPECT_EQ(ds->tracks[0].frames[1].bbox->width, 20);
+  EXPECT_EQ(ds->tracks[1].split, Split::kTest);
+  EXPECT_EQ(ds->tracks[1].label, 1);
+  EXPECT_EQ(ds->tracks[0].NearestFrame(0.8), 1u);
+}
+
+TEST_F(DatasetTest, MissingImageNamesTheFile) {
+  fs::remove(dir_ / "img" / "b1.png");
+  Write(Track("ta", "a", "train", Frames("a")) + "," + Track("tb", "b", "train", Frames("b")) +
+        "," + Track("tt", "a", "test", Frames("a")));
+  auto ds = ReadTrackDataset(dir_);
+  EXPECT_EQ(ds.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_THAT(ds.status().message(), HasSubstr("b1.png"));
+  EXPECT_THAT(ds.status().message(), HasSubstr("track 'tb'"));
+}
+
+TEST_F(DatasetTest, CorruptImageIsDataLossNamingTheFile) {
+  std::ofstream(dir_ / "img" / "a1.png") << "not a png";
+  Write(Track("ta", "a", "train", Frames("a")) + "," + Track("tt", "a", "test", Frames("a")));
+  auto ds = ReadTrackDataset(dir_);
+  EXPECT_EQ(ds.status().code(), absl::StatusCode::kDataLoss);
+  EXPECT_THAT(ds.status().message(), HasSubstr("a1.png"));
+}
+
+TEST_F(DatasetTest, EmptyAndOneFrameTracksAreRejected) {
+  Write(Track("ta", "a", "train", ""));
+  auto ds = ReadTrackDataset(dir_);
+  EXPECT_EQ(ds.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(ds.status().message(), HasSubstr("track 'ta' is empty"));
+  Write(Track("ta", "a", "train", R"({"image": "img/a0.png", "angle": 1.0})"));
+  ds = ReadTrackDataset(dir_);
+  EXPECT_THAT(ds.status().message(), HasSubstr("track 'ta' has one frame"));
+}
+
+TEST_F(DatasetTest, TestLabelAbsentFromTrainingIsRejected) {
+  Write(Track("ta", "a", "train", Frames("a")) + "," + Track("tb", "b", "test", Frames("b")));
+  auto ds = ReadTrackDataset(dir_);
+  EXPECT_EQ(ds.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(ds.status().message(), HasSubstr("label 'b' which no training track has"));
+}
+
+TEST_F(DatasetTest, AngleOutsideTheArmRangeIsRejected) {
+  Write(Track("ta", "a", "train", R"({"image": "img/a0.png", "angle": 4.0},
+                                     {"image": "img/a1.png", "angle": 1.0})"));
+  auto ds = ReadTrackDataset(dir_);
+  EXPECT_THAT(ds.status().message(), HasSubstr("track 'ta' frame 0: angle 4"));
+}
+
+TEST(CoilTest, SameSeedGivesIdenticalImagesOtherSeedDiffers) {
+  const fs::path coil = fs::path(RUBI_SHARED_DIR) / "data/objects/coil20";
+  if (!fs::exists(coil / "obj1__0.png")) GTEST_SKIP() << "COIL-20 not found under " << coil;
+  CoilOptions o;
+  o.coil_dir = coil;
+  o.num_objects = 2;
+  o.train_grasps = 1;
+  o.test_grasps = 1;
+  const fs::path base = fs::temp_directory_path() / "rubi_coil_det";
+  fs::remove_all(base);
+  o.out_dir = base / "a";
+  auto a = BuildCoilDataset(o);
+  ASSERT_TRUE(a.ok()) << a.status();
+  o.out_dir = base / "b";
+  ASSERT_TRUE(BuildCoilDataset(o).ok());
+  o.out_dir = base / "c";
+  o.seed = 2;
+  ASSERT_TRUE(BuildCoilDataset(o).ok());
+  ASSERT_EQ(a->tracks.size(), 8u);  // 2 objects x 2 arms x (1 train + 1 test)
+  EXPECT_EQ(a->tracks[0].frames.size(), 36u);
+  auto bytes = [](const fs::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  const std::string f = a->tracks[3].frames[7].image;
+  EXPECT_EQ(bytes(base / "a" / f), bytes(base / "b" / f));
+  EXPECT_NE(bytes(base / "a" / f), bytes(base / "c" / f));
+  // Test tracks show the other half of the turntable, and the dataset reads back.
+  EXPECT_EQ(a->tracks[1].split, Split::kTest);
+  auto back = ReadTrackDataset(base / "a");
+  ASSERT_TRUE(back.ok()) << back.status();
+  // The gripper covers most of the object at the range ends, little mid-range.
+  EXPECT_DOUBLE_EQ(OccluderFraction(o, 0.0), o.occluder_max);
+  EXPECT_DOUBLE_EQ(OccluderFraction(o, 3.14159265358979323846 / 2), o.occluder_min);
+  fs::remove_all(base);
+}
+
+TEST(ObservationRuntimeTest, SavedClassifierReproducesInMemoryBeliefs) {
+  cv::Mat img(80, 80, CV_8UC3);
+  cv::randu(img, cv::Scalar::all(0), cv::Scalar::all(255));
+  auto f = ImageFeatures(img, cv::Rect(5, 5, 60, 60));
+  ASSERT_TRUE(f.ok()) << f.status();
+  const int D = static_cast<int>(f->size());
+  ObservationClassifier c;
+  c.labels = {"x", "y", "z"};
+  Eigen::MatrixXf x = Eigen::MatrixXf::Random(40, D).cwiseAbs();
+  c.pca = FitPca(x, 4);
+  c.lr.weight = Eigen::MatrixXf::Random(3, 4);
+  c.lr.bias = Eigen::VectorXf::Random(3);
+  c.temperature = 1.7;
+  c.class_mass = Eigen::Vector3f(10, 20, 30);
+  const fs::path dir = fs::temp_directory_path() / "rubi_obs_rt";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  ASSERT_TRUE(SaveObservationClassifier(c, dir).ok());
+  auto rt = ObservationModelRuntime::Create(dir);
+  ASSERT_TRUE(rt.ok()) << rt.status();
+  auto b = (*rt)->BeliefFromImage(img, cv::Rect(5, 5, 60, 60));
+  ASSERT_TRUE(b.ok()) << b.status();
+  const Eigen::MatrixXf want = c.Beliefs(f->transpose());
+  ASSERT_EQ(b->size(), 3u);
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR((*b)[k], want(0, k), 1e-5);
+  EXPECT_NEAR((*b)[0] + (*b)[1] + (*b)[2], 1.0, 1e-5);
+  // A box off the image is rejected with the sizes in the message.
+  auto off = (*rt)->BeliefFromImage(img, cv::Rect(100, 100, 10, 10));
+  EXPECT_EQ(off.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(off.status().message(), HasSubstr("80x80"));
+  fs::remove_all(dir);
+  EXPECT_EQ(ObservationModelRuntime::Create(dir).status().code(), absl::StatusCode::kNotFound);
+}
+
+}  // namespace
+}  // namespace rubi::aor::learn
