@@ -2,18 +2,15 @@
 // machine, measured in one run so the ratios are fair (load on a shared
 // machine shifts both sides alike).
 //
-// Cells: {unary, stream} x {1, 8, 64} concurrent callers, each for a fixed
-// duration after a warm-up, against (a) a bare echo service (callback API,
-// Observe-shaped messages: 136 floats in, 150 out) and (b) a real rubid
-// serving a 136-label simulated model. Both servers are child processes of
-// the bench (the echo is this binary re-exec'd with --serve-echo), so they
-// pay the same process and wake-up costs.
-// Callers are threads with the synchronous API, spread over a few channels.
-// rubid episodes use policy "random" and max_steps 1000 without
-// non-repeated visits; a finished episode is ended and a new one started
-// inside the cell's wall time (its Start/End are not in the latency samples,
-// but their time is in the throughput). Then: rubid's RSS before and after
-// opening 10,000 idle episodes.
+// Cells: {unary, stream} x {1, 8, 64} concurrent callers; in each, slices of
+// echo and rubid alternate (so background load hits both alike): (a) a bare echo service (callback
+// API, Observe-shaped messages: 136 floats in, 150 out) and (b) a real rubid serving a 136-label
+// simulated model. Both servers are child processes of the bench (the echo is this binary re-exec'd
+// with --serve-echo), so they pay the same process and wake-up costs. Callers are threads with the
+// synchronous API, spread over a few channels. rubid episodes use policy "random" and max_steps
+// 1000 without non-repeated visits; a finished episode is ended and a new one started inside the
+// cell's wall time (its Start/End are not in the latency samples, but their time is in the
+// throughput). Then: rubid's RSS before and after opening 10,000 idle episodes.
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/prctl.h>
@@ -59,11 +56,30 @@ struct CellResult {
   long errors = 0;
 };
 
-// Runs `callers` threads of `body(thread, record)` for warm-up + duration;
-// body calls record(latency) after each measured round trip and returns when
-// `stop` is set.
-CellResult RunCell(int callers, double warmup_s, double seconds,
-                   const std::function<long(int, const std::atomic<bool>&, const Record&)>& body) {
+// Latency samples and counts of one server over all its slices of a cell.
+struct Samples {
+  std::vector<double> ms;
+  double seconds = 0;
+  long errors = 0;
+
+  CellResult Summarise() {
+    CellResult r;
+    r.errors = errors;
+    if (ms.empty() || seconds <= 0) return r;
+    std::sort(ms.begin(), ms.end());
+    r.calls_per_s = ms.size() / seconds;
+    r.p50_ms = ms[ms.size() / 2];
+    r.p99_ms = ms[std::min(ms.size() - 1, ms.size() * 99 / 100)];
+    return r;
+  }
+};
+
+// Runs `callers` threads of `body(thread, stop, record)` for warm-up +
+// duration and appends the measured round trips to `out`. body calls
+// record(latency) after each round trip and returns when `stop` is set.
+void RunSlice(int callers, double warmup_s, double seconds,
+              const std::function<long(int, const std::atomic<bool>&, const Record&)>& body,
+              Samples* out) {
   std::atomic<bool> stop{false};
   const Clock::time_point t_measure = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                                          std::chrono::duration<double>(warmup_s));
@@ -87,18 +103,11 @@ CellResult RunCell(int callers, double warmup_s, double seconds,
   std::this_thread::sleep_until(t_end);
   stop = true;
   for (auto& t : threads) t.join();
-  std::vector<double> all;
-  CellResult r;
   for (int i = 0; i < callers; ++i) {
-    all.insert(all.end(), samples[i].begin(), samples[i].end());
-    r.errors += errors[i];
+    out->ms.insert(out->ms.end(), samples[i].begin(), samples[i].end());
+    out->errors += errors[i];
   }
-  if (all.empty()) return r;
-  std::sort(all.begin(), all.end());
-  r.calls_per_s = all.size() / seconds;
-  r.p50_ms = all[all.size() / 2];
-  r.p99_ms = all[std::min(all.size() - 1, all.size() * 99 / 100)];
-  return r;
+  out->seconds += seconds;
 }
 
 std::vector<std::shared_ptr<grpc::Channel>> MakeChannels(const std::string& target, int n) {
@@ -309,14 +318,17 @@ int ServeEcho(const std::string& port_file) {
 int main(int argc, char** argv) {
   CLI::App app{"rubid Observe vs a bare gRPC echo: throughput, latency and memory per episode"};
   std::string rubid, out_file, work_dir;
-  double seconds = 3.0, warmup = 0.5;
-  int channels = 4, idle_episodes = 10000;
+  double seconds = 6.0, warmup = 0.2;
+  int channels = 4, idle_episodes = 10000, rounds = 6;
   std::vector<int> concurrency = {1, 8, 64};
   app.add_option("--rubid", rubid, "rubid binary (default: ../server/rubid next to this binary)");
-  app.add_option("--seconds", seconds, "Measured seconds per cell")
+  app.add_option("--seconds", seconds, "Measured seconds per server and cell")
       ->check(CLI::Range(0.1, 600.0))
       ->capture_default_str();
-  app.add_option("--warmup", warmup, "Warm-up seconds per cell")->capture_default_str();
+  app.add_option("--warmup", warmup, "Warm-up seconds per slice")->capture_default_str();
+  app.add_option("--rounds", rounds, "Alternating echo/rubid slices per cell")
+      ->check(CLI::Range(1, 100))
+      ->capture_default_str();
   app.add_option("--channels", channels, "Client channels (callers spread over them)")
       ->check(CLI::Range(1, 64))
       ->capture_default_str();
@@ -387,8 +399,8 @@ int main(int argc, char** argv) {
     kill(echo_pid, SIGTERM);
     return 1;
   }
-  std::fprintf(stderr, "rubid pid %d on port %s; echo pid %d on port %s\n", pid,
-               rubid_port.c_str(), echo_pid, echo_port.c_str());
+  std::fprintf(stderr, "rubid pid %d on port %s; echo pid %d on port %s\n", pid, rubid_port.c_str(),
+               echo_pid, echo_port.c_str());
 
   auto echo_ch = MakeChannels("127.0.0.1:" + echo_port, channels);
   auto rubid_ch = MakeChannels("127.0.0.1:" + rubid_port, channels);
@@ -404,18 +416,29 @@ int main(int argc, char** argv) {
     for (int n : concurrency) {
       Row row{stream ? "stream" : "unary", n, {}, {}};
       std::fprintf(stderr, "cell %s x %d ...\n", row.shape.c_str(), n);
-      row.echo =
-          RunCell(n, warmup, seconds, [&](int i, const std::atomic<bool>& stop, const Record& rec) {
-            auto stub = bench::BenchEcho::NewStub(echo_ch[i % echo_ch.size()]);
-            return stream ? bench::EchoBidi(stub.get(), stop, rec, beliefs[0])
-                          : bench::EchoUnary(stub.get(), stop, rec, beliefs[0]);
-          });
-      row.rubid =
-          RunCell(n, warmup, seconds, [&](int i, const std::atomic<bool>& stop, const Record& rec) {
-            auto stub = v1::ActiveRecognition::NewStub(rubid_ch[i % rubid_ch.size()]);
-            return stream ? RubidStream(stub.get(), i, stop, rec, beliefs)
-                          : RubidUnary(stub.get(), i, stop, rec, beliefs);
-          });
+      // Alternate short slices of echo and rubid so that other load on the
+      // machine falls on both sides alike.
+      Samples echo, rubid_samples;
+      for (int r = 0; r < rounds; ++r) {
+        RunSlice(
+            n, warmup, seconds / rounds,
+            [&](int i, const std::atomic<bool>& stop, const Record& rec) {
+              auto stub = bench::BenchEcho::NewStub(echo_ch[i % echo_ch.size()]);
+              return stream ? bench::EchoBidi(stub.get(), stop, rec, beliefs[0])
+                            : bench::EchoUnary(stub.get(), stop, rec, beliefs[0]);
+            },
+            &echo);
+        RunSlice(
+            n, warmup, seconds / rounds,
+            [&](int i, const std::atomic<bool>& stop, const Record& rec) {
+              auto stub = v1::ActiveRecognition::NewStub(rubid_ch[i % rubid_ch.size()]);
+              return stream ? RubidStream(stub.get(), i, stop, rec, beliefs)
+                            : RubidUnary(stub.get(), i, stop, rec, beliefs);
+            },
+            &rubid_samples);
+      }
+      row.echo = echo.Summarise();
+      row.rubid = rubid_samples.Summarise();
       rows.push_back(row);
     }
   }
@@ -449,13 +472,15 @@ int main(int argc, char** argv) {
 
   std::string report = absl::StrFormat(
       "# rubid Observe vs bare gRPC echo (%d labels)\n\n"
-      "%.1f s per cell after %.1f s warm-up, %d client channels, one thread per caller (sync "
-      "API), %u hardware threads. Echo: callback service in its own process, %d floats in / %d out. "
+      "%.1f s per server and cell in %d alternating slices (%.1f s warm-up each), %d client "
+      "channels, one thread per caller (sync "
+      "API), %u hardware threads. Echo: callback service in its own process, %d floats in / %d "
+      "out. "
       "rubid: exec'd child, policy random, max_steps 1000, belief input, naive Bayes.\n\n"
       "| shape | callers | echo calls/s | echo p50 ms | echo p99 ms | rubid calls/s | rubid p50 "
       "ms | rubid p99 ms | throughput ratio | p99 ratio | errors (echo/rubid) |\n"
       "|---|---|---|---|---|---|---|---|---|---|---|\n",
-      kLabels, seconds, warmup, channels, std::thread::hardware_concurrency(), kLabels,
+      kLabels, seconds, rounds, warmup, channels, std::thread::hardware_concurrency(), kLabels,
       kEchoReplyFloats);
   for (const Row& r : rows) {
     const double tr = r.echo.calls_per_s > 0 ? r.rubid.calls_per_s / r.echo.calls_per_s : 0;

@@ -6,7 +6,7 @@ add_library(rubi_models STATIC ${RUBI_MODELS_SRCS})
 target_include_directories(rubi_models PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(rubi_models PUBLIC
   Eigen3::Eigen
-  absl::status absl::statusor absl::strings absl::str_format absl::span
+  absl::status absl::statusor absl::strings absl::str_format absl::span absl::inlined_vector
   nlohmann_json::nlohmann_json
   Threads::Threads)
 

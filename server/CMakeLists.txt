@@ -8,11 +8,19 @@ add_library(rubi_server STATIC
   model_registry.cc
   active_recognition_service.cc
   episode_stream.cc
+  face_engine.cc
+  face_store.cc
+  image_decode.cc
+  perception_service.cc
+  perception_stream.cc
   rubid_server.cc)
+find_package(SQLite3 REQUIRED)
 target_include_directories(rubi_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(rubi_server PUBLIC
   rubi_proto
   rubi_models
+  rubi_faces
+  SQLite::SQLite3
   gRPC::grpc++
   gRPC::grpc++_reflection
   prometheus-cpp::core

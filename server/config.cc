@@ -39,7 +39,7 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   std::vector<std::string> unknown;
   UnknownKeys(root,
               {"listen", "metrics_listen", "port_file", "metrics_port_file", "log_level", "models",
-               "episodes", "grpc"},
+               "episodes", "grpc", "faces", "store", "privacy"},
               "", &unknown);
   YAML::Node episodes = root["episodes"];
   if (episodes && episodes.IsMap()) {
@@ -49,6 +49,19 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   YAML::Node grpc = root["grpc"];
   if (grpc && grpc.IsMap()) {
     UnknownKeys(grpc, {"max_message_bytes", "shutdown_grace_seconds"}, "grpc.", &unknown);
+  }
+  YAML::Node faces = root["faces"];
+  if (faces && faces.IsMap()) {
+    UnknownKeys(faces,
+                {"enabled", "faceapi_dir", "detector", "identity", "yunet_model", "haar_cascade",
+                 "workers", "max_pixels", "max_clock_skew_seconds", "stream_drop_policy"},
+                "faces.", &unknown);
+  }
+  YAML::Node store = root["store"];
+  if (store && store.IsMap()) UnknownKeys(store, {"path"}, "store.", &unknown);
+  YAML::Node privacy = root["privacy"];
+  if (privacy && privacy.IsMap()) {
+    UnknownKeys(privacy, {"store_thumbnails"}, "privacy.", &unknown);
   }
   if (!unknown.empty()) {
     return absl::InvalidArgumentError(
@@ -72,6 +85,20 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
     Read(grpc, "max_message_bytes", &c.max_message_bytes);
     Read(grpc, "shutdown_grace_seconds", &c.shutdown_grace_seconds);
   }
+  if (faces) {
+    Read(faces, "enabled", &c.faces_enabled);
+    Read(faces, "faceapi_dir", &c.faceapi_dir);
+    Read(faces, "detector", &c.face_detector);
+    Read(faces, "identity", &c.face_identity);
+    Read(faces, "yunet_model", &c.yunet_model);
+    Read(faces, "haar_cascade", &c.haar_cascade);
+    Read(faces, "workers", &c.face_workers);
+    Read(faces, "max_pixels", &c.max_pixels);
+    Read(faces, "max_clock_skew_seconds", &c.max_clock_skew_seconds);
+    Read(faces, "stream_drop_policy", &c.stream_drop_policy);
+  }
+  if (store) Read(store, "path", &c.store_path);
+  if (privacy) Read(privacy, "store_thumbnails", &c.store_thumbnails);
   return c;
 }
 
@@ -98,6 +125,23 @@ std::optional<int> ParseFlags(int argc, char** argv, Flags* flags) {
                  "Seconds in-flight RPCs get to finish on SIGTERM/SIGINT");
   app.add_option("--max-message-bytes", flags->max_message_bytes,
                  "Largest gRPC message accepted or sent, bytes");
+  app.add_option("--faces", flags->faces_enabled,
+                 "Face services: auto (on when the face-api weights exist), true, false");
+  app.add_option("--faceapi-dir", flags->faceapi_dir, "face-api weights directory");
+  app.add_option("--face-detector", flags->face_detector, "auto|tiny|ssd|haar|yunet");
+  app.add_option("--face-identity", flags->face_identity, "deep|classic");
+  app.add_option("--yunet-model", flags->yunet_model, "YuNet ONNX file (for --face-detector yunet)");
+  app.add_option("--face-workers", flags->face_workers,
+                 "Threads analysing frames (0: one per core)");
+  app.add_option("--max-pixels", flags->max_pixels,
+                 "Largest image accepted, width x height pixels (checked before decoding)");
+  app.add_option("--max-clock-skew", flags->max_clock_skew,
+                 "Largest |capture_time - now| accepted, seconds");
+  app.add_option("--stream-drop-policy", flags->stream_drop_policy,
+                 "StreamFrames default when a stream does not choose: drop_oldest|wait");
+  app.add_option("--store", flags->store_path, "SQLite store file (\":memory:\" for tests)");
+  app.add_option("--store-thumbnails", flags->store_thumbnails,
+                 "Keep a small face thumbnail with each sighting (default false)");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -138,6 +182,17 @@ absl::StatusOr<Config> BuildConfig(const Flags& flags) {
   if (flags.shutdown_grace) c.shutdown_grace_seconds = *flags.shutdown_grace;
   if (flags.max_episodes) c.max_episodes = *flags.max_episodes;
   if (flags.max_message_bytes) c.max_message_bytes = *flags.max_message_bytes;
+  if (flags.faces_enabled) c.faces_enabled = *flags.faces_enabled;
+  if (flags.faceapi_dir) c.faceapi_dir = *flags.faceapi_dir;
+  if (flags.face_detector) c.face_detector = *flags.face_detector;
+  if (flags.face_identity) c.face_identity = *flags.face_identity;
+  if (flags.yunet_model) c.yunet_model = *flags.yunet_model;
+  if (flags.face_workers) c.face_workers = *flags.face_workers;
+  if (flags.max_pixels) c.max_pixels = *flags.max_pixels;
+  if (flags.max_clock_skew) c.max_clock_skew_seconds = *flags.max_clock_skew;
+  if (flags.stream_drop_policy) c.stream_drop_policy = *flags.stream_drop_policy;
+  if (flags.store_path) c.store_path = *flags.store_path;
+  if (flags.store_thumbnails) c.store_thumbnails = *flags.store_thumbnails;
   if (absl::Status s = ValidateConfig(c); !s.ok()) return s;
   return c;
 }
@@ -168,6 +223,38 @@ absl::Status ValidateConfig(const Config& c) {
     return bad("grpc.shutdown_grace_seconds (--shutdown-grace) must be >= 0, got %g",
                c.shutdown_grace_seconds);
   }
+  static const std::set<std::string> kEnabled = {"auto", "true", "false"};
+  if (!kEnabled.count(c.faces_enabled)) {
+    return bad("faces.enabled (--faces) \"%s\" is not one of auto, true, false", c.faces_enabled);
+  }
+  static const std::set<std::string> kDetectors = {"auto", "tiny", "ssd", "haar", "yunet"};
+  if (!kDetectors.count(c.face_detector)) {
+    return bad("faces.detector (--face-detector) \"%s\" is not one of auto, tiny, ssd, haar, yunet",
+               c.face_detector);
+  }
+  if (c.face_detector == "yunet" && c.yunet_model.empty()) {
+    return bad("faces.detector yunet needs faces.yunet_model (--yunet-model), the ONNX file");
+  }
+  if (c.face_identity != "deep" && c.face_identity != "classic") {
+    return bad("faces.identity (--face-identity) \"%s\" is not one of deep, classic",
+               c.face_identity);
+  }
+  if (c.face_workers < 0 || c.face_workers > 256) {
+    return bad("faces.workers (--face-workers) must be in 0..256 (0: one per core), got %d",
+               c.face_workers);
+  }
+  if (c.max_pixels < 1) return bad("faces.max_pixels (--max-pixels) must be >= 1, got %d", c.max_pixels);
+  if (!(std::isfinite(c.max_clock_skew_seconds) && c.max_clock_skew_seconds > 0)) {
+    return bad("faces.max_clock_skew_seconds (--max-clock-skew) must be > 0, got %g",
+               c.max_clock_skew_seconds);
+  }
+  if (c.stream_drop_policy != "drop_oldest" && c.stream_drop_policy != "wait") {
+    return bad("faces.stream_drop_policy (--stream-drop-policy) \"%s\" is not one of drop_oldest, wait",
+               c.stream_drop_policy);
+  }
+  if (c.store_path.empty()) {
+    return bad("store.path (--store) must be a file path or \":memory:\"");
+  }
   static const std::set<std::string> kLevels = {"trace", "debug",    "info", "warn",
                                                 "error", "critical", "off"};
   if (!kLevels.count(c.log_level)) {
@@ -180,10 +267,14 @@ absl::Status ValidateConfig(const Config& c) {
 std::string ConfigSummary(const Config& c) {
   return absl::StrFormat(
       "listen=%s metrics_listen=%s models=[%s] idle_timeout=%gs capacity=%d "
-      "default_max_steps=%d max_message_bytes=%d shutdown_grace=%gs log_level=%s",
+      "default_max_steps=%d max_message_bytes=%d shutdown_grace=%gs log_level=%s faces=%s "
+      "detector=%s identity=%s faceapi_dir=%s face_workers=%d max_pixels=%d store=%s "
+      "store_thumbnails=%s",
       c.listen, c.metrics_listen.empty() ? "(disabled)" : c.metrics_listen,
       absl::StrJoin(c.model_dirs, ", "), c.idle_timeout_seconds, c.max_episodes,
-      c.default_max_steps, c.max_message_bytes, c.shutdown_grace_seconds, c.log_level);
+      c.default_max_steps, c.max_message_bytes, c.shutdown_grace_seconds, c.log_level,
+      c.faces_enabled, c.face_detector, c.face_identity, c.faceapi_dir, c.face_workers,
+      c.max_pixels, c.store_path, c.store_thumbnails ? "true" : "false");
 }
 
 }  // namespace rubi::server

@@ -26,9 +26,24 @@ struct Config {
   int64_t max_episodes = 10000;
   int default_max_steps = 6;
   int64_t tombstones = 100000;
-  // grpc
-  int64_t max_message_bytes = 4 * 1024 * 1024;
+  // grpc: 8 MiB fits a 1920x1080 BGR raw frame (6.2 MB) and a 640x480 one many times over.
+  int64_t max_message_bytes = 8 * 1024 * 1024;
   double shutdown_grace_seconds = 5.0;
+  // faces (Perception and People services)
+  std::string faces_enabled = "auto";  // auto | true | false
+  std::string faceapi_dir = "var/models/face-api";
+  std::string face_detector = "auto";  // auto | tiny | ssd | haar | yunet
+  std::string face_identity = "deep";  // deep | classic
+  std::string yunet_model;
+  std::string haar_cascade;            // empty: opencv-data's frontalface_alt2
+  int face_workers = 0;                // 0: one per core
+  int64_t max_pixels = 4096 * 4096;
+  double max_clock_skew_seconds = 300.0;
+  std::string stream_drop_policy = "drop_oldest";  // drop_oldest | wait
+  // store
+  std::string store_path = "var/rubi.db";
+  // privacy
+  bool store_thumbnails = false;
 };
 
 // Flags as given on the command line; unset ones leave the file's value.
@@ -38,6 +53,12 @@ struct Flags {
   std::vector<std::string> model_dirs;  // non-empty replaces the file's list
   std::optional<double> idle_timeout, shutdown_grace;
   std::optional<int64_t> max_episodes, max_message_bytes;
+  std::optional<std::string> faces_enabled, faceapi_dir, face_detector, face_identity, yunet_model,
+      stream_drop_policy, store_path;
+  std::optional<int> face_workers;
+  std::optional<int64_t> max_pixels;
+  std::optional<double> max_clock_skew;
+  std::optional<bool> store_thumbnails;
 };
 
 // Parses argv. Returns nullopt to go on; otherwise the process exit code

@@ -7,6 +7,7 @@
 #include <numeric>
 #include <vector>
 
+#include "absl/container/inlined_vector.h"
 #include "absl/strings/str_format.h"
 
 namespace rubi::server {
@@ -162,17 +163,22 @@ absl::Status Handlers::Observe(const v1::ObserveRequest& req, std::string_view e
   const size_t n = posterior.size();
   size_t k = req.top_k() == 0 ? kDefaultTopK : req.top_k();
   k = std::min(k, n);
-  std::vector<uint32_t> order(n);
-  std::iota(order.begin(), order.end(), 0u);
-  // Ties go to the lower index, matching the predicted label.
-  std::partial_sort(order.begin(), order.begin() + k, order.end(), [&](uint32_t a, uint32_t b) {
-    return posterior[a] > posterior[b] || (posterior[a] == posterior[b] && a < b);
-  });
-  for (size_t i = 0; i < k; ++i) {
-    v1::LabelProbability* top = resp->add_top();
-    top->set_label_index(order[i]);
-    top->set_label(model.labels[order[i]]);
-    top->set_probability(posterior[order[i]]);
+  // Top k by insertion into a k-long list: k is small (default 5), so this is
+  // a single pass with no allocation; ties go to the lower index, matching the
+  // predicted label.
+  absl::InlinedVector<uint32_t, kDefaultTopK> top;
+  for (uint32_t c = 0; c < n; ++c) {
+    if (top.size() == k && posterior[c] <= posterior[top.back()]) continue;
+    if (top.size() < k) top.push_back(c);
+    size_t i = top.size() - 1;
+    for (; i > 0 && posterior[top[i - 1]] < posterior[c]; --i) top[i] = top[i - 1];
+    top[i] = c;
+  }
+  for (uint32_t c : top) {
+    v1::LabelProbability* entry = resp->add_top();
+    entry->set_label_index(c);
+    entry->set_label(model.labels[c]);
+    entry->set_probability(posterior[c]);
   }
   resp->set_step(static_cast<uint32_t>(result->step));
   resp->set_predicted_label_index(static_cast<uint32_t>(result->predicted_label));

@@ -1,6 +1,7 @@
 // rubid: the rubi perception daemon. Parses the configuration, loads the
-// object models, serves rubi.v1.ActiveRecognition (plus grpc.health.v1 and
-// reflection) and /metrics, and shuts down gracefully on SIGTERM/SIGINT.
+// object models and the face pipeline, opens the store, serves
+// rubi.v1.ActiveRecognition, rubi.v1.Perception and rubi.v1.People (plus
+// grpc.health.v1 and reflection) and /metrics, and shuts down gracefully on SIGTERM/SIGINT.
 // Exit codes: 0 clean shutdown, 1 startup error (logged), 2 usage error.
 #include <pthread.h>
 #include <signal.h>
@@ -61,7 +62,9 @@ int main(int argc, char** argv) {
       return Fail(s);
     }
   }
-  spdlog::info("serving rubi.v1.ActiveRecognition on port {}; metrics {}", (*server)->port(),
+  spdlog::info("serving rubi.v1.ActiveRecognition, rubi.v1.Perception{}, rubi.v1.People on "
+               "port {}; metrics {}",
+               (*server)->face_engine().available() ? "" : " (unavailable)", (*server)->port(),
                (*server)->metrics_port() > 0
                    ? "on port " + std::to_string((*server)->metrics_port())
                    : std::string("disabled"));

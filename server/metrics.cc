@@ -43,8 +43,37 @@ const char* MethodName(Method method) {
       return "GetModelInfo";
     case Method::kStreamEpisode:
       return "StreamEpisode";
+    case Method::kAnalyzeFrame:
+      return "AnalyzeFrame";
+    case Method::kStreamFrames:
+      return "StreamFrames";
+    case Method::kEnrollPerson:
+      return "EnrollPerson";
+    case Method::kAddImages:
+      return "AddImages";
+    case Method::kListPeople:
+      return "ListPeople";
+    case Method::kDeletePerson:
+      return "DeletePerson";
+    case Method::kRelabel:
+      return "Relabel";
   }
   return "unknown";
+}
+
+FrameOutcome FrameOutcomeOf(absl::StatusCode code) {
+  switch (code) {
+    case absl::StatusCode::kOk:
+      return FrameOutcome::kOk;
+    case absl::StatusCode::kInvalidArgument:
+      return FrameOutcome::kInvalidArgument;
+    case absl::StatusCode::kResourceExhausted:
+      return FrameOutcome::kResourceExhausted;
+    case absl::StatusCode::kFailedPrecondition:
+      return FrameOutcome::kFailedPrecondition;
+    default:
+      return FrameOutcome::kInternal;
+  }
 }
 
 Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()) {
@@ -98,9 +127,51 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()) {
                         .Help("Object models served")
                         .Register(*registry_)
                         .Add({});
+
+  auto& frames = prometheus::BuildCounter()
+                     .Name("rubi_frames_total")
+                     .Help("Frames analysed (AnalyzeFrame and StreamFrames), by outcome")
+                     .Register(*registry_);
+  constexpr const char* kOutcomes[kNumFrameOutcomes] = {
+      "ok", "invalid_argument", "resource_exhausted", "failed_precondition", "internal"};
+  for (int i = 0; i < kNumFrameOutcomes; ++i) frames_[i] = &frames.Add({{"outcome", kOutcomes[i]}});
+  faces_ = &prometheus::BuildCounter()
+                .Name("rubi_faces_total")
+                .Help("Faces analysed in frames")
+                .Register(*registry_)
+                .Add({});
+  auto& stages = prometheus::BuildHistogram()
+                     .Name("rubi_frame_stage_seconds")
+                     .Help("Time per frame analysis stage")
+                     .Register(*registry_);
+  const prometheus::Histogram::BucketBoundaries stage_buckets = {
+      1e-4, 2.5e-4, 5e-4, 1e-3, 2.5e-3, 5e-3, 10e-3, 25e-3, 50e-3, 0.1, 0.25, 0.5, 1, 2.5};
+  constexpr const char* kStages[kNumFrameStages] = {"decode",     "detect", "landmarks", "identity",
+                                                    "expression", "store",  "total"};
+  for (int i = 0; i < kNumFrameStages; ++i) {
+    stages_[i] = &stages.Add({{"stage", kStages[i]}}, stage_buckets);
+  }
+  stream_dropped_ = &prometheus::BuildCounter()
+                         .Name("rubi_stream_frames_dropped_total")
+                         .Help("StreamFrames frames replaced by a newer one (DROP_OLDEST)")
+                         .Register(*registry_)
+                         .Add({});
+  people_enrolled_ = &prometheus::BuildGauge()
+                          .Name("rubi_people_enrolled")
+                          .Help("Enrolled people, all classrooms")
+                          .Register(*registry_)
+                          .Add({});
 }
 
 Metrics::~Metrics() = default;
+
+void Metrics::FrameDone(FrameOutcome outcome) { frames_[static_cast<int>(outcome)]->Increment(); }
+void Metrics::Faces(int n) { faces_->Increment(n); }
+void Metrics::Stage(FrameStage stage, double seconds) {
+  stages_[static_cast<int>(stage)]->Observe(seconds);
+}
+void Metrics::StreamFramesDropped(int n) { stream_dropped_->Increment(n); }
+void Metrics::SetPeopleEnrolled(int64_t n) { people_enrolled_->Set(static_cast<double>(n)); }
 
 absl::Status Metrics::Serve(const std::string& listen) {
   try {

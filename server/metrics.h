@@ -8,6 +8,13 @@
 //   rubi_episodes_ended_total{reason}         ended | expired | stream_closed
 //   rubi_observations_total{belief_update}    naive_bayes | dirichlet
 //   rubi_models_loaded
+//   rubi_frames_total{outcome}                analysed frames: ok | invalid_argument |
+//                                             resource_exhausted | failed_precondition | internal
+//   rubi_faces_total                          faces analysed
+//   rubi_frame_stage_seconds{stage}           decode | detect | landmarks | identity |
+//                                             expression | store | total
+//   rubi_stream_frames_dropped_total          StreamFrames frames replaced (DROP_OLDEST)
+//   rubi_people_enrolled                      enrolled people, all classrooms
 //
 // Every labelled child is created in the constructor and cached, so the hot
 // path is an atomic add with no hashing; label values come from fixed sets
@@ -32,9 +39,29 @@
 
 namespace rubi::server {
 
-enum class Method { kStartEpisode, kObserve, kEndEpisode, kGetModelInfo, kStreamEpisode };
-inline constexpr int kNumMethods = 5;
+enum class Method {
+  kStartEpisode,
+  kObserve,
+  kEndEpisode,
+  kGetModelInfo,
+  kStreamEpisode,
+  kAnalyzeFrame,
+  kStreamFrames,
+  kEnrollPerson,
+  kAddImages,
+  kListPeople,
+  kDeletePerson,
+  kRelabel,
+};
+inline constexpr int kNumMethods = 12;
 const char* MethodName(Method method);
+
+enum class FrameOutcome { kOk, kInvalidArgument, kResourceExhausted, kFailedPrecondition, kInternal };
+inline constexpr int kNumFrameOutcomes = 5;
+FrameOutcome FrameOutcomeOf(absl::StatusCode code);
+
+enum class FrameStage { kDecode, kDetect, kLandmarks, kIdentity, kExpression, kStore, kTotal };
+inline constexpr int kNumFrameStages = 7;
 
 class Metrics {
  public:
@@ -52,6 +79,11 @@ class Metrics {
   void EpisodeEnded(EndReason reason);
   void Observation(aor::BeliefUpdateKind kind);
   void SetModelsLoaded(int n);
+  void FrameDone(FrameOutcome outcome);
+  void Faces(int n);
+  void Stage(FrameStage stage, double seconds);
+  void StreamFramesDropped(int n);
+  void SetPeopleEnrolled(int64_t n);
 
   // Text exposition format, as /metrics would serve it.
   std::string Scrape() const;
@@ -69,6 +101,11 @@ class Metrics {
   std::array<prometheus::Counter*, 3> ended_{};
   std::array<prometheus::Counter*, 2> observations_{};
   prometheus::Gauge* models_loaded_ = nullptr;
+  std::array<prometheus::Counter*, kNumFrameOutcomes> frames_{};
+  prometheus::Counter* faces_ = nullptr;
+  std::array<prometheus::Histogram*, kNumFrameStages> stages_{};
+  prometheus::Counter* stream_dropped_ = nullptr;
+  prometheus::Gauge* people_enrolled_ = nullptr;
 };
 
 }  // namespace rubi::server

@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <thread>
 
 #include "absl/strings/str_format.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
@@ -13,8 +14,91 @@ namespace rubi::server {
 namespace {
 
 constexpr char kServiceName[] = "rubi.v1.ActiveRecognition";
+constexpr char kDefaultHaarCascade[] =
+    "/usr/share/opencv4/haarcascades/haarcascade_frontalface_alt2.xml";
+// A file every complete face-api weights directory has.
+constexpr char kFaceApiProbe[] = "face_landmark_68_model-weights_manifest.json";
 
 }  // namespace
+
+absl::StatusOr<std::unique_ptr<faces::FacePipeline>> MakeFacePipeline(const Config& config,
+                                                                      std::string* unavailable) {
+  if (config.faces_enabled == "false") {
+    *unavailable =
+        "the face services are disabled on this daemon (faces.enabled: false / --faces false)";
+    return nullptr;
+  }
+  faces::PipelineConfig pc;
+  pc.detector.faceapi_dir = config.faceapi_dir;
+  pc.detector.haar_cascade =
+      config.haar_cascade.empty() ? std::string(kDefaultHaarCascade) : config.haar_cascade;
+  pc.detector.yunet_model = config.yunet_model;
+  std::error_code ec;
+  if (!std::filesystem::exists(std::filesystem::path(config.faceapi_dir) / kFaceApiProbe, ec)) {
+    std::string msg = absl::StrFormat(
+        "face models not installed: %s has no face-api weights; run "
+        "scripts/fetch-face-models.sh (or point faces.faceapi_dir / --faceapi-dir at them)",
+        config.faceapi_dir);
+    if (config.faces_enabled == "true") return absl::FailedPreconditionError(msg);
+    *unavailable = msg;
+    return nullptr;
+  }
+  if (config.face_detector == "auto") {
+    pc.detector.kind = faces::BestAvailableDetector(pc.detector);
+  } else {
+    auto kind = faces::ParseDetectorName(config.face_detector);
+    if (!kind.ok()) return kind.status();
+    pc.detector.kind = *kind;
+  }
+  auto identity = faces::ParseIdentityPipeline(config.face_identity);
+  if (!identity.ok()) return identity.status();
+  pc.identity = *identity;
+  pc.workers = config.face_workers > 0
+                   ? config.face_workers
+                   : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  auto pipeline = faces::FacePipeline::Create(pc);
+  if (!pipeline.ok()) {
+    return absl::Status(pipeline.status().code(),
+                        absl::StrFormat("cannot load the face pipeline (detector %s, identity %s): "
+                                        "%s",
+                                        faces::DetectorName(pc.detector.kind),
+                                        faces::IdentityPipelineName(pc.identity),
+                                        pipeline.status().message()));
+  }
+  return pipeline;
+}
+
+absl::Status RubidServer::StartFaces() {
+  auto store = FaceStore::Open(config_.store_path);
+  if (!store.ok()) return store.status();
+  face_store_ = *std::move(store);
+  std::string unavailable;
+  auto pipeline = MakeFacePipeline(config_, &unavailable);
+  if (!pipeline.ok()) return pipeline.status();
+  if (*pipeline) {
+    const auto& pc = (*pipeline)->config();
+    spdlog::info("face pipeline: detector {}, identity {}, {} worker(s); store {} (schema v{})",
+                 faces::DetectorName(pc.detector.kind), faces::IdentityPipelineName(pc.identity),
+                 pc.workers, config_.store_path, face_store_->schema_version());
+  } else {
+    spdlog::warn("rubi.v1.Perception / rubi.v1.People answer FAILED_PRECONDITION: {}",
+                 unavailable);
+  }
+  const int workers = *pipeline ? (*pipeline)->config().workers
+                                : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  FaceEngineOptions options;
+  options.max_pixels = config_.max_pixels;
+  options.max_clock_skew = absl::Seconds(config_.max_clock_skew_seconds);
+  options.store_thumbnails = config_.store_thumbnails;
+  face_engine_ = std::make_unique<FaceEngine>(*std::move(pipeline), unavailable, face_store_.get(),
+                                              &metrics_, clock_, options);
+  pool_ = std::make_unique<WorkerPool>(workers);
+  perception_service_ = std::make_unique<PerceptionService>(
+      face_engine_.get(), pool_.get(), &metrics_,
+      config_.stream_drop_policy == "wait" ? v1::DROP_POLICY_WAIT : v1::DROP_POLICY_DROP_OLDEST);
+  people_service_ = std::make_unique<PeopleService>(face_engine_.get(), pool_.get(), &metrics_);
+  return absl::OkStatus();
+}
 
 RubidServer::RubidServer(const Config& config, std::unique_ptr<ModelRegistry> models,
                          const Clock* clock)
@@ -36,6 +120,7 @@ absl::StatusOr<std::unique_ptr<RubidServer>> RubidServer::Start(
   s->handlers_ = std::make_unique<Handlers>(s->models_.get(), s->store_.get(), &s->metrics_, clock,
                                             config.default_max_steps);
   s->service_ = std::make_unique<ActiveRecognitionService>(s->handlers_.get(), &s->metrics_);
+  if (absl::Status st = s->StartFaces(); !st.ok()) return st;
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -44,9 +129,17 @@ absl::StatusOr<std::unique_ptr<RubidServer>> RubidServer::Start(
   // gRPC enables SO_REUSEPORT by default, which would let a second rubid
   // silently share a busy port; a busy port must be a startup error.
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+  // Health and reflection are gRPC's only synchronous services here and see
+  // little traffic; one completion queue and few pollers keep their threads
+  // from competing with the callback services' for wake-ups.
+  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::NUM_CQS, 1);
+  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MIN_POLLERS, 1);
+  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MAX_POLLERS, 2);
   builder.SetMaxReceiveMessageSize(static_cast<int>(config.max_message_bytes));
   builder.SetMaxSendMessageSize(static_cast<int>(config.max_message_bytes));
   builder.RegisterService(s->service_.get());
+  builder.RegisterService(s->perception_service_.get());
+  builder.RegisterService(s->people_service_.get());
   s->server_ = builder.BuildAndStart();
   if (!s->server_ || s->port_ == 0) {
     s->server_.reset();
@@ -59,6 +152,9 @@ absl::StatusOr<std::unique_ptr<RubidServer>> RubidServer::Start(
   if (health != nullptr) {
     health->SetServingStatus(true);
     health->SetServingStatus(kServiceName, true);
+    // NOT_SERVING tells a robot the face services exist but cannot work here.
+    health->SetServingStatus("rubi.v1.Perception", s->face_engine_->available());
+    health->SetServingStatus("rubi.v1.People", true);
   }
   RubidServer* raw = s.get();
   s->reaper_ = std::thread([raw] { raw->ReaperLoop(); });
@@ -82,6 +178,9 @@ void RubidServer::Shutdown() {
         std::chrono::milliseconds(static_cast<int64_t>(config_.shutdown_grace_seconds * 1000)));
     server_->Wait();
   }
+  // Every call has finished; the pool drains its (now empty) queue and joins
+  // before the engine and store it uses go away.
+  pool_.reset();
   if (reaper_.joinable()) {
     stop_reaper_.Notify();
     reaper_.join();

@@ -1,6 +1,7 @@
 // RubidServer: a running rubid - models, episode store, metrics, the gRPC
 // server with health checking and reflection, and the reaper thread that
-// expires idle episodes. main.cc runs one; tests run one in-process (with a
+// expires idle episodes; plus the face services (rubi.v1.Perception and
+// rubi.v1.People: FaceStore, FacePipeline, FaceEngine, WorkerPool). main.cc runs one; tests run one in-process (with a
 // FakeClock) on 127.0.0.1:0.
 //
 // Start() fails (no half-started server) when the address cannot be bound or
@@ -21,9 +22,13 @@
 #include "server/clock.h"
 #include "server/config.h"
 #include "server/episode_store.h"
+#include "server/face_engine.h"
+#include "server/face_store.h"
 #include "server/handlers.h"
 #include "server/metrics.h"
 #include "server/model_registry.h"
+#include "server/perception_service.h"
+#include "server/worker_pool.h"
 
 namespace rubi::server {
 
@@ -38,6 +43,8 @@ class RubidServer {
   int metrics_port() const { return metrics_.port(); }
   Metrics& metrics() { return metrics_; }
   EpisodeStore& store() { return *store_; }
+  FaceStore& face_store() { return *face_store_; }
+  FaceEngine& face_engine() { return *face_engine_; }
   const ModelRegistry& models() const { return *models_; }
 
   void Shutdown();
@@ -45,6 +52,7 @@ class RubidServer {
  private:
   RubidServer(const Config& config, std::unique_ptr<ModelRegistry> models, const Clock* clock);
   void ReaperLoop();
+  absl::Status StartFaces();
 
   Config config_;
   std::unique_ptr<ModelRegistry> models_;
@@ -53,12 +61,24 @@ class RubidServer {
   std::unique_ptr<EpisodeStore> store_;
   std::unique_ptr<Handlers> handlers_;
   std::unique_ptr<ActiveRecognitionService> service_;
+  std::unique_ptr<FaceStore> face_store_;
+  std::unique_ptr<FaceEngine> face_engine_;
+  std::unique_ptr<WorkerPool> pool_;
+  std::unique_ptr<PerceptionService> perception_service_;
+  std::unique_ptr<PeopleService> people_service_;
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;
   absl::Notification stop_reaper_;
   std::thread reaper_;
   bool shut_down_ = false;
 };
+
+// The face pipeline the configuration asks for. Null with `*unavailable`
+// set when faces are disabled, or when faces.enabled is auto and the face-api
+// weights are missing; an error when they are required but missing or fail
+// to load.
+absl::StatusOr<std::unique_ptr<faces::FacePipeline>> MakeFacePipeline(const Config& config,
+                                                                      std::string* unavailable);
 
 // Writes `port` followed by a newline to `path` via a temporary file and a
 // rename, so a reader never sees a partial number.

@@ -42,15 +42,21 @@ class NaiveBayesBelief : public BeliefState {
   // were 2-7x slower here), accumulation in double.
   void Update(std::span<const float> view, int /*slot*/) override {
     const auto n = static_cast<Eigen::Index>(log_post_.size());
+    // Pure-float statements, so Eigen uses its packet log/exp (a chained
+    // mixed-type expression falls back to scalar logf/expf).
+    thread_local std::vector<float> scratch;
+    scratch.resize(log_post_.size());
+    Eigen::Map<Eigen::ArrayXf> t(scratch.data(), n);
+    t = Eigen::Map<const Eigen::ArrayXf>(view.data(), n).max(static_cast<float>(floor_));
+    t = t.log();
     Eigen::Map<Eigen::ArrayXd> lp(log_post_.data(), n);
-    lp += Eigen::Map<const Eigen::ArrayXf>(view.data(), n)
-              .max(static_cast<float>(floor_))
-              .log()
-              .cast<double>();
+    lp += t.cast<double>();
     // Top label at 0, the rest no lower than kNaiveBayesLogRatioFloor.
     lp = (lp - lp.maxCoeff()).max(kNaiveBayesLogRatioFloor);
+    t = lp.cast<float>();
+    t = t.exp();
     Eigen::Map<Eigen::ArrayXd> post(posterior_.data(), n);
-    post = lp.cast<float>().exp().cast<double>();
+    post = t.cast<double>();
     post /= post.sum();
   }
   std::span<const double> Posterior() const override { return posterior_; }
@@ -139,25 +145,34 @@ absl::Status ValidateViewBelief(std::span<const float> raw, int num_labels,
     return absl::InvalidArgumentError(
         absl::StrCat("belief has ", raw.size(), " entries but model has ", num_labels, " labels"));
   }
+  // Fast path: one pass that only sums; the slow path below runs only to name
+  // the first bad entry.
   double sum = 0.0;
-  for (size_t i = 0; i < raw.size(); ++i) {
-    const float v = raw[i];
-    if (std::isnan(v)) return absl::InvalidArgumentError(absl::StrCat("belief[", i, "] is NaN"));
-    if (std::isinf(v)) {
-      return absl::InvalidArgumentError(absl::StrCat("belief[", i, "] is ", v > 0 ? "+Inf" : "-Inf",
-                                                     "; probabilities must be finite"));
-    }
-    if (v < 0) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("belief[", i, "] = ", v, " is negative; probabilities must be >= 0"));
-    }
+  bool all_ok = true;
+  for (const float v : raw) {
+    all_ok &= std::isfinite(v) && v >= 0.0f;
     sum += v;
+  }
+  if (!all_ok) {
+    for (size_t i = 0; i < raw.size(); ++i) {
+      const float v = raw[i];
+      if (std::isnan(v)) return absl::InvalidArgumentError(absl::StrCat("belief[", i, "] is NaN"));
+      if (std::isinf(v)) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "belief[", i, "] is ", v > 0 ? "+Inf" : "-Inf", "; probabilities must be finite"));
+      }
+      if (v < 0) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("belief[", i, "] = ", v, " is negative; probabilities must be >= 0"));
+      }
+    }
   }
   if (!(sum > 0)) {
     return absl::InvalidArgumentError("belief sums to 0; at least one entry must be positive");
   }
   out->resize(raw.size());
-  for (size_t i = 0; i < raw.size(); ++i) (*out)[i] = static_cast<float>(raw[i] / sum);
+  const float inv = static_cast<float>(1.0 / sum);
+  for (size_t i = 0; i < raw.size(); ++i) (*out)[i] = raw[i] * inv;
   return absl::OkStatus();
 }
 

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "absl/container/inlined_vector.h"
 #include "absl/strings/str_cat.h"
 
 namespace rubi::aor {
@@ -94,7 +95,8 @@ std::optional<ActionChoice> Episode::ChooseAction(double current_angle, bool* ex
   const ObjectModel& m = *model_;
   const AngleRange& range = m.arm_range[static_cast<int>(options_.arm)];
   const size_t A = m.actions.size();
-  std::unique_ptr<bool[]> allowed(new bool[A]);
+  // Action sets are small; keep the mask off the heap on the request path.
+  absl::InlinedVector<bool, 16> allowed(A);
   size_t n_allowed = 0;
   for (size_t a = 0; a < A; ++a) {
     bool ok = true;
@@ -118,7 +120,7 @@ std::optional<ActionChoice> Episode::ChooseAction(double current_angle, bool* ex
   ctx.current_angle = current_angle;
   ctx.posterior = belief_->Posterior();
   ctx.belief = belief_.get();
-  ctx.allowed = std::span<const bool>(allowed.get(), A);
+  ctx.allowed = std::span<const bool>(allowed.data(), A);
   ctx.step = step_;
   const int a = policy_->SelectAction(ctx);
   ActionChoice choice;

@@ -314,12 +314,13 @@ BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train, co
   for (size_t r = 0; r < imgs.size(); ++r) {
     // delta(b0): the root and its nearest neighbours within delta.
     std::vector<std::pair<double, size_t>> nb;
-    for (size_t j = 0; j < imgs.size(); ++j) {
-      const double d = L1(first[j], first[r]);
-      if (d <= res.delta) nb.push_back({d, j});
-    }
+    for (size_t j = 0; j < imgs.size(); ++j) nb.push_back({L1(first[j], first[r]), j});
     std::sort(nb.begin(), nb.end());
-    if (nb.size() > static_cast<size_t>(o.max_neighbours)) nb.resize(o.max_neighbours);
+    size_t keep = 0;
+    while (keep < nb.size() && nb[keep].first <= res.delta) ++keep;
+    keep = std::min(static_cast<size_t>(o.max_neighbours),
+                    std::max(keep, static_cast<size_t>(o.pool_nearest)));
+    nb.resize(std::min(keep, nb.size()));
     Tree tree(m, o, res.height, res.delta);
     std::vector<double> qsum(A, 0.0), qn(A, 0.0);
     std::vector<double> own_q;

@@ -60,8 +60,13 @@ struct BtsOptions {
   double reward = 10.0;  // R_max
   int max_height = 5;    // cap on Theorem 1's h (the episode budget)
   int max_neighbours = 16;
+  // Roots pool Q over delta(b0) (Algorithm 3) but over at least this many
+  // nearest training beliefs: with Theorem 1's small delta, delta(b0) is
+  // mostly the root alone, and the tree then plans with the hindsight of that
+  // one track (which frames will be right), which no policy can learn.
+  int pool_nearest = 1;
   int rollouts_per_root = 2;
-  double softmax_temperature = 2.0;  // pi(b, a) ~ exp(Q / temperature)
+  double softmax_temperature = 1.0;  // pi(b, a) ~ exp(Q / temperature)
   uint64_t seed = 1;
 };
 // Theorem 1: delta = eps (1 - gamma)^2 / (2 R), h = ceil(log_gamma((1 - gamma) eps / (2 R))).

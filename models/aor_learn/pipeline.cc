@@ -82,71 +82,70 @@ ObservationFit FitObservation(const TrackDataset& ds, const std::vector<Eigen::M
                               const ObservationFitOptions& o) {
   ObservationFit fit;
   const int C = static_cast<int>(ds.labels.size());
-  // Fold of each training track: its rank among the label's training tracks.
-  std::vector<int> fold(ds.tracks.size(), -1), per_label(C, 0);
+  std::vector<int> per_label(C, 0), track_fold(ds.tracks.size(), 0);
+  int n = 0;
   for (size_t t = 0; t < ds.tracks.size(); ++t) {
     if (ds.tracks[t].split == Split::kTrain) {
-      fold[t] = per_label[ds.tracks[t].label]++ % o.folds;
+      track_fold[t] = per_label[ds.tracks[t].label]++ % o.folds;
       fit.train_index.push_back(t);
+      n += static_cast<int>(feats[t].rows());
     } else {
       fit.test_index.push_back(t);
     }
   }
-  auto stack = [&](const std::vector<size_t>& idx, int skip_fold, int only_fold) {
-    int n = 0;
-    for (size_t t : idx) {
-      if ((skip_fold >= 0 && fold[t] == skip_fold) || (only_fold >= 0 && fold[t] != only_fold))
-        continue;
-      n += static_cast<int>(feats[t].rows());
-    }
-    Eigen::MatrixXf x(n, feats[idx[0]].cols());
-    std::vector<int> y;
-    std::vector<float> w;
-    int r = 0;
-    for (size_t k = 0; k < idx.size(); ++k) {
-      const size_t t = idx[k];
-      if ((skip_fold >= 0 && fold[t] == skip_fold) || (only_fold >= 0 && fold[t] != only_fold))
-        continue;
-      x.middleRows(r, feats[t].rows()) = feats[t];
-      r += static_cast<int>(feats[t].rows());
-      for (int f = 0; f < feats[t].rows(); ++f) {
-        y.push_back(ds.tracks[t].label);
-        w.push_back(weights.empty() ? 1.0f : weights[k][f]);
+  // Every training frame as one row, with its fold.
+  Eigen::MatrixXf x(n, feats[fit.train_index[0]].cols());
+  std::vector<int> y, fold;
+  std::vector<float> w;
+  int r = 0;
+  for (size_t k = 0; k < fit.train_index.size(); ++k) {
+    const size_t t = fit.train_index[k];
+    const ImageTrack& tr = ds.tracks[t];
+    const AngleRange& range = ds.arm_range[static_cast<int>(tr.arm)];
+    x.middleRows(r, feats[t].rows()) = feats[t];
+    r += static_cast<int>(feats[t].rows());
+    for (int f = 0; f < feats[t].rows(); ++f) {
+      y.push_back(tr.label);
+      w.push_back(weights.empty() ? 1.0f : weights[k][f]);
+      if (o.fold_by_angle) {
+        const double u = (tr.frames[f].angle - range.min_angle) / (range.max_angle - range.min_angle);
+        fold.push_back(std::min(o.folds - 1, static_cast<int>(u * o.folds)));
+      } else {
+        fold.push_back(track_fold[t]);
       }
     }
-    return std::make_tuple(x, y, w);
-  };
-  auto [xall, yall, wall] = stack(fit.train_index, -1, -1);
+  }
   fit.classifier.labels = ds.labels;
-  fit.classifier.pca = pca_in ? *pca_in : FitPca(xall, o.pca_components);
-  const Pca& pca = fit.classifier.pca;
-  // Out-of-fold logits for every training frame.
-  std::vector<Eigen::MatrixXf> oof_logits(fit.train_index.size());
+  fit.classifier.pca = pca_in ? *pca_in : FitPca(x, o.pca_components);
+  const Eigen::MatrixXf z = fit.classifier.pca.Apply(x);
+  Eigen::MatrixXf oof(n, C);
   for (int k = 0; k < o.folds; ++k) {
-    auto [x, y, w] = stack(fit.train_index, k, -1);
-    if (x.rows() == 0) continue;
-    const LogReg lr = TrainLogReg(pca.Apply(x), y, C, w, o.lr);
-    for (size_t i = 0; i < fit.train_index.size(); ++i) {
-      if (fold[fit.train_index[i]] == k) oof_logits[i] = lr.Logits(pca.Apply(feats[fit.train_index[i]]));
+    std::vector<int> in, out;
+    for (int i = 0; i < n; ++i) (fold[i] == k ? out : in).push_back(i);
+    if (in.empty() || out.empty()) continue;
+    Eigen::MatrixXf zi(in.size(), z.cols());
+    std::vector<int> yi;
+    std::vector<float> wi;
+    for (size_t j = 0; j < in.size(); ++j) {
+      zi.row(j) = z.row(in[j]);
+      yi.push_back(y[in[j]]);
+      wi.push_back(w[in[j]]);
     }
+    const LogReg lr = TrainLogReg(zi, yi, C, wi, o.lr);
+    for (int i : out) oof.row(i) = lr.Logits(z.row(i));
   }
-  Eigen::MatrixXf all_logits(xall.rows(), C);
-  {
-    int r = 0;
-    for (const auto& l : oof_logits) {
-      all_logits.middleRows(r, l.rows()) = l;
-      r += static_cast<int>(l.rows());
-    }
-  }
-  fit.temperature = FitTemperature(all_logits, yall);
-  fit.oof_nll_t1 = MeanNll(all_logits, yall, 1.0);
-  fit.oof_nll_t = MeanNll(all_logits, yall, fit.temperature);
+  fit.temperature = FitTemperature(oof, y);
+  fit.oof_nll_t1 = MeanNll(oof, y, 1.0);
+  fit.oof_nll_t = MeanNll(oof, y, fit.temperature);
   fit.classifier.temperature = fit.temperature;
-  fit.classifier.class_mass = Softmax(all_logits, fit.temperature).colwise().sum().transpose();
-  fit.classifier.lr = TrainLogReg(pca.Apply(xall), yall, C, wall, o.lr);
+  fit.classifier.class_mass = Softmax(oof, fit.temperature).colwise().sum().transpose();
+  fit.classifier.lr = TrainLogReg(z, y, C, w, o.lr);
+  const Eigen::MatrixXf oof_b = ClassNormalised(Softmax(oof, fit.temperature), fit.classifier.class_mass);
   std::vector<Eigen::MatrixXf> train_b, test_b;
-  for (const auto& l : oof_logits) {
-    train_b.push_back(ClassNormalised(Softmax(l, fit.temperature), fit.classifier.class_mass));
+  r = 0;
+  for (size_t t : fit.train_index) {
+    train_b.push_back(oof_b.middleRows(r, feats[t].rows()));
+    r += static_cast<int>(feats[t].rows());
   }
   for (size_t t : fit.test_index) test_b.push_back(fit.classifier.Beliefs(feats[t]));
   fit.train = ToBeliefTracks(ds, fit.train_index, train_b);

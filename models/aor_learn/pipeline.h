@@ -26,7 +26,11 @@ absl::StatusOr<std::vector<Eigen::MatrixXf>> ComputeFeatures(const TrackDataset&
 
 struct ObservationFitOptions {
   int pca_components = 80;
-  int folds = 3;  // out-of-fold by training track
+  int folds = 3;
+  // Out-of-fold by wrist-angle block (each fold holds out a third of the
+  // range, so its frames are views the fold's classifier never saw, as test
+  // views are); false: by training track (grasp).
+  bool fold_by_angle = true;
   LogRegOptions lr;
 };
 

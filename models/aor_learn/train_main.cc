@@ -27,7 +27,7 @@ struct Args {
   fs::path coil = "../shared/data/objects/coil20", data, out;
   uint64_t seed = 1;
   int seeds = 5;
-  int lstm_hidden = 128, lstm_epochs = 3, dql_iterations = 4000, max_actions = 5;
+  int lstm_hidden = 128, lstm_epochs = 8, dql_iterations = 4000, max_actions = 5;
   fs::path docs;
 };
 
@@ -165,7 +165,8 @@ absl::Status RunTrain(const Args& a) {
     absl::Status st = SaveModelDir(model, fit.classifier, dir, card);
     if (!st.ok()) return st;
     Log(absl::StrCat("wrote ", dir.string()));
-    // eq. 6.15 weights for the next iteration: shifted values, mean 1, mixed with 1.
+    // eq. 6.15 weights for the next iteration, relative to their mean, on top of a
+    // base weight of 1 so that frames no rollout reaches keep counting.
     weights = bts.image_weight;
     double s = 0, n = 0;
     for (const auto& t : weights)
@@ -173,7 +174,7 @@ absl::Status RunTrain(const Args& a) {
         if (w > 0) s += w, n += 1;
     const double mean = n > 0 ? s / n : 1;
     for (auto& t : weights)
-      for (float& w : t) w = static_cast<float>(0.5 + 0.5 * w / mean);
+      for (float& w : t) w = static_cast<float>(1.0 + w / mean);
   }
   report["train_seconds"] = Since(t0);
   std::ofstream(a.out / "train_report.json") << report.dump(2) << "\n";

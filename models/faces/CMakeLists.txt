@@ -7,6 +7,7 @@ target_include_directories(rubi_faces PUBLIC ${PROJECT_SOURCE_DIR})
 target_include_directories(rubi_faces SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(rubi_faces PUBLIC
   ${OpenCV_LIBS}
+  Eigen3::Eigen
   absl::status absl::statusor absl::strings absl::str_format
   nlohmann_json::nlohmann_json
   Threads::Threads)

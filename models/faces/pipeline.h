@@ -144,9 +144,16 @@ struct FrameResult {
   StageTimes times;
 };
 
+// What the deep pipeline feeds the recognition net (docs/faces.md compares the two on ORL).
+enum class DeepFaceCrop {
+  kPackageBox,  // face-api's own: axis-aligned dlib box from the landmarks, cropped
+  kSimilarity,  // AlignFace: rotated so the eyes are level, same scale and centre
+};
+
 struct PipelineConfig {
   DetectorConfig detector;
   IdentityPipeline identity = IdentityPipeline::kDeep;
+  DeepFaceCrop deep_crop = DeepFaceCrop::kPackageBox;
   bool expressions = true;
   int max_faces = 16;  // per frame, largest first
   int workers = 2;     // concurrent Analyze calls (one net set each)

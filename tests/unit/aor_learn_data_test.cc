@@ -143,12 +143,13 @@ TEST(ObservationRuntimeTest, SavedClassifierReproducesInMemoryBeliefs) {
   const int D = static_cast<int>(f->size());
   ObservationClassifier c;
   c.labels = {"x", "y", "z"};
-  Eigen::MatrixXf x = Eigen::MatrixXf::Random(40, D).cwiseAbs();
-  c.pca = FitPca(x, 4);
+  c.pca.mean = Eigen::VectorXf::Random(D).cwiseAbs() * 0.1f;
+  c.pca.projection = Eigen::MatrixXf::Random(4, D);
   c.lr.weight = Eigen::MatrixXf::Random(3, 4);
   c.lr.bias = Eigen::VectorXf::Random(3);
   c.temperature = 1.7;
-  c.class_mass = Eigen::Vector3f(10, 20, 30);
+  c.class_mass.resize(3);
+  c.class_mass << 10, 20, 30;
   const fs::path dir = fs::temp_directory_path() / "rubi_obs_rt";
   fs::remove_all(dir);
   fs::create_directories(dir);

@@ -6,6 +6,7 @@
 
 #include "gtest/gtest.h"
 #include "models/aor/episode.h"
+#include "models/aor/nn.h"
 #include "models/aor_learn/learners.h"
 #include "models/aor_learn/nets.h"
 #include "models/aor_learn/observation.h"
@@ -230,7 +231,7 @@ TEST(DqlTest, BeatsRandomOnAToyWhereOnlyOnePoseIsInformative) {
           EpisodeOptions eo;
           eo.policy = policy;
           eo.max_steps = 2;
-          eo.seed = s * 10 + n;
+          eo.seed = static_cast<uint64_t>(s * 10 + n);
           auto ep = Episode::Create(model, eo);
           EXPECT_TRUE(ep.ok()) << ep.status();
           auto r = (*ep)->Observe(f.angle, f.belief);

@@ -1,0 +1,243 @@
+// FacePipeline (pipeline.h): a pool of net sets, one borrowed per call.
+#include "models/faces/pipeline.h"
+
+#include <algorithm>
+#include <chrono>
+#include <condition_variable>
+#include <mutex>
+#include <opencv2/imgproc.hpp>
+
+#include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
+#include "models/faces/classic_features.h"
+#include "models/faces/face_geometry.h"
+#include "models/faces/faceapi_nets.h"
+
+namespace rubi::faces {
+namespace {
+
+double MsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+struct Worker {
+  std::unique_ptr<FaceDetector> detector;
+  std::unique_ptr<FaceLandmark68Net> landmarks;
+  std::unique_ptr<FaceRecognitionNet> recognition;  // deep only
+  std::unique_ptr<FaceExpressionNet> expression;    // when expressions are on
+};
+
+Expressions MapExpressions(const FaceExpressionNet::Probabilities& p) {
+  // Net order: neutral, happy, sad, angry, fearful, disgusted, surprised.
+  Expressions e;
+  e.neutral = p[0], e.joy = p[1], e.sadness = p[2], e.anger = p[3];
+  e.fear = p[4], e.disgust = p[5], e.surprise = p[6];
+  return e;
+}
+
+absl::Status CheckFrame(const cv::Mat& image) {
+  if (image.empty() || image.cols == 0 || image.rows == 0) {
+    return absl::InvalidArgumentError("the image is empty (0 pixels)");
+  }
+  if (image.depth() != CV_8U ||
+      (image.channels() != 1 && image.channels() != 3 && image.channels() != 4)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "the image must be 8-bit grey, BGR or BGRA; got ", image.channels(),
+        " channel(s) of OpenCV depth ", image.depth()));
+  }
+  return absl::OkStatus();
+}
+
+class PipelineImpl : public FacePipeline {
+ public:
+  explicit PipelineImpl(PipelineConfig config) : config_(std::move(config)) {}
+
+  absl::Status Init() {
+    if (config_.workers < 1 || config_.workers > 64) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("workers must be in [1, 64]; got ", config_.workers));
+    }
+    if (config_.max_faces < 1) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("max_faces must be >= 1; got ", config_.max_faces));
+    }
+    for (int i = 0; i < config_.workers; ++i) {
+      auto w = std::make_unique<Worker>();
+      auto det = MakeFaceDetector(config_.detector);
+      if (!det.ok()) return det.status();
+      w->detector = std::move(*det);
+      auto lm = FaceLandmark68Net::Create(config_.detector.faceapi_dir);
+      if (!lm.ok()) return lm.status();
+      w->landmarks = std::move(*lm);
+      if (config_.identity == IdentityPipeline::kDeep) {
+        auto rec = FaceRecognitionNet::Create(config_.detector.faceapi_dir);
+        if (!rec.ok()) return rec.status();
+        w->recognition = std::move(*rec);
+      }
+      if (config_.expressions) {
+        auto ex = FaceExpressionNet::Create(config_.detector.faceapi_dir);
+        if (!ex.ok()) return ex.status();
+        w->expression = std::move(*ex);
+      }
+      free_.push_back(w.get());
+      workers_.push_back(std::move(w));
+    }
+    return absl::OkStatus();
+  }
+
+  const PipelineConfig& config() const override { return config_; }
+
+  absl::StatusOr<FrameResult> Analyze(const cv::Mat& bgr,
+                                      const IdentityClassifier* classifier) override {
+    if (absl::Status s = CheckFrame(bgr); !s.ok()) return s;
+    if (classifier && classifier->pipeline() != config_.identity) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "the identity classifier is for the ", IdentityPipelineName(classifier->pipeline()),
+          " pipeline but this pipeline computes ", IdentityPipelineName(config_.identity),
+          " features"));
+    }
+    Lease lease(*this);
+    Worker& w = *lease.worker;
+    FrameResult result;
+    auto t0 = std::chrono::steady_clock::now();
+    auto dets = w.detector->Detect(bgr);
+    if (!dets.ok()) return dets.status();
+    result.times.detect_ms = MsSince(t0);
+    // Largest first, then cap.
+    std::stable_sort(dets->begin(), dets->end(), [](const DetectedFace& a, const DetectedFace& b) {
+      return a.box.area() > b.box.area();
+    });
+    if (static_cast<int>(dets->size()) > config_.max_faces) dets->resize(config_.max_faces);
+    for (const DetectedFace& d : *dets) {
+      AnalyzedFace face;
+      face.detection = d;
+      if (absl::Status s = AnalyzeFace(w, bgr, d.box, classifier, &face, &result.times); !s.ok()) {
+        return s;
+      }
+      result.faces.push_back(std::move(face));
+    }
+    return result;
+  }
+
+  absl::StatusOr<std::vector<float>> EnrollmentFeature(const cv::Mat& bgr,
+                                                       bool is_face_crop) override {
+    if (absl::Status s = CheckFrame(bgr); !s.ok()) return s;
+    Lease lease(*this);
+    Worker& w = *lease.worker;
+    cv::Rect2f box(0, 0, static_cast<float>(bgr.cols), static_cast<float>(bgr.rows));
+    if (!is_face_crop) {
+      auto dets = w.detector->Detect(bgr);
+      if (!dets.ok()) return dets.status();
+      if (dets->empty()) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "no face found in the image (", DetectorName(config_.detector.kind),
+            " detector, faces smaller than ", config_.detector.min_face_pixels,
+            " px ignored)"));
+      }
+      if (dets->size() > 1) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            dets->size(), " faces found; an enrolment image must show exactly one face"));
+      }
+      box = (*dets)[0].box;
+    }
+    AnalyzedFace face;
+    StageTimes times;
+    if (absl::Status s = AnalyzeFace(w, bgr, box, nullptr, &face, &times, false); !s.ok()) {
+      return s;
+    }
+    if (face.feature.empty()) {
+      return absl::InvalidArgumentError("the face is too small or degenerate to describe");
+    }
+    return face.feature;
+  }
+
+ private:
+  // Borrows a worker for the lifetime of the lease (waits while all are busy).
+  struct Lease {
+    explicit Lease(PipelineImpl& p) : pipeline(p) {
+      std::unique_lock<std::mutex> lock(p.mu_);
+      p.cv_.wait(lock, [&] { return !p.free_.empty(); });
+      worker = p.free_.back();
+      p.free_.pop_back();
+    }
+    ~Lease() {
+      {
+        std::lock_guard<std::mutex> lock(pipeline.mu_);
+        pipeline.free_.push_back(worker);
+      }
+      pipeline.cv_.notify_one();
+    }
+    PipelineImpl& pipeline;
+    Worker* worker = nullptr;
+  };
+
+  absl::Status AnalyzeFace(Worker& w, const cv::Mat& image, const cv::Rect2f& box,
+                           const IdentityClassifier* classifier, AnalyzedFace* face,
+                           StageTimes* times, bool expressions = true) {
+    auto t0 = std::chrono::steady_clock::now();
+    auto lm = LandmarksInFrame(*w.landmarks, image, box);
+    if (!lm.ok()) return lm.status();
+    face->landmarks = std::move(*lm);
+    times->landmarks_ms += MsSince(t0);
+
+    t0 = std::chrono::steady_clock::now();
+    auto feature = IdentityFeature(w, image, face->landmarks);
+    if (!feature.ok()) return feature.status();
+    face->feature = std::move(*feature);
+    if (classifier && !face->feature.empty()) face->identity = classifier->Classify(face->feature);
+    times->identity_ms += MsSince(t0);
+
+    if (expressions && w.expression) {
+      t0 = std::chrono::steady_clock::now();
+      const cv::Mat crop = CropBox(image, MinBboxAlignBox(face->landmarks));
+      if (!crop.empty()) {
+        auto p = w.expression->RunBgr(crop);
+        if (!p.ok()) return p.status();
+        face->expressions = MapExpressions(*p);
+      }
+      times->expression_ms += MsSince(t0);
+    }
+    return absl::OkStatus();
+  }
+
+  absl::StatusOr<std::vector<float>> IdentityFeature(Worker& w, const cv::Mat& image,
+                                                     const std::vector<cv::Point2f>& lm) {
+    if (config_.identity == IdentityPipeline::kClassic) {
+      return ClassicEmbed(AlignFace(image, lm, kClassicFaceSize, true));
+    }
+    const cv::Mat crop = config_.deep_crop == DeepFaceCrop::kPackageBox
+                             ? CropBox(image, DlibAlignBox(lm))
+                             : AlignFace(image, lm, FaceRecognitionNet::kInputSize);
+    if (crop.empty()) return std::vector<float>();
+    auto d = w.recognition->RunBgr(crop);
+    if (!d.ok()) return d.status();
+    return std::vector<float>(d->begin(), d->end());
+  }
+
+  PipelineConfig config_;
+  std::vector<std::unique_ptr<Worker>> workers_;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::vector<Worker*> free_;
+};
+
+}  // namespace
+
+const char* IdentityPipelineName(IdentityPipeline p) {
+  return p == IdentityPipeline::kClassic ? "classic" : "deep";
+}
+
+absl::StatusOr<IdentityPipeline> ParseIdentityPipeline(std::string_view name) {
+  if (name == "classic") return IdentityPipeline::kClassic;
+  if (name == "deep") return IdentityPipeline::kDeep;
+  return absl::InvalidArgumentError(
+      absl::StrCat("unknown identity pipeline '", std::string(name), "'; expected classic or deep"));
+}
+
+absl::StatusOr<std::unique_ptr<FacePipeline>> FacePipeline::Create(const PipelineConfig& config) {
+  auto p = std::make_unique<PipelineImpl>(config);
+  if (absl::Status s = p->Init(); !s.ok()) return s;
+  return std::unique_ptr<FacePipeline>(std::move(p));
+}
+
+}  // namespace rubi::faces

@@ -1,0 +1,408 @@
+#include "server/face_engine.h"
+
+#include <algorithm>
+#include <chrono>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "absl/strings/str_format.h"
+#include "server/image_decode.h"
+#include "spdlog/spdlog.h"
+
+namespace rubi::server {
+namespace {
+
+constexpr size_t kMaxIdLength = 128;
+constexpr size_t kMaxNameLength = 200;
+constexpr int kMaxEnrollImages = 100;
+constexpr int kThumbnailSide = 64;
+
+double MsSince(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t).count();
+}
+
+absl::Status CheckId(const std::string& value, const char* field, bool required) {
+  if (required && value.empty()) {
+    return absl::InvalidArgumentError(absl::StrFormat("%s is required", field));
+  }
+  if (value.size() > kMaxIdLength) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("%s is %d characters long; the limit is %d", field, value.size(),
+                        kMaxIdLength));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::string> RoleName(v1::Role role) {
+  switch (role) {
+    case v1::ROLE_TODDLER:
+      return std::string("toddler");
+    case v1::ROLE_ADULT:
+      return std::string("adult");
+    case v1::ROLE_TEACHER:
+      return std::string("teacher");
+    default:
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "role %d is not one of ROLE_TODDLER, ROLE_ADULT, ROLE_TEACHER", static_cast<int>(role)));
+  }
+}
+
+v1::Role RoleFromName(const std::string& name) {
+  if (name == "toddler") return v1::ROLE_TODDLER;
+  if (name == "adult") return v1::ROLE_ADULT;
+  if (name == "teacher") return v1::ROLE_TEACHER;
+  return v1::ROLE_UNSPECIFIED;
+}
+
+void ToProto(const PersonRecord& p, v1::Person* out) {
+  out->set_person_id(PersonIdString(p.id));
+  out->set_classroom_id(p.classroom);
+  out->set_name(p.name);
+  out->set_role(RoleFromName(p.role));
+  out->set_num_images(static_cast<uint32_t>(p.num_features));
+  const int64_t micros = absl::ToUnixMicros(p.enrolled_at);
+  out->mutable_enrolled_at()->set_seconds(micros / 1000000);
+  out->mutable_enrolled_at()->set_nanos(static_cast<int32_t>(micros % 1000000) * 1000);
+}
+
+// A small JPEG of the face box, only when privacy.store_thumbnails is on.
+std::string Thumbnail(const cv::Mat& bgr, const cv::Rect2f& box) {
+  cv::Rect r = cv::Rect(box) & cv::Rect(0, 0, bgr.cols, bgr.rows);
+  if (r.area() <= 0) return "";
+  cv::Mat small;
+  const double scale = static_cast<double>(kThumbnailSide) / std::max(r.width, r.height);
+  cv::resize(bgr(r), small, cv::Size(), std::min(1.0, scale), std::min(1.0, scale),
+             cv::INTER_AREA);
+  std::vector<uchar> jpeg;
+  cv::imencode(".jpg", small, jpeg, {cv::IMWRITE_JPEG_QUALITY, 80});
+  return std::string(jpeg.begin(), jpeg.end());
+}
+
+}  // namespace
+
+FaceEngine::FaceEngine(std::unique_ptr<faces::FacePipeline> pipeline,
+                       std::string unavailable_reason, FaceStore* store, Metrics* metrics,
+                       const Clock* clock, FaceEngineOptions options)
+    : pipeline_(std::move(pipeline)),
+      unavailable_reason_(std::move(unavailable_reason)),
+      store_(store),
+      metrics_(metrics),
+      clock_(clock),
+      options_(options) {
+  UpdatePeopleGauge();
+}
+
+absl::Status FaceEngine::Available() const {
+  if (pipeline_) return absl::OkStatus();
+  return absl::FailedPreconditionError(unavailable_reason_);
+}
+
+std::string FaceEngine::PipelineName() const {
+  return faces::IdentityPipelineName(pipeline_->config().identity);
+}
+
+void FaceEngine::UpdatePeopleGauge() {
+  auto n = store_->CountPeople();
+  if (n.ok()) metrics_->SetPeopleEnrolled(*n);
+}
+
+absl::Status FaceEngine::AnalyzeFrame(const v1::Frame& frame, v1::FrameAnalysis* out) {
+  const auto start = std::chrono::steady_clock::now();
+  out->set_sequence(frame.sequence());
+  out->set_camera_id(frame.camera_id());
+  absl::Status s = DoAnalyze(frame, out);
+  const double total_ms = MsSince(start);
+  out->mutable_timings()->set_total_ms(total_ms);
+  metrics_->FrameDone(FrameOutcomeOf(s.code()));
+  if (s.ok()) metrics_->Stage(FrameStage::kTotal, total_ms / 1000.0);
+  return s;
+}
+
+absl::Status FaceEngine::DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* out) {
+  if (absl::Status s = Available(); !s.ok()) return s;
+  if (absl::Status s = CheckId(frame.classroom_id(), "frame.classroom_id", true); !s.ok()) return s;
+  for (auto [value, field] : {std::pair{&frame.camera_id(), "frame.camera_id"},
+                              std::pair{&frame.robot_id(), "frame.robot_id"},
+                              std::pair{&frame.activity_id(), "frame.activity_id"}}) {
+    if (absl::Status s = CheckId(*value, field, false); !s.ok()) return s;
+  }
+  const absl::Time now = clock_->Now();
+  absl::Time capture = now;
+  if (frame.has_capture_time()) {
+    capture = absl::FromUnixSeconds(frame.capture_time().seconds()) +
+              absl::Nanoseconds(frame.capture_time().nanos());
+    const absl::Duration skew = capture - now;
+    if (absl::AbsDuration(skew) > options_.max_clock_skew) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "frame.capture_time %s is %.0f s %s the daemon's clock (%s); the limit is "
+          "faces.max_clock_skew_seconds = %.0f; check the robot's clock (NTP)",
+          absl::FormatTime(absl::RFC3339_sec, capture, absl::UTCTimeZone()),
+          absl::ToDoubleSeconds(absl::AbsDuration(skew)), skew > absl::ZeroDuration() ? "ahead of" : "behind",
+          absl::FormatTime(absl::RFC3339_sec, now, absl::UTCTimeZone()),
+          absl::ToDoubleSeconds(options_.max_clock_skew)));
+    }
+  }
+
+  auto t = std::chrono::steady_clock::now();
+  auto bgr = DecodeImage(frame.image(), options_.max_pixels, "frame.image");
+  if (!bgr.ok()) return bgr.status();
+  const double decode_ms = MsSince(t);
+  metrics_->Stage(FrameStage::kDecode, decode_ms / 1000.0);
+  out->set_width(static_cast<uint32_t>(bgr->cols));
+  out->set_height(static_cast<uint32_t>(bgr->rows));
+
+  std::shared_ptr<const faces::IdentityClassifier> classifier = Classifier(frame.classroom_id());
+  auto result = pipeline_->Analyze(*bgr, classifier.get());
+  if (!result.ok()) return result.status();
+
+  v1::StageTimings* timings = out->mutable_timings();
+  timings->set_decode_ms(decode_ms);
+  timings->set_detect_ms(result->times.detect_ms);
+  timings->set_landmarks_ms(result->times.landmarks_ms);
+  timings->set_identity_ms(result->times.identity_ms);
+  timings->set_expression_ms(result->times.expression_ms);
+  metrics_->Stage(FrameStage::kDetect, result->times.detect_ms / 1000.0);
+  metrics_->Stage(FrameStage::kLandmarks, result->times.landmarks_ms / 1000.0);
+  metrics_->Stage(FrameStage::kIdentity, result->times.identity_ms / 1000.0);
+  metrics_->Stage(FrameStage::kExpression, result->times.expression_ms / 1000.0);
+
+  std::vector<SightingRecord> sightings;
+  sightings.reserve(result->faces.size());
+  const std::string pipeline = PipelineName();
+  for (const faces::AnalyzedFace& f : result->faces) {
+    v1::FaceAnalysis* fa = out->add_faces();
+    const cv::Rect2f& b = f.detection.box;
+    fa->mutable_box()->set_x(b.x);
+    fa->mutable_box()->set_y(b.y);
+    fa->mutable_box()->set_width(b.width);
+    fa->mutable_box()->set_height(b.height);
+    fa->set_detection_score(f.detection.score);
+    for (const cv::Point2f& p : f.landmarks) {
+      v1::Point* pt = fa->add_landmarks();
+      pt->set_x(p.x);
+      pt->set_y(p.y);
+    }
+    SightingRecord rec;
+    v1::Identity* id = fa->mutable_identity();
+    if (f.identity) {
+      id->set_known(f.identity->known);
+      id->set_person_id(f.identity->known ? f.identity->person_id : "");
+      id->set_confidence(f.identity->confidence);
+      id->set_distance(f.identity->distance);
+      id->set_threshold(f.identity->threshold);
+      if (f.identity->known) {
+        auto pid = ParsePersonId(f.identity->person_id, "classifier label");
+        if (pid.ok()) rec.person_id = *pid;
+      }
+    } else {
+      // Nobody is enrolled in this classroom: certainly nobody enrolled.
+      id->set_known(false);
+      id->set_confidence(1.0f);
+    }
+    const faces::Expressions& e = f.expressions;
+    v1::Expressions* ex = fa->mutable_expressions();
+    ex->set_anger(e.anger);
+    ex->set_disgust(e.disgust);
+    ex->set_fear(e.fear);
+    ex->set_joy(e.joy);
+    ex->set_sadness(e.sadness);
+    ex->set_surprise(e.surprise);
+    ex->set_neutral(e.neutral);
+
+    rec.classroom = frame.classroom_id();
+    rec.robot = frame.robot_id();
+    rec.camera = frame.camera_id();
+    rec.activity_id = frame.activity_id();
+    rec.capture_time = capture;
+    rec.box = {b.x, b.y, b.width, b.height};
+    rec.identity_confidence = id->confidence();
+    rec.expressions = {e.anger, e.disgust, e.fear, e.joy, e.sadness, e.surprise, e.neutral};
+    rec.pipeline = pipeline;
+    rec.feature = f.feature;
+    if (options_.store_thumbnails) rec.thumbnail = Thumbnail(*bgr, b);
+    sightings.push_back(std::move(rec));
+  }
+  t = std::chrono::steady_clock::now();
+  auto ids = store_->AddSightings(sightings);
+  if (!ids.ok()) return ids.status();
+  metrics_->Stage(FrameStage::kStore, MsSince(t) / 1000.0);
+  for (size_t i = 0; i < ids->size(); ++i) {
+    out->mutable_faces(static_cast<int>(i))->set_sighting_id(SightingIdString((*ids)[i]));
+  }
+  metrics_->Faces(static_cast<int>(result->faces.size()));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::vector<std::vector<float>>> FaceEngine::EnrollmentFeatures(
+    const google::protobuf::RepeatedPtrField<v1::EnrollmentImage>& images) {
+  if (images.empty()) {
+    return absl::InvalidArgumentError("images is empty: send at least one image of the person");
+  }
+  if (images.size() > kMaxEnrollImages) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "images has %d entries; the limit is %d per request (use AddImages for more)",
+        images.size(), kMaxEnrollImages));
+  }
+  std::vector<std::vector<float>> features;
+  features.reserve(images.size());
+  for (int i = 0; i < images.size(); ++i) {
+    const std::string field = absl::StrFormat("images[%d].image", i);
+    auto bgr = DecodeImage(images[i].image(), options_.max_pixels, field);
+    if (!bgr.ok()) return bgr.status();
+    auto f = pipeline_->EnrollmentFeature(*bgr, images[i].is_face_crop());
+    if (!f.ok()) {
+      return absl::Status(f.status().code(),
+                          absl::StrFormat("images[%d]: %s%s", i, f.status().message(),
+                                          absl::IsInvalidArgument(f.status())
+                                              ? " (each enrolment image must show exactly one "
+                                                "face; mark tight crops is_face_crop)"
+                                              : ""));
+    }
+    features.push_back(*std::move(f));
+  }
+  return features;
+}
+
+absl::Status FaceEngine::EnrollPerson(const v1::EnrollPersonRequest& req, v1::Person* out) {
+  if (absl::Status s = Available(); !s.ok()) return s;
+  if (absl::Status s = CheckId(req.classroom_id(), "classroom_id", true); !s.ok()) return s;
+  if (req.name().empty()) return absl::InvalidArgumentError("name is required");
+  if (req.name().size() > kMaxNameLength) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "name is %d bytes long; the limit is %d", req.name().size(), kMaxNameLength));
+  }
+  auto role = RoleName(req.role());
+  if (!role.ok()) return role.status();
+  // Fail fast before the expensive feature extraction; the UNIQUE constraint
+  // still decides a race.
+  auto existing = store_->FindPerson(req.classroom_id(), req.name());
+  if (!existing.ok()) return existing.status();
+  if (existing->has_value()) {
+    return absl::AlreadyExistsError(absl::StrFormat(
+        "a person with that name is already enrolled in classroom \"%s\" as %s; use AddImages "
+        "to add images, or choose another name",
+        req.classroom_id(), PersonIdString((**existing).id)));
+  }
+  auto features = EnrollmentFeatures(req.images());
+  if (!features.ok()) return features.status();
+  auto person = store_->AddPerson(req.classroom_id(), req.name(), *role, PipelineName(),
+                                  *features, clock_->Now());
+  if (!person.ok()) return person.status();
+  spdlog::info("enrolled {} in classroom {} from {} image(s)", PersonIdString(person->id),
+               req.classroom_id(), features->size());
+  Rebuild(req.classroom_id());
+  UpdatePeopleGauge();
+  ToProto(*person, out);
+  return absl::OkStatus();
+}
+
+absl::Status FaceEngine::AddImages(const v1::AddImagesRequest& req, v1::Person* out) {
+  if (absl::Status s = Available(); !s.ok()) return s;
+  auto id = ParsePersonId(req.person_id(), "person_id");
+  if (!id.ok()) return id.status();
+  if (auto p = store_->GetPerson(*id); !p.ok()) return p.status();
+  auto features = EnrollmentFeatures(req.images());
+  if (!features.ok()) return features.status();
+  auto person = store_->AddFeatures(*id, PipelineName(), *features, clock_->Now());
+  if (!person.ok()) return person.status();
+  Rebuild(person->classroom);
+  ToProto(*person, out);
+  return absl::OkStatus();
+}
+
+absl::Status FaceEngine::ListPeople(const v1::ListPeopleRequest& req,
+                                    v1::ListPeopleResponse* out) {
+  auto people = store_->ListPeople(req.classroom_id());
+  if (!people.ok()) return people.status();
+  for (const PersonRecord& p : *people) ToProto(p, out->add_people());
+  return absl::OkStatus();
+}
+
+absl::Status FaceEngine::DeletePerson(const v1::DeletePersonRequest& req,
+                                      v1::DeletePersonResponse* out) {
+  auto id = ParsePersonId(req.person_id(), "person_id");
+  if (!id.ok()) return id.status();
+  auto person = store_->GetPerson(*id);
+  if (!person.ok()) return person.status();
+  auto counts = store_->DeletePerson(*id);
+  if (!counts.ok()) return counts.status();
+  out->set_features_deleted(static_cast<uint32_t>(counts->features));
+  out->set_sightings_deleted(static_cast<uint32_t>(counts->sightings));
+  spdlog::info("deleted {} with {} feature(s) and {} sighting(s)", req.person_id(),
+               counts->features, counts->sightings);
+  Rebuild(person->classroom);
+  UpdatePeopleGauge();
+  return absl::OkStatus();
+}
+
+absl::Status FaceEngine::Relabel(const v1::RelabelRequest& req, v1::RelabelResponse* out) {
+  auto sighting = ParseSightingId(req.sighting_id(), "sighting_id");
+  if (!sighting.ok()) return sighting.status();
+  std::optional<int64_t> person;
+  if (!req.person_id().empty()) {
+    auto id = ParsePersonId(req.person_id(), "person_id");
+    if (!id.ok()) return id.status();
+    person = *id;
+  }
+  auto outcome = store_->Relabel(*sighting, person);
+  if (!outcome.ok()) return outcome.status();
+  out->set_sighting_id(req.sighting_id());
+  out->set_previous_person_id(outcome->previous ? PersonIdString(*outcome->previous) : "");
+  out->set_person_id(person ? PersonIdString(*person) : "");
+  return absl::OkStatus();
+}
+
+std::shared_ptr<const faces::IdentityClassifier> FaceEngine::Classifier(
+    const std::string& classroom) {
+  {
+    absl::MutexLock lock(&mu_);
+    auto it = classifiers_.find(classroom);
+    if (it != classifiers_.end()) return it->second;
+  }
+  absl::MutexLock rebuild(&rebuild_mu_);
+  {
+    absl::MutexLock lock(&mu_);
+    auto it = classifiers_.find(classroom);
+    if (it != classifiers_.end()) return it->second;
+  }
+  auto trained = Train(classroom);
+  absl::MutexLock lock(&mu_);
+  classifiers_[classroom] = trained;
+  return trained;
+}
+
+void FaceEngine::Rebuild(const std::string& classroom) {
+  if (!pipeline_) return;
+  absl::MutexLock rebuild(&rebuild_mu_);
+  auto trained = Train(classroom);
+  absl::MutexLock lock(&mu_);
+  classifiers_[classroom] = trained;
+}
+
+std::shared_ptr<const faces::IdentityClassifier> FaceEngine::Train(const std::string& classroom) {
+  auto stored = store_->ClassroomFeatures(classroom, PipelineName());
+  if (!stored.ok()) {
+    spdlog::error("cannot load the features of classroom {}: {}", classroom,
+                  stored.status().message());
+    return nullptr;
+  }
+  if (stored->empty()) return nullptr;
+  std::vector<faces::LabelledFeature> enrolled;
+  enrolled.reserve(stored->size());
+  for (StoredFeature& f : *stored) {
+    enrolled.push_back({PersonIdString(f.person_id), std::move(f.feature)});
+  }
+  auto classifier = faces::TrainIdentityClassifier(pipeline_->config().identity, enrolled);
+  if (!classifier.ok()) {
+    spdlog::error("cannot train the identity classifier of classroom {}: {}", classroom,
+                  classifier.status().message());
+    return nullptr;
+  }
+  spdlog::debug("classroom {}: identity classifier over {} feature(s), {} people, threshold {}",
+                classroom, enrolled.size(), (*classifier)->num_people(),
+                (*classifier)->threshold());
+  return *classifier;
+}
+
+}  // namespace rubi::server

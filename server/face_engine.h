@@ -1,0 +1,95 @@
+// FaceEngine: the transport-independent body of rubi.v1.Perception and
+// rubi.v1.People. The reactors (perception_service.cc, perception_stream.cc,
+// people_service.cc) call it from the WorkerPool, never from gRPC threads:
+//
+//   AnalyzeFrame: validate ids and capture time -> DecodeImage (header limits
+//     first) -> the classroom's IdentityClassifier snapshot -> FacePipeline::
+//     Analyze -> one transaction of sightings (durable before the answer).
+//   EnrollPerson / AddImages: decode + EnrollmentFeature for every image
+//     first, then one transaction (all or nothing), then the classroom's
+//     classifier is rebuilt from the store.
+//   DeletePerson / Relabel / ListPeople: store operations (work even when the
+//     face models are not installed, so data can always be deleted).
+//
+// Classifier snapshots: one shared_ptr<const IdentityClassifier> per
+// classroom, loaded from the store on first use and rebuilt after every
+// enrolment change; a frame keeps the snapshot it started with. Rebuilds are
+// serialised (rebuild_mu_) so an older snapshot never replaces a newer one.
+//
+// Without a pipeline (faces disabled, or weights missing under
+// faces.enabled: auto) the face calls answer FAILED_PRECONDITION with
+// unavailable_reason. Names never appear in logs. Thread-safe.
+#ifndef RUBI_SERVER_FACE_ENGINE_H_
+#define RUBI_SERVER_FACE_ENGINE_H_
+
+#include <memory>
+#include <string>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/container/flat_hash_map.h"
+#include "absl/status/status.h"
+#include "absl/synchronization/mutex.h"
+#include "models/faces/pipeline.h"
+#include "rubi/v1/people.pb.h"
+#include "rubi/v1/perception.pb.h"
+#include "server/clock.h"
+#include "server/face_store.h"
+#include "server/metrics.h"
+
+namespace rubi::server {
+
+struct FaceEngineOptions {
+  int64_t max_pixels = 4096 * 4096;
+  absl::Duration max_clock_skew = absl::Seconds(300);
+  bool store_thumbnails = false;
+};
+
+class FaceEngine {
+ public:
+  // `pipeline` may be null; then `unavailable_reason` explains why.
+  FaceEngine(std::unique_ptr<faces::FacePipeline> pipeline, std::string unavailable_reason,
+             FaceStore* store, Metrics* metrics, const Clock* clock, FaceEngineOptions options);
+
+  bool available() const { return pipeline_ != nullptr; }
+  // OK, or FAILED_PRECONDITION with the reason.
+  absl::Status Available() const;
+
+  absl::Status AnalyzeFrame(const v1::Frame& frame, v1::FrameAnalysis* out);
+
+  absl::Status EnrollPerson(const v1::EnrollPersonRequest& request, v1::Person* out);
+  absl::Status AddImages(const v1::AddImagesRequest& request, v1::Person* out);
+  absl::Status ListPeople(const v1::ListPeopleRequest& request, v1::ListPeopleResponse* out);
+  absl::Status DeletePerson(const v1::DeletePersonRequest& request,
+                            v1::DeletePersonResponse* out);
+  absl::Status Relabel(const v1::RelabelRequest& request, v1::RelabelResponse* out);
+
+  // The classroom's current snapshot; null when nobody is enrolled there.
+  std::shared_ptr<const faces::IdentityClassifier> Classifier(const std::string& classroom);
+
+ private:
+  absl::Status DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* out);
+  absl::StatusOr<std::vector<std::vector<float>>> EnrollmentFeatures(
+      const google::protobuf::RepeatedPtrField<v1::EnrollmentImage>& images);
+  // Reloads the classroom's features and retrains its classifier.
+  void Rebuild(const std::string& classroom) ABSL_LOCKS_EXCLUDED(mu_);
+  std::shared_ptr<const faces::IdentityClassifier> Train(const std::string& classroom)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(rebuild_mu_);
+  void UpdatePeopleGauge();
+  std::string PipelineName() const;
+
+  std::unique_ptr<faces::FacePipeline> pipeline_;
+  std::string unavailable_reason_;
+  FaceStore* store_;
+  Metrics* metrics_;
+  const Clock* clock_;
+  FaceEngineOptions options_;
+
+  absl::Mutex rebuild_mu_ ABSL_ACQUIRED_BEFORE(mu_);
+  absl::Mutex mu_;
+  absl::flat_hash_map<std::string, std::shared_ptr<const faces::IdentityClassifier>> classifiers_
+      ABSL_GUARDED_BY(mu_);
+};
+
+}  // namespace rubi::server
+
+#endif  // RUBI_SERVER_FACE_ENGINE_H_

@@ -1,0 +1,549 @@
+#include "server/face_store.h"
+
+#include <sqlite3.h>
+
+#include <cstring>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_format.h"
+
+namespace rubi::server {
+namespace {
+
+// Append-only: migration i brings the schema to version i + 1.
+constexpr const char* kMigrations[] = {
+    // v1: people, their identity features, and face sightings.
+    R"sql(
+CREATE TABLE people (
+  id INTEGER PRIMARY KEY AUTOINCREMENT,
+  classroom TEXT NOT NULL,
+  name TEXT NOT NULL,
+  role TEXT NOT NULL,
+  enrolled_at INTEGER NOT NULL,  -- unix microseconds
+  UNIQUE (classroom, name));
+CREATE TABLE features (
+  id INTEGER PRIMARY KEY AUTOINCREMENT,
+  person_id INTEGER NOT NULL REFERENCES people(id),
+  pipeline TEXT NOT NULL,
+  feature BLOB NOT NULL,         -- little-endian float32
+  created_at INTEGER NOT NULL);
+CREATE INDEX features_by_person ON features(person_id);
+CREATE TABLE sightings (
+  id INTEGER PRIMARY KEY AUTOINCREMENT,
+  person_id INTEGER REFERENCES people(id),  -- NULL = unknown
+  classroom TEXT NOT NULL,
+  robot TEXT NOT NULL,
+  camera TEXT NOT NULL,
+  capture_time INTEGER NOT NULL,
+  activity_id TEXT NOT NULL,
+  box_x REAL NOT NULL, box_y REAL NOT NULL, box_w REAL NOT NULL, box_h REAL NOT NULL,
+  identity_confidence REAL NOT NULL,
+  anger REAL NOT NULL, disgust REAL NOT NULL, fear REAL NOT NULL, joy REAL NOT NULL,
+  sadness REAL NOT NULL, surprise REAL NOT NULL, neutral REAL NOT NULL,
+  pipeline TEXT NOT NULL,
+  feature BLOB,
+  thumbnail BLOB);
+CREATE INDEX sightings_by_person ON sightings(person_id);
+CREATE INDEX sightings_by_classroom_time ON sightings(classroom, capture_time);
+)sql",
+};
+constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
+
+const std::map<std::string, const char*>& Statements() {
+  static const auto* stmts = new std::map<std::string, const char*>{
+      {"insert_person",
+       "INSERT INTO people (classroom, name, role, enrolled_at) VALUES (?1, ?2, ?3, ?4)"},
+      {"insert_feature",
+       "INSERT INTO features (person_id, pipeline, feature, created_at) VALUES (?1, ?2, ?3, ?4)"},
+      {"get_person",
+       "SELECT p.id, p.classroom, p.name, p.role, p.enrolled_at, "
+       "(SELECT COUNT(*) FROM features f WHERE f.person_id = p.id) FROM people p WHERE p.id = ?1"},
+      {"find_person",
+       "SELECT p.id, p.classroom, p.name, p.role, p.enrolled_at, "
+       "(SELECT COUNT(*) FROM features f WHERE f.person_id = p.id) FROM people p "
+       "WHERE p.classroom = ?1 AND p.name = ?2"},
+      {"list_people",
+       "SELECT p.id, p.classroom, p.name, p.role, p.enrolled_at, "
+       "(SELECT COUNT(*) FROM features f WHERE f.person_id = p.id) FROM people p "
+       "WHERE ?1 = '' OR p.classroom = ?1 ORDER BY p.classroom, p.id"},
+      {"count_people", "SELECT COUNT(*) FROM people"},
+      {"delete_features", "DELETE FROM features WHERE person_id = ?1"},
+      {"delete_sightings", "DELETE FROM sightings WHERE person_id = ?1"},
+      {"delete_person", "DELETE FROM people WHERE id = ?1"},
+      {"classroom_features",
+       "SELECT f.person_id, f.feature FROM features f JOIN people p ON p.id = f.person_id "
+       "WHERE p.classroom = ?1 AND f.pipeline = ?2 ORDER BY f.person_id, f.id"},
+      {"insert_sighting",
+       "INSERT INTO sightings (person_id, classroom, robot, camera, capture_time, activity_id, "
+       "box_x, box_y, box_w, box_h, identity_confidence, anger, disgust, fear, joy, sadness, "
+       "surprise, neutral, pipeline, feature, thumbnail) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, "
+       "?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, ?20, ?21)"},
+      {"get_sighting",
+       "SELECT person_id, classroom, robot, camera, capture_time, activity_id, box_x, box_y, "
+       "box_w, box_h, identity_confidence, anger, disgust, fear, joy, sadness, surprise, "
+       "neutral, pipeline, feature, thumbnail FROM sightings WHERE id = ?1"},
+      {"count_sightings", "SELECT COUNT(*) FROM sightings"},
+      {"relabel", "UPDATE sightings SET person_id = ?2 WHERE id = ?1"},
+      {"begin", "BEGIN IMMEDIATE"},
+      {"commit", "COMMIT"},
+      {"rollback", "ROLLBACK"},
+  };
+  return *stmts;
+}
+
+int64_t Micros(absl::Time t) { return absl::ToUnixMicros(t); }
+
+// Resets the statement (and its bindings) when the scope ends.
+class Bound {
+ public:
+  explicit Bound(sqlite3_stmt* s) : s_(s) {}
+  ~Bound() {
+    sqlite3_reset(s_);
+    sqlite3_clear_bindings(s_);
+  }
+  sqlite3_stmt* get() const { return s_; }
+  void Text(int i, const std::string& v) {
+    sqlite3_bind_text(s_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
+  }
+  void Int(int i, int64_t v) { sqlite3_bind_int64(s_, i, v); }
+  void Real(int i, double v) { sqlite3_bind_double(s_, i, v); }
+  void Floats(int i, const std::vector<float>& v) {
+    if (v.empty()) {
+      sqlite3_bind_null(s_, i);
+    } else {
+      sqlite3_bind_blob(s_, i, v.data(), static_cast<int>(v.size() * sizeof(float)),
+                        SQLITE_TRANSIENT);
+    }
+  }
+  void Blob(int i, const std::string& v) {
+    if (v.empty()) {
+      sqlite3_bind_null(s_, i);
+    } else {
+      sqlite3_bind_blob(s_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
+    }
+  }
+  int Step() { return sqlite3_step(s_); }
+
+ private:
+  sqlite3_stmt* s_;
+};
+
+std::string ColText(sqlite3_stmt* s, int i) {
+  const auto* p = sqlite3_column_text(s, i);
+  return p ? std::string(reinterpret_cast<const char*>(p), sqlite3_column_bytes(s, i)) : "";
+}
+
+std::vector<float> ColFloats(sqlite3_stmt* s, int i) {
+  const void* p = sqlite3_column_blob(s, i);
+  const int n = sqlite3_column_bytes(s, i);
+  std::vector<float> v(static_cast<size_t>(n) / sizeof(float));
+  if (p && !v.empty()) std::memcpy(v.data(), p, v.size() * sizeof(float));
+  return v;
+}
+
+PersonRecord ReadPerson(sqlite3_stmt* s) {
+  PersonRecord p;
+  p.id = sqlite3_column_int64(s, 0);
+  p.classroom = ColText(s, 1);
+  p.name = ColText(s, 2);
+  p.role = ColText(s, 3);
+  p.enrolled_at = absl::FromUnixMicros(sqlite3_column_int64(s, 4));
+  p.num_features = sqlite3_column_int64(s, 5);
+  return p;
+}
+
+absl::StatusOr<int64_t> ParseId(std::string_view s, std::string_view prefix,
+                                std::string_view field, std::string_view what) {
+  int64_t id = 0;
+  if (s.substr(0, prefix.size()) != prefix || !absl::SimpleAtoi(s.substr(prefix.size()), &id) ||
+      id <= 0) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("%s \"%s\" is not a %s id (%s<number>)", field,
+                        std::string(s.substr(0, 64)), what, prefix));
+  }
+  return id;
+}
+
+}  // namespace
+
+std::string PersonIdString(int64_t id) { return absl::StrCat("p_", id); }
+std::string SightingIdString(int64_t id) { return absl::StrCat("s_", id); }
+absl::StatusOr<int64_t> ParsePersonId(std::string_view s, std::string_view field) {
+  return ParseId(s, "p_", field, "person");
+}
+absl::StatusOr<int64_t> ParseSightingId(std::string_view s, std::string_view field) {
+  return ParseId(s, "s_", field, "sighting");
+}
+
+// Rolls back unless Commit() succeeded.
+class FaceStoreTxn {
+ public:
+  FaceStoreTxn(sqlite3_stmt* begin, sqlite3_stmt* commit, sqlite3_stmt* rollback)
+      : commit_(commit), rollback_(rollback) {
+    ok_ = Bound(begin).Step() == SQLITE_DONE;
+  }
+  ~FaceStoreTxn() {
+    if (ok_ && !done_) Bound(rollback_).Step();
+  }
+  bool begun() const { return ok_; }
+  bool Commit() {
+    done_ = Bound(commit_).Step() == SQLITE_DONE;
+    return done_;
+  }
+
+ private:
+  sqlite3_stmt* commit_;
+  sqlite3_stmt* rollback_;
+  bool ok_ = false;
+  bool done_ = false;
+};
+
+absl::StatusOr<std::unique_ptr<FaceStore>> FaceStore::Open(const std::string& path) {
+  sqlite3* db = nullptr;
+  int rc = sqlite3_open_v2(path.c_str(), &db,
+                           SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
+                           nullptr);
+  if (rc != SQLITE_OK) {
+    std::string msg = db ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
+    sqlite3_close(db);
+    return absl::UnavailableError(absl::StrFormat(
+        "cannot open the store %s (store.path / --store): %s", path, msg));
+  }
+  auto store = std::unique_ptr<FaceStore>(new FaceStore(db));
+  sqlite3_busy_timeout(db, 5000);
+  {
+    absl::MutexLock lock(&store->mu_);
+    for (const char* pragma : {"PRAGMA journal_mode=WAL", "PRAGMA synchronous=FULL",
+                               "PRAGMA foreign_keys=ON"}) {
+      if (absl::Status s = store->Exec(pragma); !s.ok()) {
+        return absl::UnavailableError(
+            absl::StrFormat("store %s: %s", path, s.message()));
+      }
+    }
+  }
+  if (absl::Status s = store->Migrate(); !s.ok()) return s;
+  if (absl::Status s = store->Prepare(); !s.ok()) return s;
+  return store;
+}
+
+FaceStore::~FaceStore() {
+  absl::MutexLock lock(&mu_);
+  for (auto& [name, stmt] : stmts_) sqlite3_finalize(stmt);
+  stmts_.clear();
+  sqlite3_close(db_);
+}
+
+absl::Status FaceStore::Error(const char* what) const {
+  return absl::InternalError(absl::StrFormat("store: %s: %s", what, sqlite3_errmsg(db_)));
+}
+
+absl::Status FaceStore::Exec(const char* sql) {
+  char* err = nullptr;
+  if (sqlite3_exec(db_, sql, nullptr, nullptr, &err) != SQLITE_OK) {
+    std::string msg = err ? err : "unknown error";
+    sqlite3_free(err);
+    return absl::InternalError(absl::StrFormat("store: %s", msg));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status FaceStore::Migrate() {
+  absl::MutexLock lock(&mu_);
+  if (absl::Status s = Exec("CREATE TABLE IF NOT EXISTS schema_migrations (version INTEGER "
+                            "PRIMARY KEY, applied_at INTEGER NOT NULL)");
+      !s.ok()) {
+    return s;
+  }
+  sqlite3_stmt* q = nullptr;
+  if (sqlite3_prepare_v2(db_, "SELECT COALESCE(MAX(version), 0) FROM schema_migrations", -1, &q,
+                         nullptr) != SQLITE_OK) {
+    return Error("reading schema_migrations");
+  }
+  int version = 0;
+  if (sqlite3_step(q) == SQLITE_ROW) version = sqlite3_column_int(q, 0);
+  sqlite3_finalize(q);
+  if (version > kSchemaVersion) {
+    return absl::FailedPreconditionError(absl::StrFormat(
+        "the store has schema version %d but this rubid knows only up to %d; it was written by "
+        "a newer rubid",
+        version, kSchemaVersion));
+  }
+  for (int v = version; v < kSchemaVersion; ++v) {
+    std::string sql = absl::StrFormat(
+        "BEGIN IMMEDIATE; %s INSERT INTO schema_migrations (version, applied_at) VALUES (%d, "
+        "%d); COMMIT;",
+        kMigrations[v], v + 1, Micros(absl::Now()));
+    if (absl::Status s = Exec(sql.c_str()); !s.ok()) {
+      Exec("ROLLBACK").IgnoreError();
+      return absl::InternalError(
+          absl::StrFormat("store: migration to schema version %d failed: %s", v + 1, s.message()));
+    }
+  }
+  schema_version_ = kSchemaVersion;
+  return absl::OkStatus();
+}
+
+absl::Status FaceStore::Prepare() {
+  absl::MutexLock lock(&mu_);
+  for (const auto& [name, sql] : Statements()) {
+    sqlite3_stmt* stmt = nullptr;
+    if (sqlite3_prepare_v3(db_, sql, -1, SQLITE_PREPARE_PERSISTENT, &stmt, nullptr) !=
+        SQLITE_OK) {
+      return Error(name.c_str());
+    }
+    stmts_[name] = stmt;
+  }
+  return absl::OkStatus();
+}
+
+sqlite3_stmt* FaceStore::Stmt(const char* name) { return stmts_.at(name); }
+
+absl::StatusOr<PersonRecord> FaceStore::GetPersonLocked(int64_t person_id) {
+  Bound q(Stmt("get_person"));
+  q.Int(1, person_id);
+  int rc = q.Step();
+  if (rc == SQLITE_ROW) return ReadPerson(q.get());
+  if (rc == SQLITE_DONE) {
+    return absl::NotFoundError(
+        absl::StrFormat("person %s is not enrolled", PersonIdString(person_id)));
+  }
+  return Error("reading a person");
+}
+
+absl::Status FaceStore::InsertFeaturesLocked(int64_t person_id, const std::string& pipeline,
+                                             const std::vector<std::vector<float>>& features,
+                                             absl::Time now) {
+  for (const auto& f : features) {
+    Bound q(Stmt("insert_feature"));
+    q.Int(1, person_id);
+    q.Text(2, pipeline);
+    q.Floats(3, f);
+    q.Int(4, Micros(now));
+    if (q.Step() != SQLITE_DONE) return Error("inserting a feature");
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<PersonRecord> FaceStore::AddPerson(const std::string& classroom,
+                                                  const std::string& name, const std::string& role,
+                                                  const std::string& pipeline,
+                                                  const std::vector<std::vector<float>>& features,
+                                                  absl::Time now) {
+  absl::MutexLock lock(&mu_);
+  FaceStoreTxn txn(Stmt("begin"), Stmt("commit"), Stmt("rollback"));
+  if (!txn.begun()) return Error("beginning a transaction");
+  int64_t id = 0;
+  {
+    Bound q(Stmt("insert_person"));
+    q.Text(1, classroom);
+    q.Text(2, name);
+    q.Text(3, role);
+    q.Int(4, Micros(now));
+    int rc = q.Step();
+    if (rc == SQLITE_CONSTRAINT) {
+      return absl::AlreadyExistsError(absl::StrFormat(
+          "a person with that name is already enrolled in classroom \"%s\"; use AddImages to add "
+          "images, or choose another name",
+          classroom));
+    }
+    if (rc != SQLITE_DONE) return Error("inserting a person");
+    id = sqlite3_last_insert_rowid(db_);
+  }
+  if (absl::Status s = InsertFeaturesLocked(id, pipeline, features, now); !s.ok()) return s;
+  auto person = GetPersonLocked(id);
+  if (!person.ok()) return person.status();
+  if (!txn.Commit()) return Error("committing an enrolment");
+  return person;
+}
+
+absl::StatusOr<PersonRecord> FaceStore::AddFeatures(int64_t person_id, const std::string& pipeline,
+                                                    const std::vector<std::vector<float>>& features,
+                                                    absl::Time now) {
+  absl::MutexLock lock(&mu_);
+  FaceStoreTxn txn(Stmt("begin"), Stmt("commit"), Stmt("rollback"));
+  if (!txn.begun()) return Error("beginning a transaction");
+  if (auto p = GetPersonLocked(person_id); !p.ok()) return p.status();
+  if (absl::Status s = InsertFeaturesLocked(person_id, pipeline, features, now); !s.ok()) return s;
+  auto person = GetPersonLocked(person_id);
+  if (!person.ok()) return person.status();
+  if (!txn.Commit()) return Error("committing added images");
+  return person;
+}
+
+absl::StatusOr<PersonRecord> FaceStore::GetPerson(int64_t person_id) {
+  absl::MutexLock lock(&mu_);
+  return GetPersonLocked(person_id);
+}
+
+absl::StatusOr<std::optional<PersonRecord>> FaceStore::FindPerson(const std::string& classroom,
+                                                                  const std::string& name) {
+  absl::MutexLock lock(&mu_);
+  Bound q(Stmt("find_person"));
+  q.Text(1, classroom);
+  q.Text(2, name);
+  int rc = q.Step();
+  if (rc == SQLITE_ROW) return std::optional<PersonRecord>(ReadPerson(q.get()));
+  if (rc == SQLITE_DONE) return std::optional<PersonRecord>();
+  return Error("finding a person");
+}
+
+absl::StatusOr<std::vector<PersonRecord>> FaceStore::ListPeople(const std::string& classroom) {
+  absl::MutexLock lock(&mu_);
+  Bound q(Stmt("list_people"));
+  q.Text(1, classroom);
+  std::vector<PersonRecord> out;
+  int rc;
+  while ((rc = q.Step()) == SQLITE_ROW) out.push_back(ReadPerson(q.get()));
+  if (rc != SQLITE_DONE) return Error("listing people");
+  return out;
+}
+
+absl::StatusOr<int64_t> FaceStore::CountPeople() {
+  absl::MutexLock lock(&mu_);
+  Bound q(Stmt("count_people"));
+  if (q.Step() != SQLITE_ROW) return Error("counting people");
+  return sqlite3_column_int64(q.get(), 0);
+}
+
+absl::StatusOr<DeleteCounts> FaceStore::DeletePerson(int64_t person_id) {
+  absl::MutexLock lock(&mu_);
+  FaceStoreTxn txn(Stmt("begin"), Stmt("commit"), Stmt("rollback"));
+  if (!txn.begun()) return Error("beginning a transaction");
+  if (auto p = GetPersonLocked(person_id); !p.ok()) return p.status();
+  DeleteCounts counts;
+  for (const char* name : {"delete_features", "delete_sightings", "delete_person"}) {
+    Bound q(Stmt(name));
+    q.Int(1, person_id);
+    if (q.Step() != SQLITE_DONE) return Error(name);
+    int64_t changed = sqlite3_changes(db_);
+    if (std::strcmp(name, "delete_features") == 0) counts.features = changed;
+    if (std::strcmp(name, "delete_sightings") == 0) counts.sightings = changed;
+  }
+  if (!txn.Commit()) return Error("committing a deletion");
+  return counts;
+}
+
+absl::StatusOr<std::vector<StoredFeature>> FaceStore::ClassroomFeatures(
+    const std::string& classroom, const std::string& pipeline) {
+  absl::MutexLock lock(&mu_);
+  Bound q(Stmt("classroom_features"));
+  q.Text(1, classroom);
+  q.Text(2, pipeline);
+  std::vector<StoredFeature> out;
+  int rc;
+  while ((rc = q.Step()) == SQLITE_ROW) {
+    out.push_back({sqlite3_column_int64(q.get(), 0), ColFloats(q.get(), 1)});
+  }
+  if (rc != SQLITE_DONE) return Error("reading features");
+  return out;
+}
+
+absl::StatusOr<std::vector<int64_t>> FaceStore::AddSightings(
+    const std::vector<SightingRecord>& sightings) {
+  std::vector<int64_t> ids;
+  if (sightings.empty()) return ids;
+  absl::MutexLock lock(&mu_);
+  FaceStoreTxn txn(Stmt("begin"), Stmt("commit"), Stmt("rollback"));
+  if (!txn.begun()) return Error("beginning a transaction");
+  for (const SightingRecord& r : sightings) {
+    Bound q(Stmt("insert_sighting"));
+    if (r.person_id) q.Int(1, *r.person_id);
+    q.Text(2, r.classroom);
+    q.Text(3, r.robot);
+    q.Text(4, r.camera);
+    q.Int(5, Micros(r.capture_time));
+    q.Text(6, r.activity_id);
+    for (int i = 0; i < 4; ++i) q.Real(7 + i, r.box[i]);
+    q.Real(11, r.identity_confidence);
+    for (int i = 0; i < 7; ++i) q.Real(12 + i, r.expressions[i]);
+    q.Text(19, r.pipeline);
+    q.Floats(20, r.feature);
+    q.Blob(21, r.thumbnail);
+    if (q.Step() != SQLITE_DONE) return Error("inserting a sighting");
+    ids.push_back(sqlite3_last_insert_rowid(db_));
+  }
+  if (!txn.Commit()) return Error("committing sightings");
+  return ids;
+}
+
+absl::StatusOr<SightingRecord> FaceStore::GetSighting(int64_t sighting_id) {
+  absl::MutexLock lock(&mu_);
+  Bound q(Stmt("get_sighting"));
+  q.Int(1, sighting_id);
+  int rc = q.Step();
+  if (rc == SQLITE_DONE) {
+    return absl::NotFoundError(
+        absl::StrFormat("sighting %s does not exist (or was deleted with its person)",
+                        SightingIdString(sighting_id)));
+  }
+  if (rc != SQLITE_ROW) return Error("reading a sighting");
+  sqlite3_stmt* s = q.get();
+  SightingRecord r;
+  if (sqlite3_column_type(s, 0) != SQLITE_NULL) r.person_id = sqlite3_column_int64(s, 0);
+  r.classroom = ColText(s, 1);
+  r.robot = ColText(s, 2);
+  r.camera = ColText(s, 3);
+  r.capture_time = absl::FromUnixMicros(sqlite3_column_int64(s, 4));
+  r.activity_id = ColText(s, 5);
+  for (int i = 0; i < 4; ++i) r.box[i] = static_cast<float>(sqlite3_column_double(s, 6 + i));
+  r.identity_confidence = static_cast<float>(sqlite3_column_double(s, 10));
+  for (int i = 0; i < 7; ++i) {
+    r.expressions[i] = static_cast<float>(sqlite3_column_double(s, 11 + i));
+  }
+  r.pipeline = ColText(s, 18);
+  r.feature = ColFloats(s, 19);
+  if (const void* p = sqlite3_column_blob(s, 20)) {
+    r.thumbnail.assign(static_cast<const char*>(p), sqlite3_column_bytes(s, 20));
+  }
+  return r;
+}
+
+absl::StatusOr<int64_t> FaceStore::CountSightings() {
+  absl::MutexLock lock(&mu_);
+  Bound q(Stmt("count_sightings"));
+  if (q.Step() != SQLITE_ROW) return Error("counting sightings");
+  return sqlite3_column_int64(q.get(), 0);
+}
+
+absl::StatusOr<RelabelOutcome> FaceStore::Relabel(int64_t sighting_id,
+                                                  std::optional<int64_t> person_id) {
+  absl::MutexLock lock(&mu_);
+  FaceStoreTxn txn(Stmt("begin"), Stmt("commit"), Stmt("rollback"));
+  if (!txn.begun()) return Error("beginning a transaction");
+  RelabelOutcome out;
+  {
+    Bound q(Stmt("get_sighting"));
+    q.Int(1, sighting_id);
+    int rc = q.Step();
+    if (rc == SQLITE_DONE) {
+      return absl::NotFoundError(
+          absl::StrFormat("sighting %s does not exist (or was deleted with its person)",
+                          SightingIdString(sighting_id)));
+    }
+    if (rc != SQLITE_ROW) return Error("reading a sighting");
+    if (sqlite3_column_type(q.get(), 0) != SQLITE_NULL) {
+      out.previous = sqlite3_column_int64(q.get(), 0);
+    }
+    out.classroom = ColText(q.get(), 1);
+  }
+  if (person_id) {
+    auto person = GetPersonLocked(*person_id);
+    if (!person.ok()) return person.status();
+    if (person->classroom != out.classroom) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "person %s is enrolled in classroom \"%s\" but sighting %s is from classroom \"%s\"",
+          PersonIdString(*person_id), person->classroom, SightingIdString(sighting_id),
+          out.classroom));
+    }
+  }
+  {
+    Bound q(Stmt("relabel"));
+    q.Int(1, sighting_id);
+    if (person_id) q.Int(2, *person_id);
+    if (q.Step() != SQLITE_DONE) return Error("relabelling a sighting");
+  }
+  if (!txn.Commit()) return Error("committing a relabel");
+  return out;
+}
+
+}  // namespace rubi::server

@@ -1,0 +1,145 @@
+// FaceStore: rubid's embedded SQLite database of enrolled people, their
+// identity features and the sightings of faces in frames.
+//
+// Contract:
+//   - One connection, WAL journal (a file path) or a private in-memory
+//     database (":memory:", tests), synchronous=FULL so a call that returned
+//     OK survives a crash or power loss. All statements are prepared once at
+//     Open; every method runs under one mutex (SQLite serialises writers
+//     anyway) and every multi-row change is one transaction, so a failure
+//     leaves nothing half-written.
+//   - The schema is versioned: table schema_migrations records each applied
+//     migration; Open applies the missing ones in order, each in its own
+//     transaction, and refuses (FAILED_PRECONDITION) a database written by a
+//     newer rubid. Later issues append migrations (activities, sighting
+//     columns) to the list in face_store.cc; never edit an applied one.
+//   - Ids on the wire are "p_<n>" (people) and "s_<n>" (sightings); n is the
+//     table's AUTOINCREMENT key, never reused after deletion.
+//   - Names are personal data: this class never logs.
+// Errors: NOT_FOUND (unknown person / sighting), ALREADY_EXISTS (name taken in
+// the classroom), INVALID_ARGUMENT (a relabel across classrooms), INTERNAL
+// (SQLite failure, with SQLite's message).
+#ifndef RUBI_SERVER_FACE_STORE_H_
+#define RUBI_SERVER_FACE_STORE_H_
+
+#include <array>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+
+struct sqlite3;
+struct sqlite3_stmt;
+
+namespace rubi::server {
+
+std::string PersonIdString(int64_t id);
+std::string SightingIdString(int64_t id);
+// INVALID_ARGUMENT naming `field` when `s` is not "p_<n>" / "s_<n>".
+absl::StatusOr<int64_t> ParsePersonId(std::string_view s, std::string_view field);
+absl::StatusOr<int64_t> ParseSightingId(std::string_view s, std::string_view field);
+
+struct PersonRecord {
+  int64_t id = 0;
+  std::string classroom;
+  std::string name;
+  std::string role;  // "toddler" | "adult" | "teacher"
+  absl::Time enrolled_at;
+  int64_t num_features = 0;
+};
+
+struct SightingRecord {
+  std::optional<int64_t> person_id;  // nullopt = unknown
+  std::string classroom, robot, camera, activity_id;
+  absl::Time capture_time;
+  std::array<float, 4> box{};  // x, y, width, height in frame pixels
+  float identity_confidence = 0.0f;
+  // anger, disgust, fear, joy, sadness, surprise, neutral
+  std::array<float, 7> expressions{};
+  std::string pipeline;         // identity pipeline that computed `feature`
+  std::vector<float> feature;   // kept for relabel / clustering
+  std::string thumbnail;        // JPEG bytes; empty unless privacy.store_thumbnails
+};
+
+struct DeleteCounts {
+  int64_t features = 0;
+  int64_t sightings = 0;
+};
+
+struct RelabelOutcome {
+  std::optional<int64_t> previous;
+  std::string classroom;
+};
+
+struct StoredFeature {
+  int64_t person_id = 0;
+  std::vector<float> feature;
+};
+
+class FaceStore {
+ public:
+  static absl::StatusOr<std::unique_ptr<FaceStore>> Open(const std::string& path);
+  ~FaceStore();
+  FaceStore(const FaceStore&) = delete;
+  FaceStore& operator=(const FaceStore&) = delete;
+
+  int schema_version() const { return schema_version_; }
+
+  // Inserts the person and all features in one transaction.
+  absl::StatusOr<PersonRecord> AddPerson(const std::string& classroom, const std::string& name,
+                                         const std::string& role, const std::string& pipeline,
+                                         const std::vector<std::vector<float>>& features,
+                                         absl::Time now);
+  absl::StatusOr<PersonRecord> AddFeatures(int64_t person_id, const std::string& pipeline,
+                                           const std::vector<std::vector<float>>& features,
+                                           absl::Time now);
+  absl::StatusOr<PersonRecord> GetPerson(int64_t person_id);
+  absl::StatusOr<std::optional<PersonRecord>> FindPerson(const std::string& classroom,
+                                                         const std::string& name);
+  // Empty `classroom` lists all, ordered by classroom then id.
+  absl::StatusOr<std::vector<PersonRecord>> ListPeople(const std::string& classroom);
+  absl::StatusOr<int64_t> CountPeople();
+  // Deletes the person, their features and their sightings in one transaction.
+  absl::StatusOr<DeleteCounts> DeletePerson(int64_t person_id);
+
+  absl::StatusOr<std::vector<StoredFeature>> ClassroomFeatures(const std::string& classroom,
+                                                               const std::string& pipeline);
+
+  // Inserts all sightings in one transaction; returns their ids in order.
+  absl::StatusOr<std::vector<int64_t>> AddSightings(const std::vector<SightingRecord>& sightings);
+  absl::StatusOr<SightingRecord> GetSighting(int64_t sighting_id);
+  absl::StatusOr<int64_t> CountSightings();
+  // `person_id` nullopt marks the sighting unknown. The person must be in the
+  // sighting's classroom.
+  absl::StatusOr<RelabelOutcome> Relabel(int64_t sighting_id, std::optional<int64_t> person_id);
+
+ private:
+  explicit FaceStore(sqlite3* db) : db_(db) {}
+  absl::Status Migrate();
+  absl::Status Prepare();
+  absl::Status Exec(const char* sql) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  absl::Status Error(const char* what) const;
+  sqlite3_stmt* Stmt(const char* name) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  absl::StatusOr<PersonRecord> GetPersonLocked(int64_t person_id)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  absl::Status InsertFeaturesLocked(int64_t person_id, const std::string& pipeline,
+                                    const std::vector<std::vector<float>>& features,
+                                    absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+
+  absl::Mutex mu_;
+  sqlite3* db_;
+  int schema_version_ = 0;
+  std::map<std::string, sqlite3_stmt*> stmts_ ABSL_GUARDED_BY(mu_);
+};
+
+}  // namespace rubi::server
+
+#endif  // RUBI_SERVER_FACE_STORE_H_

@@ -1,0 +1,50 @@
+// Image decoding for frames and enrolment images, hardened against hostile
+// input. Contract:
+//   - The dimensions of JPEG (SOFn marker) and PNG (IHDR chunk) files are read
+//     from the header by our own parser, and an image above `max_pixels` is
+//     refused with RESOURCE_EXHAUSTED before any pixel buffer is allocated
+//     (a decompression bomb costs nothing).
+//   - Truncation is detected structurally (JPEG must end with the EOI marker
+//     FFD9, PNG with the IEND chunk), because cv::imdecode happily returns a
+//     partially grey image for a cut-off JPEG.
+//   - Raw frames must satisfy width * height * channels(format) == bytes.
+//   - Every refusal is INVALID_ARGUMENT (or RESOURCE_EXHAUSTED for the pixel
+//     limit) with a message naming the field, the value and the limit.
+// The result is always 8-bit BGR (3 channels). Thread-safe (no state).
+#ifndef RUBI_SERVER_IMAGE_DECODE_H_
+#define RUBI_SERVER_IMAGE_DECODE_H_
+
+#include <cstdint>
+#include <string_view>
+
+#include <opencv2/core.hpp>
+
+#include "absl/status/statusor.h"
+#include "rubi/v1/perception.pb.h"
+
+namespace rubi::server {
+
+enum class ImageFormat { kJpeg, kPng };
+
+struct ImageHeader {
+  ImageFormat format = ImageFormat::kJpeg;
+  uint32_t width = 0;
+  uint32_t height = 0;
+  int channels = 0;  // components (JPEG) or derived from the PNG colour type
+};
+
+// Parses only the header. INVALID_ARGUMENT for an empty buffer, an unknown
+// signature, a malformed or truncated header, or zero dimensions.
+absl::StatusOr<ImageHeader> ParseImageHeader(std::string_view bytes);
+
+// `field` names the proto field in messages, e.g. "frame.image" or
+// "images[2].image".
+absl::StatusOr<cv::Mat> DecodeImage(const v1::Image& image, int64_t max_pixels,
+                                    std::string_view field);
+
+// Bytes per pixel of a raw format; 0 for UNSPECIFIED / unknown values.
+int ChannelsOf(v1::PixelFormat format);
+
+}  // namespace rubi::server
+
+#endif  // RUBI_SERVER_IMAGE_DECODE_H_

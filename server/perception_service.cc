@@ -1,0 +1,85 @@
+#include "server/perception_service.h"
+
+#include <functional>
+
+#include "server/perception_stream.h"
+#include "server/status.h"
+
+namespace rubi::server {
+namespace {
+
+// Runs `body` on the pool and finishes the unary call from there. gRPC keeps
+// the request and response alive until Finish.
+grpc::ServerUnaryReactor* OffloadUnary(grpc::CallbackServerContext* context, WorkerPool* pool,
+                                       Metrics* metrics, Method method,
+                                       std::function<absl::Status()> body) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  const absl::Time started = absl::Now();
+  pool->Submit([reactor, metrics, method, started, body = std::move(body)] {
+    grpc::Status status = ToGrpcStatus(body());
+    metrics->RecordRpc(method, status.error_code(), absl::Now() - started);
+    reactor->Finish(status);
+  });
+  return reactor;
+}
+
+}  // namespace
+
+grpc::ServerUnaryReactor* PerceptionService::AnalyzeFrame(grpc::CallbackServerContext* context,
+                                                          const v1::Frame* request,
+                                                          v1::FrameAnalysis* response) {
+  FaceEngine* engine = engine_;
+  return OffloadUnary(context, pool_, metrics_, Method::kAnalyzeFrame, [engine, request, response] {
+    absl::Status s = engine->AnalyzeFrame(*request, response);
+    if (!s.ok()) response->Clear();
+    return s;
+  });
+}
+
+grpc::ServerBidiReactor<v1::Frame, v1::FrameAnalysis>* PerceptionService::StreamFrames(
+    grpc::CallbackServerContext* /*context*/) {
+  return new FrameStreamReactor(engine_, pool_, metrics_, default_policy_);
+}
+
+grpc::ServerUnaryReactor* PeopleService::EnrollPerson(grpc::CallbackServerContext* context,
+                                                      const v1::EnrollPersonRequest* request,
+                                                      v1::Person* response) {
+  FaceEngine* engine = engine_;
+  return OffloadUnary(context, pool_, metrics_, Method::kEnrollPerson,
+                      [engine, request, response] { return engine->EnrollPerson(*request, response); });
+}
+
+grpc::ServerUnaryReactor* PeopleService::AddImages(grpc::CallbackServerContext* context,
+                                                   const v1::AddImagesRequest* request,
+                                                   v1::Person* response) {
+  FaceEngine* engine = engine_;
+  return OffloadUnary(context, pool_, metrics_, Method::kAddImages,
+                      [engine, request, response] { return engine->AddImages(*request, response); });
+}
+
+grpc::ServerUnaryReactor* PeopleService::ListPeople(grpc::CallbackServerContext* context,
+                                                    const v1::ListPeopleRequest* request,
+                                                    v1::ListPeopleResponse* response) {
+  FaceEngine* engine = engine_;
+  return OffloadUnary(context, pool_, metrics_, Method::kListPeople,
+                      [engine, request, response] { return engine->ListPeople(*request, response); });
+}
+
+grpc::ServerUnaryReactor* PeopleService::DeletePerson(grpc::CallbackServerContext* context,
+                                                      const v1::DeletePersonRequest* request,
+                                                      v1::DeletePersonResponse* response) {
+  FaceEngine* engine = engine_;
+  return OffloadUnary(context, pool_, metrics_, Method::kDeletePerson, [engine, request, response] {
+    return engine->DeletePerson(*request, response);
+  });
+}
+
+grpc::ServerUnaryReactor* PeopleService::Relabel(grpc::CallbackServerContext* context,
+                                                 const v1::RelabelRequest* request,
+                                                 v1::RelabelResponse* response) {
+  FaceEngine* engine = engine_;
+  return OffloadUnary(context, pool_, metrics_, Method::kRelabel,
+                      [engine, request, response] { return engine->Relabel(*request, response); });
+}
+
+}  // namespace rubi::server

@@ -1,0 +1,67 @@
+// PerceptionService and PeopleService: rubi.v1.Perception and rubi.v1.People
+// on gRPC's callback API. Every call that may take more than microseconds
+// (frame analysis, enrolment, store writes) is handed to the WorkerPool and
+// finished from there, so gRPC's callback threads never block. StreamFrames
+// gets one FrameStreamReactor per stream (server/perception_stream.h). The
+// bodies live in server/face_engine.h; this layer times calls, records
+// rubi_rpc_* metrics and maps statuses (server/status.h).
+#ifndef RUBI_SERVER_PERCEPTION_SERVICE_H_
+#define RUBI_SERVER_PERCEPTION_SERVICE_H_
+
+#include "rubi/v1/people.grpc.pb.h"
+#include "rubi/v1/perception.grpc.pb.h"
+#include "server/face_engine.h"
+#include "server/metrics.h"
+#include "server/worker_pool.h"
+
+namespace rubi::server {
+
+class PerceptionService final : public v1::Perception::CallbackService {
+ public:
+  PerceptionService(FaceEngine* engine, WorkerPool* pool, Metrics* metrics,
+                    v1::DropPolicy default_policy)
+      : engine_(engine), pool_(pool), metrics_(metrics), default_policy_(default_policy) {}
+
+  grpc::ServerUnaryReactor* AnalyzeFrame(grpc::CallbackServerContext* context,
+                                         const v1::Frame* request,
+                                         v1::FrameAnalysis* response) override;
+  grpc::ServerBidiReactor<v1::Frame, v1::FrameAnalysis>* StreamFrames(
+      grpc::CallbackServerContext* context) override;
+
+ private:
+  FaceEngine* engine_;
+  WorkerPool* pool_;
+  Metrics* metrics_;
+  v1::DropPolicy default_policy_;
+};
+
+class PeopleService final : public v1::People::CallbackService {
+ public:
+  PeopleService(FaceEngine* engine, WorkerPool* pool, Metrics* metrics)
+      : engine_(engine), pool_(pool), metrics_(metrics) {}
+
+  grpc::ServerUnaryReactor* EnrollPerson(grpc::CallbackServerContext* context,
+                                         const v1::EnrollPersonRequest* request,
+                                         v1::Person* response) override;
+  grpc::ServerUnaryReactor* AddImages(grpc::CallbackServerContext* context,
+                                      const v1::AddImagesRequest* request,
+                                      v1::Person* response) override;
+  grpc::ServerUnaryReactor* ListPeople(grpc::CallbackServerContext* context,
+                                       const v1::ListPeopleRequest* request,
+                                       v1::ListPeopleResponse* response) override;
+  grpc::ServerUnaryReactor* DeletePerson(grpc::CallbackServerContext* context,
+                                         const v1::DeletePersonRequest* request,
+                                         v1::DeletePersonResponse* response) override;
+  grpc::ServerUnaryReactor* Relabel(grpc::CallbackServerContext* context,
+                                    const v1::RelabelRequest* request,
+                                    v1::RelabelResponse* response) override;
+
+ private:
+  FaceEngine* engine_;
+  WorkerPool* pool_;
+  Metrics* metrics_;
+};
+
+}  // namespace rubi::server
+
+#endif  // RUBI_SERVER_PERCEPTION_SERVICE_H_

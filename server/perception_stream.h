@@ -1,0 +1,75 @@
+// FrameStreamReactor: one StreamFrames call. Frames in, one analysis out per
+// analysed frame, in arrival order.
+//
+// Backpressure (the proto's contract): at most one frame is analysed (on the
+// WorkerPool) and at most one more waits. The drop policy comes from the
+// first frame (UNSPECIFIED: the daemon's faces.stream_drop_policy):
+//   - DROP_OLDEST: reading never stops; a frame arriving while one already
+//     waits replaces it, and the replaced frames are counted in the next
+//     analysis's dropped_before (and rubi_stream_frames_dropped_total).
+//   - WAIT: once a frame waits, no read is posted until the analysing one is
+//     written, so HTTP/2 flow control makes the client's writes block.
+// A bad frame is answered with an analysis carrying `error`; the stream goes
+// on. After the client half-closes, the analysing and waiting frames are
+// still answered, then the stream finishes OK.
+//
+// Threads: reads/writes complete on gRPC threads, analyses run on the pool;
+// the shared state is under mu_, and gRPC operations are started outside it.
+// Finish is only called when no analysis is outstanding, so OnDone (which
+// deletes the reactor) never races a pool task.
+#ifndef RUBI_SERVER_PERCEPTION_STREAM_H_
+#define RUBI_SERVER_PERCEPTION_STREAM_H_
+
+#include <memory>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "grpcpp/grpcpp.h"
+#include "rubi/v1/perception.pb.h"
+#include "server/face_engine.h"
+#include "server/metrics.h"
+#include "server/worker_pool.h"
+
+namespace rubi::server {
+
+class FrameStreamReactor final : public grpc::ServerBidiReactor<v1::Frame, v1::FrameAnalysis> {
+ public:
+  FrameStreamReactor(FaceEngine* engine, WorkerPool* pool, Metrics* metrics,
+                     v1::DropPolicy default_policy);
+
+  void OnReadDone(bool ok) override;
+  void OnWriteDone(bool ok) override;
+  void OnDone() override;
+
+ private:
+  void Dispatch(std::unique_ptr<v1::Frame> frame, uint32_t dropped_before);
+  void Analyze(std::unique_ptr<v1::Frame> frame, uint32_t dropped_before);
+  void FinishOnce(const grpc::Status& status);
+
+  FaceEngine* engine_;
+  WorkerPool* pool_;
+  Metrics* metrics_;
+  const absl::Time started_at_;
+  v1::DropPolicy default_policy_;
+
+  // Touched only by the read path (one read outstanding at a time).
+  v1::Frame incoming_;
+  bool first_ = true;
+  v1::DropPolicy policy_ = v1::DROP_POLICY_DROP_OLDEST;
+  // Touched only by the write path (one write outstanding at a time).
+  v1::FrameAnalysis outgoing_;
+
+  absl::Mutex mu_;
+  std::unique_ptr<v1::Frame> waiting_ ABSL_GUARDED_BY(mu_);
+  uint32_t dropped_ ABSL_GUARDED_BY(mu_) = 0;  // replaced since the waiting slot was last taken
+  bool busy_ ABSL_GUARDED_BY(mu_) = false;     // a frame is analysed or its answer written
+  bool reading_ ABSL_GUARDED_BY(mu_) = false;  // a StartRead is outstanding
+  bool read_closed_ ABSL_GUARDED_BY(mu_) = false;
+  bool finished_ ABSL_GUARDED_BY(mu_) = false;
+  grpc::StatusCode final_code_ ABSL_GUARDED_BY(mu_) = grpc::StatusCode::OK;
+};
+
+}  // namespace rubi::server
+
+#endif  // RUBI_SERVER_PERCEPTION_STREAM_H_
