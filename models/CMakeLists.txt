@@ -26,3 +26,7 @@ endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/aor_learn/CMakeLists.txt)
   add_subdirectory(aor_learn)
 endif()
+
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/analytics/CMakeLists.txt)
+  add_subdirectory(analytics)
+endif()

@@ -384,7 +384,7 @@ std::shared_ptr<const faces::IdentityClassifier> FaceEngine::Train(const std::st
   auto stored = store_->ClassroomFeatures(classroom, PipelineName());
   if (!stored.ok()) {
     spdlog::error("cannot load the features of classroom {}: {}", classroom,
-                  stored.status().message());
+                  std::string(stored.status().message()));
     return nullptr;
   }
   if (stored->empty()) return nullptr;
@@ -396,7 +396,7 @@ std::shared_ptr<const faces::IdentityClassifier> FaceEngine::Train(const std::st
   auto classifier = faces::TrainIdentityClassifier(pipeline_->config().identity, enrolled);
   if (!classifier.ok()) {
     spdlog::error("cannot train the identity classifier of classroom {}: {}", classroom,
-                  classifier.status().message());
+                  std::string(classifier.status().message()));
     return nullptr;
   }
   spdlog::debug("classroom {}: identity classifier over {} feature(s), {} people, threshold {}",

@@ -155,7 +155,7 @@ PersonRecord ReadPerson(sqlite3_stmt* s) {
 absl::StatusOr<int64_t> ParseId(std::string_view s, std::string_view prefix,
                                 std::string_view field, std::string_view what) {
   int64_t id = 0;
-  if (s.substr(0, prefix.size()) != prefix || !absl::SimpleAtoi(s.substr(prefix.size()), &id) ||
+  if (s.substr(0, prefix.size()) != prefix || !absl::SimpleAtoi(absl::string_view(s.data() + prefix.size(), s.size() - prefix.size()), &id) ||
       id <= 0) {
     return absl::InvalidArgumentError(
         absl::StrFormat("%s \"%s\" is not a %s id (%s<number>)", field,

@@ -19,7 +19,7 @@ uint32_t Be32(const unsigned char* p) {
   return (uint32_t{p[0]} << 24) | (uint32_t{p[1]} << 16) | (uint32_t{p[2]} << 8) | p[3];
 }
 
-absl::Status Bad(std::string_view msg) { return absl::InvalidArgumentError(msg); }
+absl::Status Bad(const std::string& msg) { return absl::InvalidArgumentError(msg); }
 
 bool IsSof(unsigned char m) {
   // SOF0..SOF15 except DHT (C4), JPG (C8) and DAC (CC).

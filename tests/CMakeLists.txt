@@ -9,7 +9,7 @@ set(RUBI_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH
 # Every core library that exists (faces and AOR learning arrive as their own
 # targets under models/).
 set(RUBI_CORE_LIBS rubi_models)
-foreach(lib rubi_faces rubi_aor_learn)
+foreach(lib rubi_faces rubi_aor_learn rubi_analytics)
   if(TARGET ${lib})
     list(APPEND RUBI_CORE_LIBS ${lib})
   endif()

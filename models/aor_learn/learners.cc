@@ -340,6 +340,12 @@ BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train, co
     double v = -INFINITY;
     for (double x : root_q)
       if (!std::isnan(x)) v = std::max(v, x);
+    {
+      double lo = INFINITY, hi = -INFINITY;
+      for (double x : root_q)
+        if (!std::isnan(x)) lo = std::min(lo, x), hi = std::max(hi, x);
+      res.informative_roots += hi - lo > 1e-9;
+    }
     res.root_q.push_back(root_q);
     res.root_values.push_back(std::isfinite(v) ? v : 0.0);
     const double nodes = static_cast<double>(tree.Size()) + 1;
@@ -377,7 +383,12 @@ BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train, co
         wsum[imgs[r].track][f] += p[a] * prev[train[imgs[r].track].label] * (vnext - vmin);
         wcount[imgs[r].track][f] += 1;
         if (node < 0) break;
+        // The nearest node may have another history: keep only what this
+        // rollout may still do (non-repeated visits).
         q = tree.node(lvl, node).q;
+        const std::vector<bool> allowed = AllowedActions(m, s);
+        for (int i = 0; i < A; ++i)
+          if (!allowed[i] || q[i] != q[i]) q[i] = kNaN;
         if (std::all_of(q.begin(), q.end(), [](double x) { return std::isnan(x); })) break;
       }
       if (!ro.actions.empty()) res.rollouts.push_back(std::move(ro));

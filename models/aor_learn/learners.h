@@ -55,7 +55,7 @@ QNetworkWeights TrainDql(const ObjectModel& m, const std::vector<BeliefTrack>& t
                          const DqlOptions& o, const Progress& progress = {});
 
 struct BtsOptions {
-  double gamma = 0.5;
+  double gamma = 0.7;
   double epsilon = 2.0;  // Theorem 1's error bound
   double reward = 10.0;  // R_max
   int max_height = 5;    // cap on Theorem 1's h (the episode budget)
@@ -66,7 +66,7 @@ struct BtsOptions {
   // one track (which frames will be right), which no policy can learn.
   int pool_nearest = 1;
   int rollouts_per_root = 2;
-  double softmax_temperature = 1.0;  // pi(b, a) ~ exp(Q / temperature)
+  double softmax_temperature = 0.3;  // pi(b, a) ~ exp(Q / temperature)
   uint64_t seed = 1;
 };
 // Theorem 1: delta = eps (1 - gamma)^2 / (2 R), h = ceil(log_gamma((1 - gamma) eps / (2 R))).
@@ -83,6 +83,7 @@ struct BtsResult {
   std::vector<double> root_values;                 // per root, V(delta(b0))
   std::vector<std::vector<double>> root_q;         // per root, pooled Q (NaN: not allowed)
   std::vector<std::vector<float>> image_weight;    // eq. 6.15 per track, per frame (>= 0)
+  int informative_roots = 0;  // roots whose actions do not all have the same value
   double mean_nodes = 0, max_nodes = 0, ms_per_root = 0;
   int height = 0;
   double delta = 0;

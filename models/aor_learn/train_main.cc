@@ -27,7 +27,7 @@ struct Args {
   fs::path coil = "../shared/data/objects/coil20", data, out;
   uint64_t seed = 1;
   int seeds = 5;
-  int lstm_hidden = 128, lstm_epochs = 8, dql_iterations = 4000, max_actions = 5;
+  int lstm_hidden = 128, lstm_epochs = 3, dql_iterations = 4000, max_actions = 5;
   fs::path docs;
 };
 
@@ -116,9 +116,10 @@ absl::Status RunTrain(const Args& a) {
     }
     ti = std::chrono::steady_clock::now();
     BtsResult bts = RunBts(model, fit.train, bo, Log);
-    Log(absl::StrFormat("i%d bts: h %d, delta %.4f, %d rollouts, mean tree %.1f nodes (max %.0f), "
-                        "%.2f ms/root (%.1fs)",
-                        iter, bts.height, bts.delta, bts.rollouts.size(), bts.mean_nodes,
+    Log(absl::StrFormat("i%d bts: h %d, delta %.4f, %d rollouts, %d/%d roots with unequal action "
+                        "values, mean tree %.1f nodes (max %.0f), %.2f ms/root (%.1fs)",
+                        iter, bts.height, bts.delta, bts.rollouts.size(), bts.informative_roots,
+                        bts.root_q.size(), bts.mean_nodes,
                         bts.max_nodes, bts.ms_per_root, Since(ti)));
     ti = std::chrono::steady_clock::now();
     const std::string pname = iter == 1 ? "lstm" : absl::StrCat("lstm-i", iter);

@@ -16,6 +16,9 @@
 namespace rubi::faces {
 namespace {
 
+// Padding of the landmark-extent box the second landmark pass runs on (enrolment crops).
+constexpr float kCropRefinePadding = 0.4f;
+
 double MsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
@@ -26,14 +29,6 @@ struct Worker {
   std::unique_ptr<FaceRecognitionNet> recognition;  // deep only
   std::unique_ptr<FaceExpressionNet> expression;    // when expressions are on
 };
-
-Expressions MapExpressions(const FaceExpressionNet::Probabilities& p) {
-  // Net order: neutral, happy, sad, angry, fearful, disgusted, surprised.
-  Expressions e;
-  e.neutral = p[0], e.joy = p[1], e.sadness = p[2], e.anger = p[3];
-  e.fear = p[4], e.disgust = p[5], e.surprise = p[6];
-  return e;
-}
 
 absl::Status CheckFrame(const cv::Mat& image) {
   if (image.empty() || image.cols == 0 || image.rows == 0) {
@@ -125,7 +120,14 @@ class PipelineImpl : public FacePipeline {
     Lease lease(*this);
     Worker& w = *lease.worker;
     cv::Rect2f box(0, 0, static_cast<float>(bgr.cols), static_cast<float>(bgr.rows));
-    if (!is_face_crop) {
+    if (is_face_crop) {
+      // A crop is framed unlike a detector box (tighter or looser), and the landmark net was
+      // trained on detector boxes: locate the face once, then run the landmarks again on a
+      // detector-like box around the first estimate (ORL deep: 97.0% -> 98.5%, docs/faces.md).
+      auto first = LandmarksInFrame(*w.landmarks, bgr, box);
+      if (!first.ok()) return first.status();
+      box = MinBboxAlignBox(*first, kCropRefinePadding);
+    } else {
       auto dets = w.detector->Detect(bgr);
       if (!dets.ok()) return dets.status();
       if (dets->empty()) {
@@ -193,7 +195,7 @@ class PipelineImpl : public FacePipeline {
       if (!crop.empty()) {
         auto p = w.expression->RunBgr(crop);
         if (!p.ok()) return p.status();
-        face->expressions = MapExpressions(*p);
+        face->expressions = ExpressionsFromFaceApi(*p);
       }
       times->expression_ms += MsSince(t0);
     }
@@ -222,6 +224,14 @@ class PipelineImpl : public FacePipeline {
 };
 
 }  // namespace
+
+Expressions ExpressionsFromFaceApi(const std::array<float, 7>& p) {
+  static_assert(FaceExpressionNet::kLabels[1][0] == 'h' && FaceExpressionNet::kLabels[6][0] == 's');
+  Expressions e;
+  e.neutral = p[0], e.joy = p[1], e.sadness = p[2], e.anger = p[3];
+  e.fear = p[4], e.disgust = p[5], e.surprise = p[6];
+  return e;
+}
 
 const char* IdentityPipelineName(IdentityPipeline p) {
   return p == IdentityPipeline::kClassic ? "classic" : "deep";

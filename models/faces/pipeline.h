@@ -47,7 +47,7 @@ struct DetectorConfig {
   // YuNet ONNX file (face_detection_yunet_2022mar.onnx works with OpenCV 4.6).
   std::filesystem::path yunet_model;
   float score_threshold = 0.5f;
-  int tiny_input_size = 416;
+  int tiny_input_size = 320;  // 416 misses 18 of 164 Yale faces; 320 is 2x faster (faces.md)
   int min_face_pixels = 24;  // smaller boxes are dropped
 };
 
@@ -126,6 +126,11 @@ absl::StatusOr<std::shared_ptr<const IdentityClassifier>> TrainIdentityClassifie
 struct Expressions {
   float anger = 0, disgust = 0, fear = 0, joy = 0, sadness = 0, surprise = 0, neutral = 0;
 };
+
+// The face-api expression net's softmax (order neutral, happy, sad, angry, fearful, disgusted,
+// surprised) as channels: happy->joy, sad->sadness, angry->anger, fearful->fear,
+// disgusted->disgust, surprised->surprise, neutral->neutral.
+Expressions ExpressionsFromFaceApi(const std::array<float, 7>& probabilities);
 
 struct StageTimes {
   double detect_ms = 0, landmarks_ms = 0, identity_ms = 0, expression_ms = 0;
