@@ -34,6 +34,8 @@ RubiClient::RubiClient(ClientOptions options) : options_(std::move(options)) {
   args.SetMaxSendMessageSize(options_.max_message_bytes);
   channel_ = grpc::CreateCustomChannel(options_.target, grpc::InsecureChannelCredentials(), args);
   stub_ = v1::ActiveRecognition::NewStub(channel_);
+  perception_ = v1::Perception::NewStub(channel_);
+  people_ = v1::People::NewStub(channel_);
 }
 
 bool RubiClient::WaitForConnected(std::chrono::milliseconds timeout) {
@@ -237,6 +239,54 @@ absl::Status EpisodeStream::Finish() {
   }
   final_status_ = ToAbslStatus(stream_->Finish());
   return final_status_;
+}
+
+namespace {
+
+// One unary call with the client's deadline; a gRPC error keeps its code.
+template <typename Stub, typename Req, typename Resp>
+absl::StatusOr<Resp> Call(grpc::Status (Stub::*method)(grpc::ClientContext*, const Req&, Resp*),
+                          Stub* stub, const Req& request, std::chrono::milliseconds timeout) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + timeout);
+  Resp response;
+  grpc::Status s = (stub->*method)(&ctx, request, &response);
+  if (!s.ok()) return ToAbslStatus(s);
+  return response;
+}
+
+}  // namespace
+
+absl::StatusOr<v1::FrameAnalysis> RubiClient::AnalyzeFrame(const v1::Frame& frame) {
+  return Call(&v1::Perception::Stub::AnalyzeFrame, perception_.get(), frame, options_.timeout);
+}
+
+absl::StatusOr<v1::Person> RubiClient::EnrollPerson(const v1::EnrollPersonRequest& request) {
+  return Call(&v1::People::Stub::EnrollPerson, people_.get(), request, options_.timeout);
+}
+
+absl::StatusOr<v1::Person> RubiClient::AddImages(const v1::AddImagesRequest& request) {
+  return Call(&v1::People::Stub::AddImages, people_.get(), request, options_.timeout);
+}
+
+absl::StatusOr<v1::ListPeopleResponse> RubiClient::ListPeople(const std::string& classroom_id) {
+  v1::ListPeopleRequest request;
+  request.set_classroom_id(classroom_id);
+  return Call(&v1::People::Stub::ListPeople, people_.get(), request, options_.timeout);
+}
+
+absl::StatusOr<v1::DeletePersonResponse> RubiClient::DeletePerson(const std::string& person_id) {
+  v1::DeletePersonRequest request;
+  request.set_person_id(person_id);
+  return Call(&v1::People::Stub::DeletePerson, people_.get(), request, options_.timeout);
+}
+
+absl::StatusOr<v1::RelabelResponse> RubiClient::Relabel(const std::string& sighting_id,
+                                                        const std::string& person_id) {
+  v1::RelabelRequest request;
+  request.set_sighting_id(sighting_id);
+  request.set_person_id(person_id);
+  return Call(&v1::People::Stub::Relabel, people_.get(), request, options_.timeout);
 }
 
 }  // namespace rubi::client

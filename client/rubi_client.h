@@ -26,6 +26,8 @@
 #include "absl/status/statusor.h"
 #include "grpcpp/grpcpp.h"
 #include "rubi/v1/active_recognition.grpc.pb.h"
+#include "rubi/v1/people.grpc.pb.h"
+#include "rubi/v1/perception.grpc.pb.h"
 
 namespace rubi::client {
 
@@ -86,12 +88,23 @@ class RubiClient {
 
   absl::StatusOr<std::unique_ptr<EpisodeStream>> OpenEpisodeStream();
 
+  // rubi.v1.Perception / rubi.v1.People (one deadline per call, as above).
+  absl::StatusOr<v1::FrameAnalysis> AnalyzeFrame(const v1::Frame& frame);
+  absl::StatusOr<v1::Person> EnrollPerson(const v1::EnrollPersonRequest& request);
+  absl::StatusOr<v1::Person> AddImages(const v1::AddImagesRequest& request);
+  absl::StatusOr<v1::ListPeopleResponse> ListPeople(const std::string& classroom_id = "");
+  absl::StatusOr<v1::DeletePersonResponse> DeletePerson(const std::string& person_id);
+  absl::StatusOr<v1::RelabelResponse> Relabel(const std::string& sighting_id,
+                                              const std::string& person_id);
+
  private:
   void SetDeadline(grpc::ClientContext* context) const;
 
   ClientOptions options_;
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::ActiveRecognition::Stub> stub_;
+  std::unique_ptr<v1::Perception::Stub> perception_;
+  std::unique_ptr<v1::People::Stub> people_;
 };
 
 }  // namespace rubi::client

@@ -4,6 +4,8 @@
 //   rubictl models [--model M]
 //   rubictl episode --model M --policy P --tracks FILE --track ID [...]
 //   rubictl run --model M --tracks FILE --policy P1,P2 --episodes N --max-steps K [...]
+//   rubictl enroll --classroom C --folder DIR [--role toddler|adult|teacher] [--crops]
+//   rubictl analyze --classroom C IMAGE...
 //
 // `episode` and `run` simulate the robot GERMS-style from a belief-track file
 // (docs/belief-tracks.md): the daemon chooses each action, and the next view
@@ -26,6 +28,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "client/rubi_client.h"
+#include "client/rubictl_faces.h"
 #include "models/aor/tracks.h"
 
 namespace {
@@ -305,7 +308,7 @@ int CmdRun(RubiClient& client, const EpisodeArgs& base, const std::string& polic
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app{"Command-line client for rubid (rubi.v1.ActiveRecognition)"};
+  CLI::App app{"Command-line client for rubid (rubi.v1.ActiveRecognition, Perception, People)"};
   app.require_subcommand(1);
   rubi::client::ClientOptions options;
   double timeout_s = 5.0;
@@ -356,6 +359,23 @@ int main(int argc, char** argv) {
   run_cmd->add_flag("--stream", run.stream, "Use StreamEpisode instead of unary calls");
   run_cmd->add_option("--csv", csv_out, "Also write the table as CSV");
 
+  std::string enroll_classroom, enroll_folder, enroll_role = "toddler";
+  bool enroll_crops = false;
+  CLI::App* enroll = app.add_subcommand(
+      "enroll", "Enrol people from a folder with one sub-folder of images per person");
+  enroll->add_option("--classroom", enroll_classroom, "Classroom id")->required();
+  enroll->add_option("--folder", enroll_folder, "Folder of per-person sub-folders")->required();
+  enroll->add_option("--role", enroll_role, "toddler|adult|teacher")
+      ->check(CLI::IsMember({"toddler", "adult", "teacher"}))
+      ->capture_default_str();
+  enroll->add_flag("--crops", enroll_crops, "The images are tight face crops (skip detection)");
+
+  std::string analyze_classroom;
+  std::vector<std::string> analyze_images;
+  CLI::App* analyze = app.add_subcommand("analyze", "Analyse images and print their faces");
+  analyze->add_option("--classroom", analyze_classroom, "Classroom id")->required();
+  analyze->add_option("images", analyze_images, "Image files")->required();
+
   CLI11_PARSE(app, argc, argv);
   options.timeout = std::chrono::milliseconds(static_cast<int64_t>(timeout_s * 1000));
   RubiClient client(options);
@@ -363,5 +383,10 @@ int main(int argc, char** argv) {
   if (models->parsed()) return CmdModels(client, models_filter);
   if (episode->parsed()) return CmdEpisode(client, ep, track_id, arm_name, start_angle);
   if (run_cmd->parsed()) return CmdRun(client, run, policies, episodes, csv_out);
+  if (enroll->parsed()) {
+    return rubi::client::CmdEnroll(client, enroll_classroom, enroll_folder, enroll_role,
+                                   enroll_crops);
+  }
+  if (analyze->parsed()) return rubi::client::CmdAnalyze(client, analyze_classroom, analyze_images);
   return 2;
 }

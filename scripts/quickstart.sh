@@ -4,5 +4,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
+scripts/fetch-face-models.sh
 scripts/build.sh
 exec scripts/demo.sh

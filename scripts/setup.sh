@@ -7,17 +7,26 @@ set -euo pipefail
 
 packages=(
   # toolchain
-  build-essential cmake git pkg-config ca-certificates clang-format
+  build-essential cmake git pkg-config ca-certificates openssl clang-format
   # gRPC + protobuf
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libabsl-dev
   # core libraries
   libeigen3-dev libspdlog-dev prometheus-cpp-dev libyaml-cpp-dev libcli11-dev nlohmann-json3-dev
   libsqlite3-dev libopencv-dev opencv-data
+  # real photos (OpenCV's sample images) used as clutter by `rubi-train coil`
+  opencv-doc
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
   # foreign client test (Python grpcio)
   python3 python3-grpcio python3-grpc-tools
 )
+
+# Node.js + npm fetch the pinned face-api weights (scripts/fetch-face-models.sh)
+# and run the JS reference the agreement tests compare against. A machine that
+# already has a node on PATH (e.g. a newer one) keeps it.
+if ! command -v node >/dev/null || ! command -v npm >/dev/null; then
+  packages+=(nodejs npm)
+fi
 
 missing=()
 for p in "${packages[@]}"; do

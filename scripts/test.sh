@@ -5,6 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
+scripts/fetch-face-models.sh
 scripts/build.sh
 build=${RUBI_BUILD:-build}
 ctest --test-dir "$build" --output-on-failure --timeout 300 -j "${RUBI_TEST_JOBS:-2}"

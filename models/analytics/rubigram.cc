@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstdint>
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/container/flat_hash_set.h"
@@ -66,11 +67,23 @@ absl::StatusOr<PresenceTable> BuildPresenceTable(std::span<const Activity> activ
   // Two passes: the person order must be known before the table exists.
   std::vector<std::pair<size_t, std::string_view>> hits;
   absl::flat_hash_map<std::string_view, size_t> person_of;
+  hits.reserve(sightings.size());
+  // Sightings arrive grouped by activity and person runs; remembering the
+  // last lookup skips most hashing.
+  std::string_view last_activity;
+  size_t last_row = SIZE_MAX;
+  std::string_view last_person;
   for (const Sighting& s : sightings) {
     if (s.person_id.empty() || !range.Contains(s.time)) continue;
-    auto it = row_of.find(s.activity_id);
-    if (it == row_of.end()) continue;
-    hits.emplace_back(it->second, s.person_id);
+    if (last_row == SIZE_MAX || s.activity_id != last_activity) {
+      auto it = row_of.find(s.activity_id);
+      last_activity = s.activity_id;
+      last_row = it == row_of.end() ? SIZE_MAX - 1 : it->second;
+    }
+    if (last_row == SIZE_MAX - 1) continue;
+    if (!hits.empty() && hits.back().first == last_row && s.person_id == last_person) continue;
+    hits.emplace_back(last_row, s.person_id);
+    last_person = s.person_id;
     person_of.emplace(s.person_id, 0);
   }
   std::vector<std::string> ids;

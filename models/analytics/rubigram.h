@@ -8,7 +8,7 @@
 //   P(x)    = sum_{i : x in S_i} w_i / W
 //   P(x, y) = sum_{i : x, y in S_i} w_i / W
 //   chance_corrected(x, y) = P(x, y) - P(x) P(y)
-// Nodes are the people with support (intervals seen) >= min_support; the
+// Nodes are the people seen in at least max(1, min_support) intervals; the
 // intervals of dropped people still count in W. Every pair of nodes gets an
 // edge, including pairs never seen together. W = 0 (no intervals, or only
 // zero-length ones under kSeconds) gives no nodes and no edges.

@@ -370,6 +370,13 @@ BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train, co
         if (a < 0) break;
         ro.inputs.emplace_back(s.posterior.begin(), s.posterior.end());
         ro.actions.push_back(a);
+        {
+          // When every allowed action has the same value the step teaches nothing.
+          double lo = INFINITY, hi = -INFINITY;
+          for (double x : q)
+            if (!std::isnan(x)) lo = std::min(lo, x), hi = std::max(hi, x);
+          ro.targets.push_back(hi - lo > 1e-9 ? a : -1);
+        }
         const std::vector<double> prev = s.posterior;
         const size_t f = ActionFrame(m, s, a);
         s.Observe(f);
@@ -434,7 +441,7 @@ LstmWeights TrainLstmPolicy(const std::vector<Rollout>& rollouts, int C, int A,
         const Rollout& r = rollouts[order[lo + b]];
         for (size_t t = 0; t < r.actions.size(); ++t) {
           x[t].col(b) = Eigen::Map<const Eigen::VectorXf>(r.inputs[t].data(), C);
-          y[t][b] = r.actions[t];
+          y[t][b] = r.targets[t];
         }
       }
       loss_sum += net.Loss(x, y, &grads);

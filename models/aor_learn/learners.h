@@ -76,6 +76,7 @@ int BtsHeight(const BtsOptions& o);
 struct Rollout {
   std::vector<std::vector<float>> inputs;  // fused posterior after each observation
   std::vector<int> actions;                // action chosen after that observation
+  std::vector<int> targets;                // the action, or -1 where all values tie
 };
 
 struct BtsResult {

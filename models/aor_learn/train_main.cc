@@ -244,10 +244,10 @@ absl::Status RunEval(const Args& a) {
       Row("lstm-i3", models[2], &tests[2], "lstm-i3"),
       Row("random (i3 classifier)", models[2], &tests[2], "random"),
       Row("random NB revisits", models[0], &tests[0], "random", BeliefUpdateKind::kNaiveBayes, false),
-      {"random DR (Dirichlet, revisits)", models[0], &tests[0], "random",
-       BeliefUpdateKind::kDirichlet, false},
-      {"random DN (Dirichlet, non-repeated)", models[0], &tests[0], "random",
-       BeliefUpdateKind::kDirichlet, true},
+      Row("random DR (Dirichlet, revisits)", models[0], &tests[0], "random",
+          BeliefUpdateKind::kDirichlet, false),
+      Row("random DN (Dirichlet, non-repeated)", models[0], &tests[0], "random",
+          BeliefUpdateKind::kDirichlet, true),
   };
   std::vector<EvalResult> results;
   for (int arm = 0; arm < kNumArms; ++arm) {

@@ -32,10 +32,10 @@ std::vector<DetectedFace> Finish(std::vector<DetectedFace> faces, int min_pixels
 
 absl::Status CheckImage(const cv::Mat& image) {
   if (image.empty()) return absl::InvalidArgumentError("the image is empty");
-  if (image.depth() != CV_8U || (image.channels() != 1 && image.channels() != 3 &&
-                                 image.channels() != 4)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "the image must be 8-bit grey, BGR or BGRA; got OpenCV type ", image.type()));
+  if (image.depth() != CV_8U ||
+      (image.channels() != 1 && image.channels() != 3 && image.channels() != 4)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("the image must be 8-bit grey, BGR or BGRA; got OpenCV type ", image.type()));
   }
   return absl::OkStatus();
 }
@@ -153,8 +153,8 @@ absl::StatusOr<DetectorKind> ParseDetectorName(std::string_view name) {
                          DetectorKind::kSsdMobilenetV1, DetectorKind::kYuNet}) {
     if (name == DetectorName(k)) return k;
   }
-  return absl::InvalidArgumentError(
-      absl::StrCat("unknown face detector '", std::string(name), "'; expected haar, tiny, ssd or yunet"));
+  return absl::InvalidArgumentError(absl::StrCat("unknown face detector '", std::string(name),
+                                                 "'; expected haar, tiny, ssd or yunet"));
 }
 
 DetectorKind BestAvailableDetector(const DetectorConfig& config) {
@@ -167,7 +167,8 @@ DetectorKind BestAvailableDetector(const DetectorConfig& config) {
     return DetectorKind::kSsdMobilenetV1;
   }
   std::error_code ec;
-  if (!config.yunet_model.empty() && fs::exists(config.yunet_model, ec)) return DetectorKind::kYuNet;
+  if (!config.yunet_model.empty() && fs::exists(config.yunet_model, ec))
+    return DetectorKind::kYuNet;
   return DetectorKind::kHaar;
 }
 
@@ -183,8 +184,8 @@ absl::StatusOr<std::unique_ptr<FaceDetector>> MakeFaceDetector(const DetectorCon
   std::error_code ec;
   switch (config.kind) {
     case DetectorKind::kHaar: {
-      const fs::path path = config.haar_cascade.empty() ? fs::path(kDefaultHaar)
-                                                        : config.haar_cascade;
+      const fs::path path =
+          config.haar_cascade.empty() ? fs::path(kDefaultHaar) : config.haar_cascade;
       if (!fs::exists(path, ec)) {
         return absl::NotFoundError(absl::StrCat("Haar cascade ", path.string(),
                                                 " not found (Debian package opencv-data)"));
@@ -200,9 +201,9 @@ absl::StatusOr<std::unique_ptr<FaceDetector>> MakeFaceDetector(const DetectorCon
     case DetectorKind::kTinyFaceDetector: {
       if (config.tiny_input_size < 128 || config.tiny_input_size > 608 ||
           config.tiny_input_size % 32 != 0) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            "tiny_input_size must be a multiple of 32 in [128, 608]; got ",
-            config.tiny_input_size));
+        return absl::InvalidArgumentError(
+            absl::StrCat("tiny_input_size must be a multiple of 32 in [128, 608]; got ",
+                         config.tiny_input_size));
       }
       if (config.faceapi_dir.empty()) {
         return absl::NotFoundError(
@@ -236,8 +237,9 @@ absl::StatusOr<std::unique_ptr<FaceDetector>> MakeFaceDetector(const DetectorCon
     }
     case DetectorKind::kYuNet: {
       if (config.yunet_model.empty()) {
-        return absl::NotFoundError("the YuNet detector needs a model file (yunet_model); none is "
-                                   "configured");
+        return absl::NotFoundError(
+            "the YuNet detector needs a model file (yunet_model); none is "
+            "configured");
       }
       if (!fs::exists(config.yunet_model, ec)) {
         return absl::NotFoundError(
@@ -248,8 +250,8 @@ absl::StatusOr<std::unique_ptr<FaceDetector>> MakeFaceDetector(const DetectorCon
         net = cv::FaceDetectorYN::create(config.yunet_model.string(), "", cv::Size(320, 320),
                                          config.score_threshold, 0.3f, 5000);
       } catch (const cv::Exception& e) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            "YuNet model ", config.yunet_model.string(), " cannot be loaded: ", e.what()));
+        return absl::InvalidArgumentError(absl::StrCat("YuNet model ", config.yunet_model.string(),
+                                                       " cannot be loaded: ", e.what()));
       }
       if (net.empty()) {
         return absl::InvalidArgumentError(

@@ -39,10 +39,9 @@ absl::StatusOr<std::vector<cv::Point2f>> LandmarksInFrame(FaceLandmark68Net& net
                                                           const cv::Rect2f& box) {
   const cv::Rect r = ClipBoxToImage(box, image.size());
   if (r.empty()) {
-    return absl::InvalidArgumentError(absl::StrCat("face box (", box.x, ", ", box.y, ", ",
-                                                   box.width, " x ", box.height,
-                                                   ") lies outside the ", image.cols, "x",
-                                                   image.rows, " image"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("face box (", box.x, ", ", box.y, ", ", box.width, " x ", box.height,
+                     ") lies outside the ", image.cols, "x", image.rows, " image"));
   }
   auto pts = net.RunBgr(image(r));
   if (!pts.ok()) return pts.status();

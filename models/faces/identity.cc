@@ -203,9 +203,9 @@ absl::Status Validate(const std::vector<LabelledFeature>& enrolled) {
   if (dims == 0) return absl::InvalidArgumentError("enrolled feature 0 is empty");
   for (size_t i = 0; i < enrolled.size(); ++i) {
     if (enrolled[i].feature.size() != dims) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "enrolled feature ", i, " (person '", enrolled[i].person_id, "') has ",
-          enrolled[i].feature.size(), " values; feature 0 has ", dims));
+      return absl::InvalidArgumentError(
+          absl::StrCat("enrolled feature ", i, " (person '", enrolled[i].person_id, "') has ",
+                       enrolled[i].feature.size(), " values; feature 0 has ", dims));
     }
     if (enrolled[i].person_id.empty()) {
       return absl::InvalidArgumentError(absl::StrCat("enrolled feature ", i, " has no person id"));
@@ -298,8 +298,8 @@ SoftmaxModel FitSoftmax(const MatrixXd& z, const std::vector<int>& labels, int c
       alpha[j] = s.dot(q) / y.dot(s);
       q -= alpha[j] * y;
     }
-    if (!memory.empty()) q *= memory.back().first.dot(memory.back().second) /
-                              memory.back().second.squaredNorm();
+    if (!memory.empty())
+      q *= memory.back().first.dot(memory.back().second) / memory.back().second.squaredNorm();
     for (size_t j = 0; j < memory.size(); ++j) {
       const auto& [s, y] = memory[j];
       q += s * (alpha[j] - y.dot(q) / y.dot(s));
@@ -351,8 +351,8 @@ absl::StatusOr<std::shared_ptr<const IdentityClassifier>> TrainIdentityClassifie
   const Dataset d = MakeDataset(enrolled);
   float threshold = options.threshold_override;
   if (std::isnan(threshold)) {
-    const float fallback = pipeline == IdentityPipeline::kDeep ? kDeepFallbackThreshold
-                                                               : kClassicFallbackThreshold;
+    const float fallback =
+        pipeline == IdentityPipeline::kDeep ? kDeepFallbackThreshold : kClassicFallbackThreshold;
     threshold = CalibrateThreshold(HeldOut(pipeline, d).genuine, kKeepGenuine, fallback);
   }
   auto scorer = TrainScorer(pipeline, d.x, d.labels, static_cast<int>(d.names.size()));

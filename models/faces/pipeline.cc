@@ -36,9 +36,9 @@ absl::Status CheckFrame(const cv::Mat& image) {
   }
   if (image.depth() != CV_8U ||
       (image.channels() != 1 && image.channels() != 3 && image.channels() != 4)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "the image must be 8-bit grey, BGR or BGRA; got ", image.channels(),
-        " channel(s) of OpenCV depth ", image.depth()));
+    return absl::InvalidArgumentError(
+        absl::StrCat("the image must be 8-bit grey, BGR or BGRA; got ", image.channels(),
+                     " channel(s) of OpenCV depth ", image.depth()));
   }
   return absl::OkStatus();
 }
@@ -133,8 +133,7 @@ class PipelineImpl : public FacePipeline {
       if (dets->empty()) {
         return absl::InvalidArgumentError(absl::StrCat(
             "no face found in the image (", DetectorName(config_.detector.kind),
-            " detector, faces smaller than ", config_.detector.min_face_pixels,
-            " px ignored)"));
+            " detector, faces smaller than ", config_.detector.min_face_pixels, " px ignored)"));
       }
       if (dets->size() > 1) {
         return absl::InvalidArgumentError(absl::StrCat(
@@ -240,8 +239,8 @@ const char* IdentityPipelineName(IdentityPipeline p) {
 absl::StatusOr<IdentityPipeline> ParseIdentityPipeline(std::string_view name) {
   if (name == "classic") return IdentityPipeline::kClassic;
   if (name == "deep") return IdentityPipeline::kDeep;
-  return absl::InvalidArgumentError(
-      absl::StrCat("unknown identity pipeline '", std::string(name), "'; expected classic or deep"));
+  return absl::InvalidArgumentError(absl::StrCat("unknown identity pipeline '", std::string(name),
+                                                 "'; expected classic or deep"));
 }
 
 absl::StatusOr<std::unique_ptr<FacePipeline>> FacePipeline::Create(const PipelineConfig& config) {

@@ -17,15 +17,14 @@
 #define RUBI_MODELS_FACES_PIPELINE_H_
 
 #include <array>
-#include <limits>
 #include <filesystem>
+#include <limits>
 #include <memory>
+#include <opencv2/core.hpp>
 #include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
-
-#include <opencv2/core.hpp>
 
 #include "absl/status/statusor.h"
 
@@ -48,7 +47,7 @@ struct DetectorConfig {
   std::filesystem::path yunet_model;
   float score_threshold = 0.5f;
   int tiny_input_size = 320;  // 416 misses 18 of 164 Yale faces; 320 is 2x faster (faces.md)
-  int min_face_pixels = 24;  // smaller boxes are dropped
+  int min_face_pixels = 24;   // smaller boxes are dropped
 };
 
 struct DetectedFace {
@@ -89,7 +88,7 @@ struct LabelledFeature {
 
 struct IdentityResult {
   bool known = false;
-  std::string person_id;   // empty when unknown
+  std::string person_id;    // empty when unknown
   float confidence = 0.0f;  // [0, 1]
   float distance = 0.0f;    // pipeline-specific; compared with threshold
   float threshold = 0.0f;
@@ -138,8 +137,8 @@ struct StageTimes {
 
 struct AnalyzedFace {
   DetectedFace detection;
-  std::vector<cv::Point2f> landmarks;  // 68 points in frame pixels (empty if not run)
-  std::vector<float> feature;          // identity feature of the configured pipeline
+  std::vector<cv::Point2f> landmarks;      // 68 points in frame pixels (empty if not run)
+  std::vector<float> feature;              // identity feature of the configured pipeline
   std::optional<IdentityResult> identity;  // set when a classifier was given
   Expressions expressions;
 };

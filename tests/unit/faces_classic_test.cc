@@ -20,12 +20,12 @@ TEST(Lbp, CodeOfHandMadePatch) {
 
 TEST(Lbp, UniformTableHas58UniformCodes) {
   const auto& t = UniformLbpTable();
-  EXPECT_EQ(t[0], 0);           // 00000000: first uniform code
-  EXPECT_EQ(t[1], 1);           // 00000001
-  EXPECT_EQ(t[2], 2);           // 00000010
-  EXPECT_EQ(t[3], 3);           // 00000011
-  EXPECT_EQ(t[5], 58);          // 00000101: 4 transitions
-  EXPECT_EQ(t[255], 57);        // the last uniform code
+  EXPECT_EQ(t[0], 0);            // 00000000: first uniform code
+  EXPECT_EQ(t[1], 1);            // 00000001
+  EXPECT_EQ(t[2], 2);            // 00000010
+  EXPECT_EQ(t[3], 3);            // 00000011
+  EXPECT_EQ(t[5], 58);           // 00000101: 4 transitions
+  EXPECT_EQ(t[255], 57);         // the last uniform code
   EXPECT_EQ(t[0b11011100], 58);  // the patch above: 4 transitions
   int uniform = 0;
   for (int c = 0; c < 256; ++c) uniform += t[c] < 58;

@@ -112,7 +112,8 @@ std::vector<LabelledFeature> Clusters(int per_class, double offset) {
     for (int i = 0; i < per_class; ++i) {
       std::vector<float> f(8);
       for (int k = 0; k < 8; ++k) {
-        f[k] = static_cast<float>((k == c ? 3.0 : 0.0) + 0.3 * std::sin(17.0 * i + 5.0 * k + offset));
+        f[k] =
+            static_cast<float>((k == c ? 3.0 : 0.0) + 0.3 * std::sin(17.0 * i + 5.0 * k + offset));
       }
       out.push_back({"p" + std::to_string(c), f});
     }

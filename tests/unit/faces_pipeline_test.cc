@@ -29,12 +29,12 @@ bool HaveWeights() {
   return fs::exists(FaceApiDir() / "face_recognition_model-weights_manifest.json");
 }
 
-#define REQUIRE_WEIGHTS()                                                               \
-  if (!HaveWeights())                                                                   \
-  GTEST_SKIP() << "face-api weights not in " << FaceApiDir()                            \
+#define REQUIRE_WEIGHTS()                                    \
+  if (!HaveWeights())                                        \
+  GTEST_SKIP() << "face-api weights not in " << FaceApiDir() \
                << " (run scripts/fetch-face-models.sh or set RUBI_FACEAPI_DIR)"
-#define REQUIRE_DATA(sub)                                                                \
-  if (!fs::exists(kFaces / sub))                                                         \
+#define REQUIRE_DATA(sub)        \
+  if (!fs::exists(kFaces / sub)) \
   GTEST_SKIP() << (kFaces / sub) << " absent (shared test data; see ../shared/data/README.md)"
 
 cv::Mat Yale(const std::string& name) {
@@ -121,8 +121,8 @@ TEST(Pipeline, AnalyzeOneFace) {
   ASSERT_EQ(r->faces.size(), 1u);
   const AnalyzedFace& f = r->faces[0];
   ASSERT_EQ(f.landmarks.size(), 68u);
-  const cv::Rect2f grown(f.detection.box.x - 20, f.detection.box.y - 20,
-                         f.detection.box.width + 40, f.detection.box.height + 40);
+  const cv::Rect2f grown(f.detection.box.x - 20, f.detection.box.y - 20, f.detection.box.width + 40,
+                         f.detection.box.height + 40);
   for (const cv::Point2f& q : f.landmarks) EXPECT_TRUE(grown.contains(q)) << q;
   // Eyes above the mouth, left eye left of the right eye.
   EXPECT_LT(f.landmarks[36].x, f.landmarks[45].x);
@@ -130,8 +130,7 @@ TEST(Pipeline, AnalyzeOneFace) {
   EXPECT_EQ(f.feature.size(), 128u);
   EXPECT_FALSE(f.identity.has_value());
   const Expressions& e = f.expressions;
-  EXPECT_NEAR(e.anger + e.disgust + e.fear + e.joy + e.sadness + e.surprise + e.neutral, 1.0,
-              1e-4);
+  EXPECT_NEAR(e.anger + e.disgust + e.fear + e.joy + e.sadness + e.surprise + e.neutral, 1.0, 1e-4);
   EXPECT_GT(e.joy, 0.9f);  // a broad smile
   EXPECT_GT(r->times.detect_ms, 0);
   EXPECT_GT(r->times.identity_ms, 0);
@@ -151,8 +150,8 @@ TEST(Pipeline, AnalyzeOneFace) {
   EXPECT_TRUE(r->faces[0].identity->known);
   EXPECT_EQ(r->faces[0].identity->person_id, "subject03");
 
-  auto classic = TrainIdentityClassifier(IdentityPipeline::kClassic,
-                                         {{"x", std::vector<float>(10, 0.0f)}});
+  auto classic =
+      TrainIdentityClassifier(IdentityPipeline::kClassic, {{"x", std::vector<float>(10, 0.0f)}});
   ASSERT_TRUE(classic.ok());
   EXPECT_EQ((*p)->Analyze(happy, classic->get()).status().code(),
             absl::StatusCode::kInvalidArgument);
@@ -175,9 +174,9 @@ TEST(Pipeline, EnrolmentRefusesNoFaceAndTwoFaces) {
   cv::hconcat(Yale("subject01.normal"), Yale("subject05.normal"), two);
   auto both = (*p)->EnrollmentFeature(two, false);
   EXPECT_EQ(both.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(both.status().message().find(
-                "2 faces found; an enrolment image must show exactly one face"),
-            std::string::npos)
+  EXPECT_NE(
+      both.status().message().find("2 faces found; an enrolment image must show exactly one face"),
+      std::string::npos)
       << both.status();
   // Analyze sees both, largest first; max_faces caps.
   auto r = (*p)->Analyze(two, nullptr);

@@ -236,8 +236,8 @@ void PlotRoc(const std::map<std::string, std::vector<std::array<double, 3>>>& cu
               cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   cv::putText(img, "FAR (strangers accepted)", cv::Point(w / 2 - 90, h - 18),
               cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
-  cv::putText(img, "TAR", cv::Point(8, h / 2), cv::FONT_HERSHEY_SIMPLEX, 0.45,
-              cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+  cv::putText(img, "TAR", cv::Point(8, h / 2), cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(0, 0, 0),
+              1, cv::LINE_AA);
   cv::putText(img, "circle = calibrated threshold", cv::Point(w - m - 230, h - m - 10),
               cv::FONT_HERSHEY_SIMPLEX, 0.4, cv::Scalar(80, 80, 80), 1, cv::LINE_AA);
   std::error_code ec;
@@ -245,11 +245,11 @@ void PlotRoc(const std::map<std::string, std::vector<std::array<double, 3>>>& cu
   cv::imwrite(png.string(), img);
 }
 
-
 bool EvaluateYale(const std::vector<Image>& yale, const fs::path& faceapi, const fs::path& yunet,
                   std::ostringstream& md) {
   // ---- detection rate per detector -------------------------------------------------------
-  md << "\n### Yale: detection\n\n" << yale.size()
+  md << "\n### Yale: detection\n\n"
+     << yale.size()
      << " images (320x243 grey scenes, one person each). `one face` = exactly one box "
         "(the right answer); `>= 1` = at least one. min_face_pixels 24, score threshold 0.5.\n\n"
         "| detector | one face | >= 1 face | median ms/image |\n|---|---|---|---|\n";
@@ -280,8 +280,8 @@ bool EvaluateYale(const std::vector<Image>& yale, const fs::path& faceapi, const
     for (const Image& im : yale) {
       const auto t0 = std::chrono::steady_clock::now();
       auto r = (*det)->Detect(im.pixels);
-      ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
-                       .count());
+      ms.push_back(
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
       if (!r.ok()) continue;
       one += r->size() == 1;
       any += !r->empty();
@@ -333,7 +333,8 @@ bool EvaluateYale(const std::vector<Image>& yale, const fs::path& faceapi, const
       if (r.ok() && !r->faces.empty()) {
         const AnalyzedFace& f = r->faces[0];  // largest
         cell.first += f.identity && f.identity->person_id == im.person;
-        if (id == IdentityPipeline::kDeep && im.tag == "happy") joy_happy.push_back(f.expressions.joy);
+        if (id == IdentityPipeline::kDeep && im.tag == "happy")
+          joy_happy.push_back(f.expressions.joy);
       }
     }
     if (id == IdentityPipeline::kDeep) {
@@ -420,7 +421,8 @@ int main(int argc, char** argv) {
   std::map<std::string, std::vector<std::vector<float>>> feats;
   md << "### ORL closed set\n\nProtocol: all 40 people, images 1-5 enrol, 6-10 test (200 tests). "
         "Each ORL image is a pre-cropped face, so it is its own face box (`is_face_crop`): 68 "
-        "landmarks on the whole image, then the pipeline's crop. Nearest class, no rejection.\n\n"
+        "landmarks on the whole image, a second landmark pass on that estimate's box grown by "
+        "40%, then the pipeline's crop. Nearest class, no rejection.\n\n"
         "| pipeline | accuracy |\n|---|---|\n";
   for (const Variant& v : variants) {
     PipelineConfig c = BaseConfig(faceapi, yunet, v.id);
@@ -459,9 +461,11 @@ int main(int argc, char** argv) {
     const auto rows = Roc(o);
     curves[short_name] = rows;
     chosen[short_name] = {o.tar / 100.0, 1.0 - o.reject_strangers / 100.0};
-    roc_md << "\n" << short_name << " ROC (every 10th operating point of " << rows.size()
-           << "):\n\n| threshold | TAR | FAR |\n|---|---|---|\n";
-    for (size_t i = 0; i < rows.size(); i += std::max<size_t>(1, rows.size() / 12)) {
+    const size_t step = std::max<size_t>(1, rows.size() / 12);
+    roc_md << "\n"
+           << short_name << " ROC (every " << step << "th of the " << rows.size()
+           << " operating points, and the last):\n\n| threshold | TAR | FAR |\n|---|---|---|\n";
+    for (size_t i = 0; i < rows.size(); i += step) {
       roc_md << absl::StrFormat("| %.3f | %.3f | %.3f |\n", rows[i][0], rows[i][1], rows[i][2]);
     }
     roc_md << absl::StrFormat("| %.3f | %.3f | %.3f |\n", rows.back()[0], rows.back()[1],
@@ -479,10 +483,9 @@ int main(int argc, char** argv) {
       return 1;
     }
   }
-  md << absl::StrFormat("\nTotal evaluation time %.0f s (%d OpenCV thread(s)).\n",
-                        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start)
-                            .count(),
-                        threads);
+  md << absl::StrFormat(
+      "\nTotal evaluation time %.0f s (%d OpenCV thread(s)).\n",
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count(), threads);
   if (!rubi::faces::tools::WriteResultsSection(out, "eval", md.str())) {
     std::fprintf(stderr, "cannot write %s\n", out.c_str());
     return 1;

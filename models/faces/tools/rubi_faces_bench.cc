@@ -1,0 +1,168 @@
+// rubi-faces-bench: per-stage latency of the in-process face pipeline on 640x480 frames with 1, 2
+// and 3 faces (Yale scenes pasted on a grey canvas), single-threaded by default, and frames/s.
+// Writes the "bench" section of docs/faces-results.md with the exact command.
+//   rubi-faces-bench --shared ../shared --faceapi var/models/face-api --out docs/faces-results.md
+// --target HOST:PORT is reserved for driving a running rubid's Perception.StreamFrames with the
+// same frames (issue 3 item 9); the gRPC client lives in the server tree, so this tool only says
+// so until that side lands.
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <numeric>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_format.h"
+#include "models/faces/pipeline.h"
+#include "models/faces/tools/results_file.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using namespace rubi::faces;  // NOLINT: a tool's main file
+
+// 640x480 grey canvas with `n` Yale scenes (320x243, one face each) at fixed places.
+cv::Mat Frame(const fs::path& yale, int n) {
+  static const char* kWho[] = {"subject02.normal", "subject05.happy", "subject09.surprised"};
+  static const cv::Point kAt[] = {{0, 0}, {320, 0}, {160, 237}};
+  cv::Mat canvas(480, 640, CV_8UC3, cv::Scalar(120, 120, 120));
+  for (int i = 0; i < n; ++i) {
+    cv::Mat g = cv::imread((yale / (std::string(kWho[i]) + ".png")).string(), cv::IMREAD_COLOR);
+    if (g.empty()) return cv::Mat();
+    g.copyTo(canvas(cv::Rect(kAt[i], g.size())));
+  }
+  return canvas;
+}
+
+std::string LoadAverage() {
+  std::ifstream in("/proc/loadavg");
+  std::string one;
+  in >> one;
+  return one.empty() ? "unknown" : one;
+}
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : v[v.size() / 2];
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app("Per-stage latency and frames/s of the in-process face pipeline");
+  std::string shared = "../shared", faceapi = "var/models/face-api", out, detector = "tiny";
+  std::string target, identity = "deep";
+  int iterations = 30, threads = 1, tiny_size = 0;
+  app.add_option("--shared", shared, "shared folder (data/faces/yale/png)");
+  app.add_option("--faceapi", faceapi, "face-api weights directory");
+  app.add_option("--out", out, "Markdown file to write the 'bench' section into (optional)");
+  app.add_option("--detector", detector, "haar | tiny | ssd | yunet");
+  app.add_option("--identity", identity, "deep | classic");
+  app.add_option("--tiny-size", tiny_size, "tiny detector input (default: the config default)");
+  app.add_option("--iterations", iterations, "timed frames per face count")
+      ->check(CLI::Range(1, 100000));
+  app.add_option("--threads", threads, "cv::setNumThreads")->check(CLI::Range(1, 64));
+  app.add_option("--target", target, "HOST:PORT of a running rubid (StreamFrames; reserved)");
+  CLI11_PARSE(app, argc, argv);
+  cv::setNumThreads(threads);
+  std::string command = "rubi-faces-bench";
+  for (int i = 1; i < argc; ++i) command += std::string(" ") + argv[i];
+
+  auto kind = ParseDetectorName(detector);
+  auto id = ParseIdentityPipeline(identity);
+  if (!kind.ok() || !id.ok()) {
+    std::fprintf(stderr, "%s\n", (!kind.ok() ? kind.status() : id.status()).ToString().c_str());
+    return 2;
+  }
+  PipelineConfig c;
+  c.detector.faceapi_dir = faceapi;
+  c.detector.kind = *kind;
+  c.detector.yunet_model = fs::path(shared) / "models/yunet/face_detection_yunet_2022mar.onnx";
+  if (tiny_size) c.detector.tiny_input_size = tiny_size;
+  c.identity = *id;
+  c.workers = 1;
+  auto p = FacePipeline::Create(c);
+  if (!p.ok()) {
+    std::fprintf(stderr, "%s\n", p.status().ToString().c_str());
+    return 1;
+  }
+  const fs::path yale = fs::path(shared) / "data/faces/yale/png";
+  // A classifier over three enrolled people so that the identity stage includes the decision.
+  std::vector<LabelledFeature> enrolled;
+  for (const char* who : {"subject02", "subject05", "subject09"}) {
+    cv::Mat g = cv::imread((yale / (std::string(who) + ".noglasses.png")).string());
+    auto f = g.empty() ? absl::StatusOr<std::vector<float>>(absl::NotFoundError(who))
+                       : (*p)->EnrollmentFeature(g, false);
+    if (f.ok()) enrolled.push_back({who, *f});
+  }
+  auto clf = TrainIdentityClassifier(*id, enrolled);
+  const IdentityClassifier* classifier = clf.ok() ? clf->get() : nullptr;
+
+  std::ostringstream md;
+  md << "## Speed (rubi-faces-bench)\n\nCommand:\n\n```\n"
+     << command << "\n```\n\n"
+     << "640x480 frames: a grey canvas with 1-3 Yale scenes pasted on it (faces ~110 px). "
+     << DetectorName(c.detector.kind) << " detector"
+     << (c.detector.kind == DetectorKind::kTinyFaceDetector
+             ? absl::StrFormat(" (input %d)", c.detector.tiny_input_size)
+             : std::string())
+     << ", " << IdentityPipelineName(c.identity) << " identity with a 3-person classifier, "
+     << "expressions on; " << threads << " OpenCV thread(s), one Analyze call at a time; "
+     << "median of " << iterations << " frames after 3 warm-up frames. Identity = crop + "
+     << "descriptor + classifier.\n\n"
+     << "| faces | found | detect ms | landmarks ms | identity ms | expression ms | total ms | "
+        "min total ms | frames/s |\n|---|---|---|---|---|---|---|---|---|\n";
+  for (int n = 1; n <= 3; ++n) {
+    const cv::Mat frame = Frame(yale, n);
+    if (frame.empty()) {
+      std::fprintf(stderr, "Yale images not found under %s\n", yale.string().c_str());
+      return 1;
+    }
+    std::vector<double> det, lm, idt, ex, total;
+    size_t found = 0;
+    for (int i = 0; i < iterations + 3; ++i) {
+      const auto t0 = std::chrono::steady_clock::now();
+      auto r = (*p)->Analyze(frame, classifier);
+      const double ms =
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      if (!r.ok()) {
+        std::fprintf(stderr, "%s\n", r.status().ToString().c_str());
+        return 1;
+      }
+      if (i < 3) continue;
+      found = r->faces.size();
+      det.push_back(r->times.detect_ms), lm.push_back(r->times.landmarks_ms);
+      idt.push_back(r->times.identity_ms), ex.push_back(r->times.expression_ms);
+      total.push_back(ms);
+    }
+    const double mean = std::accumulate(total.begin(), total.end(), 0.0) / total.size();
+    const std::string row =
+        absl::StrFormat("| %d | %zu | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f |\n", n, found,
+                        Median(det), Median(lm), Median(idt), Median(ex), Median(total),
+                        *std::min_element(total.begin(), total.end()), 1000.0 / mean);
+    md << row;
+    std::printf("%s", row.c_str());
+    std::fflush(stdout);
+  }
+  md << "\nframes/s = 1000 / mean total ms of one thread (in-process, no decoding). Stage "
+        "columns are medians; `min total` is the fastest frame, the best estimate of an "
+        "uncontended core when other processes share the machine (load average at run time: "
+     << LoadAverage() << ").\n";
+  if (!target.empty()) {
+    std::printf(
+        "--target %s: driving rubid's StreamFrames is not built into this tool yet (the "
+        "Perception client lands with the server side); in-process figures only.\n",
+        target.c_str());
+  }
+  if (!out.empty() && !rubi::faces::tools::WriteResultsSection(out, "bench", md.str())) {
+    std::fprintf(stderr, "cannot write %s\n", out.c_str());
+    return 1;
+  }
+  return 0;
+}
