@@ -9,3 +9,10 @@ target_link_libraries(rubictl PRIVATE rubi_client rubi_models rubi_faces CLI11::
   absl::strings absl::str_format absl::time)
 # The end-to-end tests and the demo need rubi-sim whenever they need rubictl.
 add_dependencies(rubictl rubi-sim)
+
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/CMakeLists.txt)
+  add_subdirectory(dashboard)
+endif()
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/robot_sim/CMakeLists.txt)
+  add_subdirectory(robot_sim)
+endif()

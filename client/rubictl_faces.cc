@@ -5,9 +5,8 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
-#include <utility>
-
 #include <opencv2/imgcodecs.hpp>
+#include <utility>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/str_format.h"
@@ -19,8 +18,8 @@ namespace fs = std::filesystem;
 namespace {
 
 bool IsImageFile(const fs::path& p) {
-  static const char* kExts[] = {".jpg", ".jpeg", ".png", ".pgm", ".ppm", ".pnm",
-                                ".bmp", ".tif",  ".tiff", ".webp"};
+  static const char* kExts[] = {".jpg", ".jpeg", ".png", ".pgm",  ".ppm",
+                                ".pnm", ".bmp",  ".tif", ".tiff", ".webp"};
   std::string ext = absl::AsciiStrToLower(p.extension().string());
   return std::any_of(std::begin(kExts), std::end(kExts), [&](const char* e) { return ext == e; });
 }
@@ -138,8 +137,8 @@ int CmdEnroll(RubiClient& client, const std::string& classroom, const std::strin
       ++failures;
       continue;
     }
-    std::printf("enrolled %s as %s in %s (%u images)\n", name.c_str(),
-                person->person_id().c_str(), classroom.c_str(), person->num_images());
+    std::printf("enrolled %s as %s in %s (%u images)\n", name.c_str(), person->person_id().c_str(),
+                classroom.c_str(), person->num_images());
   }
   std::printf("%zu enrolled, %d failed\n", people.size() - failures, failures);
   return failures == 0 ? 0 : 1;
@@ -183,24 +182,24 @@ int CmdAnalyze(RubiClient& client, const std::string& classroom,
       std::string who;
       if (f.identity().known()) {
         auto it = names.find(f.identity().person_id());
-        who = absl::StrFormat("%s (%s)",
-                              it != names.end() ? it->second : f.identity().person_id(),
+        who = absl::StrFormat("%s (%s)", it != names.end() ? it->second : f.identity().person_id(),
                               f.identity().person_id());
       } else {
         who = "unknown";
       }
       const v1::Expressions& e = f.expressions();
       std::vector<std::pair<float, const char*>> ex = {
-          {e.anger(), "anger"},     {e.disgust(), "disgust"}, {e.fear(), "fear"},
-          {e.joy(), "joy"},         {e.sadness(), "sadness"}, {e.surprise(), "surprise"},
+          {e.anger(), "anger"},    {e.disgust(), "disgust"}, {e.fear(), "fear"},
+          {e.joy(), "joy"},        {e.sadness(), "sadness"}, {e.surprise(), "surprise"},
           {e.neutral(), "neutral"}};
-      std::sort(ex.begin(), ex.end(), [](const auto& x, const auto& y) { return x.first > y.first; });
+      std::sort(ex.begin(), ex.end(),
+                [](const auto& x, const auto& y) { return x.first > y.first; });
       std::printf(
           "  face %d: box %.0f,%.0f %.0fx%.0f score %.2f  identity %s confidence %.2f  "
           "expressions %s %.2f, %s %.2f, %s %.2f  sighting %s\n",
-          i + 1, f.box().x(), f.box().y(), f.box().width(), f.box().height(),
-          f.detection_score(), who.c_str(), f.identity().confidence(), ex[0].second, ex[0].first,
-          ex[1].second, ex[1].first, ex[2].second, ex[2].first, f.sighting_id().c_str());
+          i + 1, f.box().x(), f.box().y(), f.box().width(), f.box().height(), f.detection_score(),
+          who.c_str(), f.identity().confidence(), ex[0].second, ex[0].first, ex[1].second,
+          ex[1].first, ex[2].second, ex[2].first, f.sighting_id().c_str());
     }
   }
   return failures == 0 ? 0 : 1;

@@ -130,7 +130,8 @@ std::optional<int> ParseFlags(int argc, char** argv, Flags* flags) {
   app.add_option("--faceapi-dir", flags->faceapi_dir, "face-api weights directory");
   app.add_option("--face-detector", flags->face_detector, "auto|tiny|ssd|haar|yunet");
   app.add_option("--face-identity", flags->face_identity, "deep|classic");
-  app.add_option("--yunet-model", flags->yunet_model, "YuNet ONNX file (for --face-detector yunet)");
+  app.add_option("--yunet-model", flags->yunet_model,
+                 "YuNet ONNX file (for --face-detector yunet)");
   app.add_option("--face-workers", flags->face_workers,
                  "Threads analysing frames (0: one per core)");
   app.add_option("--max-pixels", flags->max_pixels,
@@ -243,14 +244,16 @@ absl::Status ValidateConfig(const Config& c) {
     return bad("faces.workers (--face-workers) must be in 0..256 (0: one per core), got %d",
                c.face_workers);
   }
-  if (c.max_pixels < 1) return bad("faces.max_pixels (--max-pixels) must be >= 1, got %d", c.max_pixels);
+  if (c.max_pixels < 1)
+    return bad("faces.max_pixels (--max-pixels) must be >= 1, got %d", c.max_pixels);
   if (!(std::isfinite(c.max_clock_skew_seconds) && c.max_clock_skew_seconds > 0)) {
     return bad("faces.max_clock_skew_seconds (--max-clock-skew) must be > 0, got %g",
                c.max_clock_skew_seconds);
   }
   if (c.stream_drop_policy != "drop_oldest" && c.stream_drop_policy != "wait") {
-    return bad("faces.stream_drop_policy (--stream-drop-policy) \"%s\" is not one of drop_oldest, wait",
-               c.stream_drop_policy);
+    return bad(
+        "faces.stream_drop_policy (--stream-drop-policy) \"%s\" is not one of drop_oldest, wait",
+        c.stream_drop_policy);
   }
   if (c.store_path.empty()) {
     return bad("store.path (--store) must be a file path or \":memory:\"");

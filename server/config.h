@@ -35,8 +35,8 @@ struct Config {
   std::string face_detector = "auto";  // auto | tiny | ssd | haar | yunet
   std::string face_identity = "deep";  // deep | classic
   std::string yunet_model;
-  std::string haar_cascade;            // empty: opencv-data's frontalface_alt2
-  int face_workers = 0;                // 0: one per core
+  std::string haar_cascade;  // empty: opencv-data's frontalface_alt2
+  int face_workers = 0;      // 0: one per core
   int64_t max_pixels = 4096 * 4096;
   double max_clock_skew_seconds = 300.0;
   std::string stream_drop_policy = "drop_oldest";  // drop_oldest | wait

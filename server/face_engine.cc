@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <chrono>
-
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -27,9 +26,8 @@ absl::Status CheckId(const std::string& value, const char* field, bool required)
     return absl::InvalidArgumentError(absl::StrFormat("%s is required", field));
   }
   if (value.size() > kMaxIdLength) {
-    return absl::InvalidArgumentError(
-        absl::StrFormat("%s is %d characters long; the limit is %d", field, value.size(),
-                        kMaxIdLength));
+    return absl::InvalidArgumentError(absl::StrFormat("%s is %d characters long; the limit is %d",
+                                                      field, value.size(), kMaxIdLength));
   }
   return absl::OkStatus();
 }
@@ -72,8 +70,7 @@ std::string Thumbnail(const cv::Mat& bgr, const cv::Rect2f& box) {
   if (r.area() <= 0) return "";
   cv::Mat small;
   const double scale = static_cast<double>(kThumbnailSide) / std::max(r.width, r.height);
-  cv::resize(bgr(r), small, cv::Size(), std::min(1.0, scale), std::min(1.0, scale),
-             cv::INTER_AREA);
+  cv::resize(bgr(r), small, cv::Size(), std::min(1.0, scale), std::min(1.0, scale), cv::INTER_AREA);
   std::vector<uchar> jpeg;
   cv::imencode(".jpg", small, jpeg, {cv::IMWRITE_JPEG_QUALITY, 80});
   return std::string(jpeg.begin(), jpeg.end());
@@ -138,7 +135,8 @@ absl::Status FaceEngine::DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* ou
           "frame.capture_time %s is %.0f s %s the daemon's clock (%s); the limit is "
           "faces.max_clock_skew_seconds = %.0f; check the robot's clock (NTP)",
           absl::FormatTime(absl::RFC3339_sec, capture, absl::UTCTimeZone()),
-          absl::ToDoubleSeconds(absl::AbsDuration(skew)), skew > absl::ZeroDuration() ? "ahead of" : "behind",
+          absl::ToDoubleSeconds(absl::AbsDuration(skew)),
+          skew > absl::ZeroDuration() ? "ahead of" : "behind",
           absl::FormatTime(absl::RFC3339_sec, now, absl::UTCTimeZone()),
           absl::ToDoubleSeconds(options_.max_clock_skew)));
     }
@@ -269,8 +267,8 @@ absl::Status FaceEngine::EnrollPerson(const v1::EnrollPersonRequest& req, v1::Pe
   if (absl::Status s = CheckId(req.classroom_id(), "classroom_id", true); !s.ok()) return s;
   if (req.name().empty()) return absl::InvalidArgumentError("name is required");
   if (req.name().size() > kMaxNameLength) {
-    return absl::InvalidArgumentError(absl::StrFormat(
-        "name is %d bytes long; the limit is %d", req.name().size(), kMaxNameLength));
+    return absl::InvalidArgumentError(absl::StrFormat("name is %d bytes long; the limit is %d",
+                                                      req.name().size(), kMaxNameLength));
   }
   auto role = RoleName(req.role());
   if (!role.ok()) return role.status();
@@ -286,8 +284,8 @@ absl::Status FaceEngine::EnrollPerson(const v1::EnrollPersonRequest& req, v1::Pe
   }
   auto features = EnrollmentFeatures(req.images());
   if (!features.ok()) return features.status();
-  auto person = store_->AddPerson(req.classroom_id(), req.name(), *role, PipelineName(),
-                                  *features, clock_->Now());
+  auto person = store_->AddPerson(req.classroom_id(), req.name(), *role, PipelineName(), *features,
+                                  clock_->Now());
   if (!person.ok()) return person.status();
   spdlog::info("enrolled {} in classroom {} from {} image(s)", PersonIdString(person->id),
                req.classroom_id(), features->size());
@@ -311,8 +309,7 @@ absl::Status FaceEngine::AddImages(const v1::AddImagesRequest& req, v1::Person* 
   return absl::OkStatus();
 }
 
-absl::Status FaceEngine::ListPeople(const v1::ListPeopleRequest& req,
-                                    v1::ListPeopleResponse* out) {
+absl::Status FaceEngine::ListPeople(const v1::ListPeopleRequest& req, v1::ListPeopleResponse* out) {
   auto people = store_->ListPeople(req.classroom_id());
   if (!people.ok()) return people.status();
   for (const PersonRecord& p : *people) ToProto(p, out->add_people());

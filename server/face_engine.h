@@ -59,8 +59,7 @@ class FaceEngine {
   absl::Status EnrollPerson(const v1::EnrollPersonRequest& request, v1::Person* out);
   absl::Status AddImages(const v1::AddImagesRequest& request, v1::Person* out);
   absl::Status ListPeople(const v1::ListPeopleRequest& request, v1::ListPeopleResponse* out);
-  absl::Status DeletePerson(const v1::DeletePersonRequest& request,
-                            v1::DeletePersonResponse* out);
+  absl::Status DeletePerson(const v1::DeletePersonRequest& request, v1::DeletePersonResponse* out);
   absl::Status Relabel(const v1::RelabelRequest& request, v1::RelabelResponse* out);
 
   // The classroom's current snapshot; null when nobody is enrolled there.

@@ -152,14 +152,16 @@ PersonRecord ReadPerson(sqlite3_stmt* s) {
   return p;
 }
 
-absl::StatusOr<int64_t> ParseId(std::string_view s, std::string_view prefix,
-                                std::string_view field, std::string_view what) {
+absl::StatusOr<int64_t> ParseId(std::string_view s, std::string_view prefix, std::string_view field,
+                                std::string_view what) {
   int64_t id = 0;
-  if (s.substr(0, prefix.size()) != prefix || !absl::SimpleAtoi(absl::string_view(s.data() + prefix.size(), s.size() - prefix.size()), &id) ||
+  if (s.substr(0, prefix.size()) != prefix ||
+      !absl::SimpleAtoi(absl::string_view(s.data() + prefix.size(), s.size() - prefix.size()),
+                        &id) ||
       id <= 0) {
-    return absl::InvalidArgumentError(
-        absl::StrFormat("%s \"%s\" is not a %s id (%s<number>)", field,
-                        std::string(s.substr(0, 64)), what, prefix));
+    return absl::InvalidArgumentError(absl::StrFormat("%s \"%s\" is not a %s id (%s<number>)",
+                                                      field, std::string(s.substr(0, 64)), what,
+                                                      prefix));
   }
   return id;
 }
@@ -200,24 +202,23 @@ class FaceStoreTxn {
 
 absl::StatusOr<std::unique_ptr<FaceStore>> FaceStore::Open(const std::string& path) {
   sqlite3* db = nullptr;
-  int rc = sqlite3_open_v2(path.c_str(), &db,
-                           SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
-                           nullptr);
+  int rc =
+      sqlite3_open_v2(path.c_str(), &db,
+                      SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX, nullptr);
   if (rc != SQLITE_OK) {
     std::string msg = db ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
     sqlite3_close(db);
-    return absl::UnavailableError(absl::StrFormat(
-        "cannot open the store %s (store.path / --store): %s", path, msg));
+    return absl::UnavailableError(
+        absl::StrFormat("cannot open the store %s (store.path / --store): %s", path, msg));
   }
   auto store = std::unique_ptr<FaceStore>(new FaceStore(db));
   sqlite3_busy_timeout(db, 5000);
   {
     absl::MutexLock lock(&store->mu_);
-    for (const char* pragma : {"PRAGMA journal_mode=WAL", "PRAGMA synchronous=FULL",
-                               "PRAGMA foreign_keys=ON"}) {
+    for (const char* pragma :
+         {"PRAGMA journal_mode=WAL", "PRAGMA synchronous=FULL", "PRAGMA foreign_keys=ON"}) {
       if (absl::Status s = store->Exec(pragma); !s.ok()) {
-        return absl::UnavailableError(
-            absl::StrFormat("store %s: %s", path, s.message()));
+        return absl::UnavailableError(absl::StrFormat("store %s: %s", path, s.message()));
       }
     }
   }
@@ -287,8 +288,7 @@ absl::Status FaceStore::Prepare() {
   absl::MutexLock lock(&mu_);
   for (const auto& [name, sql] : Statements()) {
     sqlite3_stmt* stmt = nullptr;
-    if (sqlite3_prepare_v3(db_, sql, -1, SQLITE_PREPARE_PERSISTENT, &stmt, nullptr) !=
-        SQLITE_OK) {
+    if (sqlite3_prepare_v3(db_, sql, -1, SQLITE_PREPARE_PERSISTENT, &stmt, nullptr) != SQLITE_OK) {
       return Error(name.c_str());
     }
     stmts_[name] = stmt;

@@ -64,9 +64,9 @@ struct SightingRecord {
   float identity_confidence = 0.0f;
   // anger, disgust, fear, joy, sadness, surprise, neutral
   std::array<float, 7> expressions{};
-  std::string pipeline;         // identity pipeline that computed `feature`
-  std::vector<float> feature;   // kept for relabel / clustering
-  std::string thumbnail;        // JPEG bytes; empty unless privacy.store_thumbnails
+  std::string pipeline;        // identity pipeline that computed `feature`
+  std::vector<float> feature;  // kept for relabel / clustering
+  std::string thumbnail;       // JPEG bytes; empty unless privacy.store_thumbnails
 };
 
 struct DeleteCounts {
@@ -131,8 +131,8 @@ class FaceStore {
   absl::StatusOr<PersonRecord> GetPersonLocked(int64_t person_id)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::Status InsertFeaturesLocked(int64_t person_id, const std::string& pipeline,
-                                    const std::vector<std::vector<float>>& features,
-                                    absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+                                    const std::vector<std::vector<float>>& features, absl::Time now)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   absl::Mutex mu_;
   sqlite3* db_;

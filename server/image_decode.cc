@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cstring>
-
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -47,7 +46,8 @@ absl::StatusOr<ImageHeader> ParseJpeg(const unsigned char* b, size_t n) {
     }
     if (pos + 2 > n) return Bad("JPEG is truncated: it ends inside a segment length");
     const uint32_t len = Be16(b + pos);
-    if (len < 2) return Bad(absl::StrFormat("JPEG is corrupt: segment length %d at byte %d", len, pos));
+    if (len < 2)
+      return Bad(absl::StrFormat("JPEG is corrupt: segment length %d at byte %d", len, pos));
     if (IsSof(marker)) {
       if (len < 8 || pos + 8 > n) return Bad("JPEG is truncated: incomplete frame header");
       ImageHeader h;
@@ -167,17 +167,17 @@ absl::StatusOr<cv::Mat> DecodeRaw(const v1::RawImage& raw, int64_t max_pixels,
     const uint64_t px = uint64_t{raw.width()} * raw.height();
     std::string hint;
     if (raw.pixels().size() % px == 0) {
-      hint = absl::StrFormat(" (that is %d channels per pixel, the format %s has %d)",
-                             raw.pixels().size() / px, v1::PixelFormat_Name(raw.format()),
-                             channels);
+      hint =
+          absl::StrFormat(" (that is %d channels per pixel, the format %s has %d)",
+                          raw.pixels().size() / px, v1::PixelFormat_Name(raw.format()), channels);
     }
     return Bad(absl::StrFormat(
         "%s.raw.pixels has %d bytes but width %d x height %d x %d channels (%s) = %d%s", field,
         raw.pixels().size(), raw.width(), raw.height(), channels,
         v1::PixelFormat_Name(raw.format()), expected, hint));
   }
-  cv::Mat src(static_cast<int>(raw.height()), static_cast<int>(raw.width()),
-              CV_8UC(channels), const_cast<char*>(raw.pixels().data()));
+  cv::Mat src(static_cast<int>(raw.height()), static_cast<int>(raw.width()), CV_8UC(channels),
+              const_cast<char*>(raw.pixels().data()));
   cv::Mat bgr;
   switch (raw.format()) {
     case v1::PIXEL_FORMAT_GRAY8:

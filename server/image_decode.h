@@ -15,9 +15,8 @@
 #define RUBI_SERVER_IMAGE_DECODE_H_
 
 #include <cstdint>
-#include <string_view>
-
 #include <opencv2/core.hpp>
+#include <string_view>
 
 #include "absl/status/statusor.h"
 #include "rubi/v1/perception.pb.h"

@@ -62,12 +62,12 @@ int main(int argc, char** argv) {
       return Fail(s);
     }
   }
-  spdlog::info("serving rubi.v1.ActiveRecognition, rubi.v1.Perception{}, rubi.v1.People on "
-               "port {}; metrics {}",
-               (*server)->face_engine().available() ? "" : " (unavailable)", (*server)->port(),
-               (*server)->metrics_port() > 0
-                   ? "on port " + std::to_string((*server)->metrics_port())
-                   : std::string("disabled"));
+  spdlog::info(
+      "serving rubi.v1.ActiveRecognition, rubi.v1.Perception{}, rubi.v1.People on "
+      "port {}; metrics {}",
+      (*server)->face_engine().available() ? "" : " (unavailable)", (*server)->port(),
+      (*server)->metrics_port() > 0 ? "on port " + std::to_string((*server)->metrics_port())
+                                    : std::string("disabled"));
 
   int signal_number = 0;
   sigwait(&signals, &signal_number);

@@ -56,7 +56,13 @@ enum class Method {
 inline constexpr int kNumMethods = 12;
 const char* MethodName(Method method);
 
-enum class FrameOutcome { kOk, kInvalidArgument, kResourceExhausted, kFailedPrecondition, kInternal };
+enum class FrameOutcome {
+  kOk,
+  kInvalidArgument,
+  kResourceExhausted,
+  kFailedPrecondition,
+  kInternal
+};
 inline constexpr int kNumFrameOutcomes = 5;
 FrameOutcome FrameOutcomeOf(absl::StatusCode code);
 

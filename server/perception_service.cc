@@ -45,24 +45,27 @@ grpc::ServerUnaryReactor* PeopleService::EnrollPerson(grpc::CallbackServerContex
                                                       const v1::EnrollPersonRequest* request,
                                                       v1::Person* response) {
   FaceEngine* engine = engine_;
-  return OffloadUnary(context, pool_, metrics_, Method::kEnrollPerson,
-                      [engine, request, response] { return engine->EnrollPerson(*request, response); });
+  return OffloadUnary(context, pool_, metrics_, Method::kEnrollPerson, [engine, request, response] {
+    return engine->EnrollPerson(*request, response);
+  });
 }
 
 grpc::ServerUnaryReactor* PeopleService::AddImages(grpc::CallbackServerContext* context,
                                                    const v1::AddImagesRequest* request,
                                                    v1::Person* response) {
   FaceEngine* engine = engine_;
-  return OffloadUnary(context, pool_, metrics_, Method::kAddImages,
-                      [engine, request, response] { return engine->AddImages(*request, response); });
+  return OffloadUnary(context, pool_, metrics_, Method::kAddImages, [engine, request, response] {
+    return engine->AddImages(*request, response);
+  });
 }
 
 grpc::ServerUnaryReactor* PeopleService::ListPeople(grpc::CallbackServerContext* context,
                                                     const v1::ListPeopleRequest* request,
                                                     v1::ListPeopleResponse* response) {
   FaceEngine* engine = engine_;
-  return OffloadUnary(context, pool_, metrics_, Method::kListPeople,
-                      [engine, request, response] { return engine->ListPeople(*request, response); });
+  return OffloadUnary(context, pool_, metrics_, Method::kListPeople, [engine, request, response] {
+    return engine->ListPeople(*request, response);
+  });
 }
 
 grpc::ServerUnaryReactor* PeopleService::DeletePerson(grpc::CallbackServerContext* context,

@@ -32,7 +32,7 @@ void FrameStreamReactor::OnReadDone(bool ok) {
   if (first_) {
     first_ = false;
     policy_ = incoming_.drop_policy() == v1::DROP_POLICY_UNSPECIFIED ? default_policy_
-                                                                      : incoming_.drop_policy();
+                                                                     : incoming_.drop_policy();
     if (policy_ != v1::DROP_POLICY_WAIT) policy_ = v1::DROP_POLICY_DROP_OLDEST;
   }
   auto frame = std::make_unique<v1::Frame>();
@@ -70,9 +70,8 @@ void FrameStreamReactor::Dispatch(std::unique_ptr<v1::Frame> frame, uint32_t dro
   // std::function needs a copyable callable: hand the frame over as a raw
   // pointer owned by the task.
   v1::Frame* raw = frame.release();
-  pool_->Submit([this, raw, dropped_before] {
-    Analyze(std::unique_ptr<v1::Frame>(raw), dropped_before);
-  });
+  pool_->Submit(
+      [this, raw, dropped_before] { Analyze(std::unique_ptr<v1::Frame>(raw), dropped_before); });
 }
 
 void FrameStreamReactor::Analyze(std::unique_ptr<v1::Frame> frame, uint32_t dropped_before) {

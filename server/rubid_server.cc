@@ -58,12 +58,12 @@ absl::StatusOr<std::unique_ptr<faces::FacePipeline>> MakeFacePipeline(const Conf
                    : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
   auto pipeline = faces::FacePipeline::Create(pc);
   if (!pipeline.ok()) {
-    return absl::Status(pipeline.status().code(),
-                        absl::StrFormat("cannot load the face pipeline (detector %s, identity %s): "
-                                        "%s",
-                                        faces::DetectorName(pc.detector.kind),
-                                        faces::IdentityPipelineName(pc.identity),
-                                        pipeline.status().message()));
+    return absl::Status(
+        pipeline.status().code(),
+        absl::StrFormat("cannot load the face pipeline (detector %s, identity %s): "
+                        "%s",
+                        faces::DetectorName(pc.detector.kind),
+                        faces::IdentityPipelineName(pc.identity), pipeline.status().message()));
   }
   return pipeline;
 }
@@ -81,11 +81,11 @@ absl::Status RubidServer::StartFaces() {
                  faces::DetectorName(pc.detector.kind), faces::IdentityPipelineName(pc.identity),
                  pc.workers, config_.store_path, face_store_->schema_version());
   } else {
-    spdlog::warn("rubi.v1.Perception / rubi.v1.People answer FAILED_PRECONDITION: {}",
-                 unavailable);
+    spdlog::warn("rubi.v1.Perception / rubi.v1.People answer FAILED_PRECONDITION: {}", unavailable);
   }
-  const int workers = *pipeline ? (*pipeline)->config().workers
-                                : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int workers = *pipeline
+                          ? (*pipeline)->config().workers
+                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
   FaceEngineOptions options;
   options.max_pixels = config_.max_pixels;
   options.max_clock_skew = absl::Seconds(config_.max_clock_skew_seconds);

@@ -1,8 +1,8 @@
 // RubidServer: a running rubid - models, episode store, metrics, the gRPC
 // server with health checking and reflection, and the reaper thread that
 // expires idle episodes; plus the face services (rubi.v1.Perception and
-// rubi.v1.People: FaceStore, FacePipeline, FaceEngine, WorkerPool). main.cc runs one; tests run one in-process (with a
-// FakeClock) on 127.0.0.1:0.
+// rubi.v1.People: FaceStore, FacePipeline, FaceEngine, WorkerPool). main.cc runs one; tests run one
+// in-process (with a FakeClock) on 127.0.0.1:0.
 //
 // Start() fails (no half-started server) when the address cannot be bound or
 // the metrics port is busy. Shutdown() marks health NOT_SERVING, gives

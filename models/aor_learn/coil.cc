@@ -13,9 +13,9 @@ namespace rubi::aor::learn {
 namespace {
 
 constexpr int kViewsPerHalf = 36;
-const char* const kTrainPhotos[] = {"baboon.jpg", "building.jpg", "fruits.jpg", "home.jpg",
+const char* const kTrainPhotos[] = {"baboon.jpg", "building.jpg", "fruits.jpg",  "home.jpg",
                                     "board.jpg",  "stuff.jpg",    "leuvenA.jpg", "aero1.jpg"};
-const char* const kTestPhotos[] = {"aero3.jpg",  "butterfly.jpg", "messi5.jpg",
+const char* const kTestPhotos[] = {"aero3.jpg",   "butterfly.jpg",    "messi5.jpg",
                                    "leuvenB.jpg", "squirrel_cls.jpg", "orange.jpg"};
 
 std::filesystem::path PhotoDir(const CoilOptions& o) {
@@ -25,8 +25,9 @@ std::filesystem::path PhotoDir(const CoilOptions& o) {
 
 std::vector<cv::Mat> LoadPhotos(const CoilOptions& o, bool test) {
   std::vector<cv::Mat> out;
-  for (const char* name : test ? std::vector<const char*>(std::begin(kTestPhotos), std::end(kTestPhotos))
-                               : std::vector<const char*>(std::begin(kTrainPhotos), std::end(kTrainPhotos))) {
+  for (const char* name :
+       test ? std::vector<const char*>(std::begin(kTestPhotos), std::end(kTestPhotos))
+            : std::vector<const char*>(std::begin(kTrainPhotos), std::end(kTrainPhotos))) {
     cv::Mat m = cv::imread((PhotoDir(o) / name).string(), cv::IMREAD_COLOR);
     if (!m.empty() && m.cols >= o.image_size * 2 && m.rows >= o.image_size * 2) out.push_back(m);
   }
@@ -103,8 +104,8 @@ absl::StatusOr<TrackDataset> BuildCoilDataset(const CoilOptions& o) {
         for (int g = 0; g < grasps; ++g, ++track_index) {
           cv::RNG rng(o.seed * 1000003ULL + static_cast<uint64_t>(track_index) * 7919ULL + 17);
           ImageTrack tr;
-          tr.id = absl::StrCat(ds.labels[obj], arm == 0 ? "_L" : "_R", split == 0 ? "_train" : "_test",
-                               g);
+          tr.id = absl::StrCat(ds.labels[obj], arm == 0 ? "_L" : "_R",
+                               split == 0 ? "_train" : "_test", g);
           tr.label = obj;
           tr.arm = static_cast<Arm>(arm);
           tr.split = split == 0 ? Split::kTrain : Split::kTest;
@@ -150,9 +151,11 @@ absl::StatusOr<TrackDataset> BuildCoilDataset(const CoilOptions& o) {
             if (arm == 0) {
               cv::rectangle(frame, cv::Rect(0, box.y, box.x + bar, box.height), metal, -1);
             } else {
-              cv::rectangle(frame, cv::Rect(box.br().x - bar, box.y, S - box.br().x + bar, box.height),
+              cv::rectangle(frame,
+                            cv::Rect(box.br().x - bar, box.y, S - box.br().x + bar, box.height),
                             metal, -1);
-              cv::rectangle(frame, cv::Rect(box.x + box.width / 3, 0, box.width / 6, box.y + bar / 2),
+              cv::rectangle(frame,
+                            cv::Rect(box.x + box.width / 3, 0, box.width / 6, box.y + bar / 2),
                             metal, -1);
             }
             cv::Mat noise(S, S, CV_16SC3);
@@ -166,8 +169,8 @@ absl::StatusOr<TrackDataset> BuildCoilDataset(const CoilOptions& o) {
             fr.angle = angle;
             fr.bbox = box;
             if (!cv::imwrite((o.out_dir / fr.image).string(), frame, png_params)) {
-              return absl::InternalError(absl::StrCat((o.out_dir / fr.image).string(),
-                                                      ": cannot write image"));
+              return absl::InternalError(
+                  absl::StrCat((o.out_dir / fr.image).string(), ": cannot write image"));
             }
             tr.frames.push_back(std::move(fr));
           }

@@ -29,8 +29,7 @@ size_t ImageTrack::NearestFrame(double angle) const {
   return best;
 }
 
-absl::StatusOr<TrackDataset> ReadTrackDataset(const std::filesystem::path& dir,
-                                              bool check_images) {
+absl::StatusOr<TrackDataset> ReadTrackDataset(const std::filesystem::path& dir, bool check_images) {
   const std::filesystem::path file = dir / "tracks.json";
   std::ifstream in(file);
   if (!in) return absl::NotFoundError(absl::StrCat(file.string(), ": cannot open (missing?)"));
@@ -72,7 +71,8 @@ absl::StatusOr<TrackDataset> ReadTrackDataset(const std::filesystem::path& dir,
     for (const auto& t : j["tracks"]) {
       ImageTrack tr;
       tr.id = t.at("id").get<std::string>();
-      if (!ids.insert(tr.id).second) return Bad(file, absl::StrCat("track id '", tr.id, "' repeated"));
+      if (!ids.insert(tr.id).second)
+        return Bad(file, absl::StrCat("track id '", tr.id, "' repeated"));
       const std::string where = absl::StrCat("track '", tr.id, "'");
       const std::string label = t.at("label").get<std::string>();
       auto it = std::find(ds.labels.begin(), ds.labels.end(), label);
@@ -108,9 +108,9 @@ absl::StatusOr<TrackDataset> ReadTrackDataset(const std::filesystem::path& dir,
         fr.image = f.at("image").get<std::string>();
         fr.angle = f.at("angle").get<double>();
         if (!std::isfinite(fr.angle) || !range.Contains(fr.angle, 1e-6)) {
-          return Bad(file, absl::StrCat(where, " frame ", i, ": angle ", fr.angle,
-                                        " is outside the ", arm, " arm's range [",
-                                        range.min_angle, ", ", range.max_angle, "]"));
+          return Bad(
+              file, absl::StrCat(where, " frame ", i, ": angle ", fr.angle, " is outside the ", arm,
+                                 " arm's range [", range.min_angle, ", ", range.max_angle, "]"));
         }
         if (f.contains("bbox")) {
           const auto& b = f["bbox"];
@@ -153,9 +153,8 @@ absl::StatusOr<TrackDataset> ReadTrackDataset(const std::filesystem::path& dir,
         }
         if (f.bbox && (f.bbox->x < 0 || f.bbox->y < 0 || f.bbox->br().x > img->cols ||
                        f.bbox->br().y > img->rows)) {
-          return Bad(ds.ImagePath(f), absl::StrCat("bbox of track '", t.id,
-                                                   "' lies outside the ", img->cols, "x",
-                                                   img->rows, " image"));
+          return Bad(ds.ImagePath(f), absl::StrCat("bbox of track '", t.id, "' lies outside the ",
+                                                   img->cols, "x", img->rows, " image"));
         }
       }
     }
@@ -213,7 +212,8 @@ absl::Status WriteTrackDataset(const TrackDataset& ds) {
   }
   std::error_code ec;
   std::filesystem::rename(tmp, file, ec);
-  if (ec) return absl::InternalError(absl::StrCat(file.string(), ": rename failed: ", ec.message()));
+  if (ec)
+    return absl::InternalError(absl::StrCat(file.string(), ": rename failed: ", ec.message()));
   return absl::OkStatus();
 }
 

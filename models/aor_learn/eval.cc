@@ -60,8 +60,8 @@ absl::StatusOr<EvalResult> Evaluate(const EvalRow& row, Arm arm, int max_actions
   for (int n = 0; n <= max_actions; ++n) {
     for (int s = 0; s < res.seeds; ++s) res.mean[n] += acc[s][n] / res.seeds;
     for (int s = 0; s < res.seeds; ++s) {
-      res.std[n] += (acc[s][n] - res.mean[n]) * (acc[s][n] - res.mean[n]) /
-                    std::max(1, res.seeds - 1);
+      res.std[n] +=
+          (acc[s][n] - res.mean[n]) * (acc[s][n] - res.mean[n]) / std::max(1, res.seeds - 1);
     }
     res.std[n] = std::sqrt(res.std[n]);
   }
@@ -97,8 +97,8 @@ absl::Status WriteResultsCsv(const std::vector<EvalResult>& results,
   for (const auto& r : results) {
     for (size_t n = 0; n < r.mean.size(); ++n) {
       out << r.name << "," << ArmName(static_cast<Arm>(r.arm)) << "," << n << ","
-          << absl::StrFormat("%.4f,%.4f", r.mean[n], r.std[n]) << "," << r.seeds << ","
-          << r.starts << "\n";
+          << absl::StrFormat("%.4f,%.4f", r.mean[n], r.std[n]) << "," << r.seeds << "," << r.starts
+          << "\n";
     }
   }
   if (!out) return absl::InternalError(absl::StrCat(file.string(), ": write failed"));
@@ -136,8 +136,8 @@ absl::Status WriteResultsPlot(const std::vector<EvalResult>& results, int arm,
               0.55, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   cv::putText(img, title, cv::Point(L, 30), cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(0, 0, 0), 1,
               cv::LINE_AA);
-  const cv::Scalar colours[] = {{60, 60, 60},  {200, 120, 0}, {0, 160, 0},   {0, 0, 220},
-                                {160, 0, 160}, {0, 140, 220}, {120, 60, 0},  {220, 0, 120},
+  const cv::Scalar colours[] = {{60, 60, 60},  {200, 120, 0},   {0, 160, 0},   {0, 0, 220},
+                                {160, 0, 160}, {0, 140, 220},   {120, 60, 0},  {220, 0, 120},
                                 {0, 200, 200}, {100, 100, 255}, {150, 150, 0}, {0, 90, 60}};
   for (size_t i = 0; i < rows.size(); ++i) {
     const cv::Scalar c = colours[i % 12];

@@ -14,7 +14,6 @@
 namespace rubi::aor::learn {
 namespace {
 
-const Arm kAnyArm = Arm::kRight;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 const AngleRange& RangeOf(const ObjectModel& m, const BeliefTrack& t) {
@@ -28,8 +27,7 @@ double L1(const std::vector<double>& a, const std::vector<double>& b) {
 }
 
 std::string Eta(std::chrono::steady_clock::time_point start, double done) {
-  const double el =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return absl::StrFormat("%.0f%% elapsed %.1fs ETA %.1fs", 100 * done, el,
                          done > 0 ? el * (1 - done) / done : 0.0);
 }
@@ -97,7 +95,9 @@ QNetworkWeights TrainDql(const ObjectModel& m, const std::vector<BeliefTrack>& t
   std::vector<Tr> replay;
   const size_t kReplay = 20000;
   size_t replay_pos = 0;
-  auto feat = [](const SimState& s) { return std::vector<float>(s.posterior.begin(), s.posterior.end()); };
+  auto feat = [](const SimState& s) {
+    return std::vector<float>(s.posterior.begin(), s.posterior.end());
+  };
   auto forward1 = [&](const std::vector<float>& x) {
     return q.Forward(Eigen::Map<const Eigen::MatrixXf>(x.data(), C, 1));
   };
@@ -166,7 +166,6 @@ QNetworkWeights TrainDql(const ObjectModel& m, const std::vector<BeliefTrack>& t
                                Eta(start, (it + 1.0) / o.iterations)));
     }
   }
-  (void)kAnyArm;
   return q.ToWeights(PolicyInput::kPosterior);
 }
 
@@ -384,8 +383,10 @@ BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train, co
         double vnext = 0;
         const int lvl = level + 1;
         int node = lvl < res.height ? tree.Nearest(s.posterior, lvl) : -1;
-        if (node >= 0) vnext = tree.node(lvl, node).value;
-        else vnext = s.Correct() ? o.reward : -o.reward;
+        if (node >= 0)
+          vnext = tree.node(lvl, node).value;
+        else
+          vnext = s.Correct() ? o.reward : -o.reward;
         const double vmin = -o.reward / (1 - o.gamma);
         wsum[imgs[r].track][f] += p[a] * prev[train[imgs[r].track].label] * (vnext - vmin);
         wcount[imgs[r].track][f] += 1;

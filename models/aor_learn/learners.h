@@ -81,9 +81,9 @@ struct Rollout {
 
 struct BtsResult {
   std::vector<Rollout> rollouts;
-  std::vector<double> root_values;                 // per root, V(delta(b0))
-  std::vector<std::vector<double>> root_q;         // per root, pooled Q (NaN: not allowed)
-  std::vector<std::vector<float>> image_weight;    // eq. 6.15 per track, per frame (>= 0)
+  std::vector<double> root_values;               // per root, V(delta(b0))
+  std::vector<std::vector<double>> root_q;       // per root, pooled Q (NaN: not allowed)
+  std::vector<std::vector<float>> image_weight;  // eq. 6.15 per track, per frame (>= 0)
   int informative_roots = 0;  // roots whose actions do not all have the same value
   double mean_nodes = 0, max_nodes = 0, ms_per_root = 0;
   int height = 0;
@@ -92,8 +92,8 @@ struct BtsResult {
 
 // Algorithm 3 with every training frame as a root, then rollouts from every
 // root following softmax(Q / T) of the nearest tree node.
-BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train,
-                 const BtsOptions& o, const Progress& progress = {});
+BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train, const BtsOptions& o,
+                 const Progress& progress = {});
 
 // Q-values of a hand-made root for tests: expands exactly one image (no
 // neighbours) and returns Q per action (NaN where not allowed).

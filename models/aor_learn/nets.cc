@@ -184,15 +184,16 @@ double Lstm::Loss(const std::vector<Eigen::MatrixXf>& x,
       dz.topRows(H) = dc.cwiseProduct(gg[l][t]).cwiseProduct(
           (gi[l][t].array() * (1 - gi[l][t].array())).matrix());
       if (t > 0) {
-        dz.middleRows(H, H) = dc.cwiseProduct(c[l][t - 1]).cwiseProduct(
-            (gf[l][t].array() * (1 - gf[l][t].array())).matrix());
+        dz.middleRows(H, H) =
+            dc.cwiseProduct(c[l][t - 1])
+                .cwiseProduct((gf[l][t].array() * (1 - gf[l][t].array())).matrix());
       } else {
         dz.middleRows(H, H).setZero();
       }
-      dz.middleRows(2 * H, H) = dc.cwiseProduct(gi[l][t]).cwiseProduct(
-          (1.0f - gg[l][t].array().square()).matrix());
-      dz.bottomRows(H) = dh.cwiseProduct(tc).cwiseProduct(
-          (go[l][t].array() * (1 - go[l][t].array())).matrix());
+      dz.middleRows(2 * H, H) =
+          dc.cwiseProduct(gi[l][t]).cwiseProduct((1.0f - gg[l][t].array().square()).matrix());
+      dz.bottomRows(H) =
+          dh.cwiseProduct(tc).cwiseProduct((go[l][t].array() * (1 - go[l][t].array())).matrix());
       gw_ih[l] += dz * in[l][t].transpose();
       gb[l] += dz.rowwise().sum();
       if (t > 0) {

@@ -40,10 +40,9 @@ absl::StatusOr<Eigen::VectorXf> ImageFeatures(const cv::Mat& bgr, std::optional<
   if (box) {
     r = *box & r;
     if (r.width < 4 || r.height < 4) {
-      return absl::InvalidArgumentError(absl::StrCat("bounding box ", box->x, ",", box->y, " ",
-                                                     box->width, "x", box->height,
-                                                     " does not overlap the ", bgr.cols, "x",
-                                                     bgr.rows, " image by at least 4x4 pixels"));
+      return absl::InvalidArgumentError(absl::StrCat(
+          "bounding box ", box->x, ",", box->y, " ", box->width, "x", box->height,
+          " does not overlap the ", bgr.cols, "x", bgr.rows, " image by at least 4x4 pixels"));
     }
   }
   cv::Mat grey;
@@ -130,8 +129,8 @@ double LogRegLoss(const LogReg& m, const Eigen::MatrixXf& z, const std::vector<i
   wsum = std::max(wsum, 1e-12);
   loss = loss / wsum + 0.5 * l2 * m.weight.squaredNorm();
   if (grad) {
-    grad->weight = (d.transpose() * z) / static_cast<float>(wsum) +
-                   static_cast<float>(l2) * m.weight;
+    grad->weight =
+        (d.transpose() * z) / static_cast<float>(wsum) + static_cast<float>(l2) * m.weight;
     grad->bias = d.colwise().sum().transpose() / static_cast<float>(wsum);
   }
   return loss;
@@ -160,7 +159,8 @@ LogReg TrainLogReg(const Eigen::MatrixXf& z, const std::vector<int>& y, int num_
 double MeanNll(const Eigen::MatrixXf& logits, const std::vector<int>& y, double t) {
   const Eigen::MatrixXf p = Softmax(logits, t);
   double s = 0;
-  for (int i = 0; i < p.rows(); ++i) s -= std::log(std::max(static_cast<double>(p(i, y[i])), 1e-30));
+  for (int i = 0; i < p.rows(); ++i)
+    s -= std::log(std::max(static_cast<double>(p(i, y[i])), 1e-30));
   return s / std::max<int64_t>(1, p.rows());
 }
 
@@ -202,9 +202,12 @@ absl::Status SaveObservationClassifier(const ObservationClassifier& c,
                              {"lr_weight", "obs_lr_weight.npy", ToNpy(c.lr.weight)},
                              {"lr_bias", "obs_lr_bias.npy", ToNpy(c.lr.bias)},
                              {"class_mass", "obs_class_mass.npy", ToNpy(c.class_mass)}};
-  nlohmann::json j{{"format", "rubi.observation_classifier"}, {"version", 1},
-                   {"labels", c.labels},  {"crop_size", kCropSize},
-                   {"features", "hog64+thumb8"}, {"temperature", c.temperature}};
+  nlohmann::json j{{"format", "rubi.observation_classifier"},
+                   {"version", 1},
+                   {"labels", c.labels},
+                   {"crop_size", kCropSize},
+                   {"features", "hog64+thumb8"},
+                   {"temperature", c.temperature}};
   for (auto& it : items) {
     absl::Status st = WriteNpy(dir / it.file, it.a);
     if (!st.ok()) return st;
@@ -237,17 +240,19 @@ absl::StatusOr<std::unique_ptr<ObservationModelRuntime>> ObservationModelRuntime
     auto load = [&](const char* key, int rank) -> absl::StatusOr<NpyArray> {
       const std::string name = j.at(key).get<std::string>();
       if (name.find('/') != std::string::npos) {
-        return absl::InvalidArgumentError(absl::StrCat(file.string(), ": ", key, " must be a file name"));
+        return absl::InvalidArgumentError(
+            absl::StrCat(file.string(), ": ", key, " must be a file name"));
       }
       absl::StatusOr<NpyArray> a = ReadNpy(model_dir / name);
       if (!a.ok()) return a.status();
       if (static_cast<int>(a->shape.size()) != rank) {
-        return absl::InvalidArgumentError(
-            absl::StrCat((model_dir / name).string(), ": rank ", a->shape.size(), ", expected ", rank));
+        return absl::InvalidArgumentError(absl::StrCat((model_dir / name).string(), ": rank ",
+                                                       a->shape.size(), ", expected ", rank));
       }
       for (double v : a->data) {
         if (!std::isfinite(v)) {
-          return absl::InvalidArgumentError(absl::StrCat((model_dir / name).string(), ": NaN or Inf"));
+          return absl::InvalidArgumentError(
+              absl::StrCat((model_dir / name).string(), ": NaN or Inf"));
         }
       }
       return a;
@@ -264,10 +269,11 @@ absl::StatusOr<std::unique_ptr<ObservationModelRuntime>> ObservationModelRuntime
     const int64_t D = mean->shape[0], K = proj->shape[0];
     if (proj->shape[1] != D || w->shape[0] != C || w->shape[1] != K || b->shape[0] != C ||
         mass->shape[0] != C) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          file.string(), ": array shapes disagree (need pca_mean [D], pca_projection [K, D], "
-                         "lr_weight [C, K], lr_bias [C], class_mass [C] with C = ",
-          C, " labels)"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(file.string(),
+                       ": array shapes disagree (need pca_mean [D], pca_projection [K, D], "
+                       "lr_weight [C, K], lr_bias [C], class_mass [C] with C = ",
+                       C, " labels)"));
     }
     c.pca.mean = Eigen::Map<const Eigen::VectorXd>(mean->data.data(), D).cast<float>();
     c.pca.projection =
@@ -289,8 +295,8 @@ absl::StatusOr<std::vector<float>> ObservationModelRuntime::BeliefFromImage(
   absl::StatusOr<Eigen::VectorXf> f = ImageFeatures(bgr, box);
   if (!f.ok()) return f.status();
   if (f->size() != c_.pca.mean.size()) {
-    return absl::InternalError(absl::StrCat("feature length ", f->size(), " != model's ",
-                                            c_.pca.mean.size()));
+    return absl::InternalError(
+        absl::StrCat("feature length ", f->size(), " != model's ", c_.pca.mean.size()));
   }
   const Eigen::MatrixXf b = c_.Beliefs(f->transpose());
   return std::vector<float>(b.data(), b.data() + b.size());

@@ -13,7 +13,7 @@
 //    "pca_projection": "obs_pca_projection.npy"                 [K, D] (whitening folded in)
 //    "lr_weight": "obs_lr_weight.npy" [C, K], "lr_bias": "obs_lr_bias.npy" [C],
 //    "class_mass": "obs_class_mass.npy" [C]}
-// belief(c) ~ softmax(W z + b)_c / T-scaled ... / class_mass(c), normalised.
+// belief = normalise(softmax((W z + b) / T) / class_mass), z = P (f - mean).
 // A runtime is immutable after Create and safe to share between threads
 // (HOG descriptors are created per call).
 #ifndef RUBI_MODELS_AOR_LEARN_OBSERVATION_H_
@@ -47,8 +47,8 @@ struct Pca {
 Pca FitPca(const Eigen::MatrixXf& x, int components, int max_rows = 2500);
 
 struct LogReg {
-  Eigen::MatrixXf weight;  // [C, K]
-  Eigen::VectorXf bias;    // [C]
+  Eigen::MatrixXf weight;                                  // [C, K]
+  Eigen::VectorXf bias;                                    // [C]
   Eigen::MatrixXf Logits(const Eigen::MatrixXf& z) const;  // [N, C]
 };
 

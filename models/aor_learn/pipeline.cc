@@ -108,7 +108,8 @@ ObservationFit FitObservation(const TrackDataset& ds, const std::vector<Eigen::M
       y.push_back(tr.label);
       w.push_back(weights.empty() ? 1.0f : weights[k][f]);
       if (o.fold_by_angle) {
-        const double u = (tr.frames[f].angle - range.min_angle) / (range.max_angle - range.min_angle);
+        const double u =
+            (tr.frames[f].angle - range.min_angle) / (range.max_angle - range.min_angle);
         fold.push_back(std::min(o.folds - 1, static_cast<int>(u * o.folds)));
       } else {
         fold.push_back(track_fold[t]);
@@ -140,7 +141,8 @@ ObservationFit FitObservation(const TrackDataset& ds, const std::vector<Eigen::M
   fit.classifier.temperature = fit.temperature;
   fit.classifier.class_mass = Softmax(oof, fit.temperature).colwise().sum().transpose();
   fit.classifier.lr = TrainLogReg(z, y, C, w, o.lr);
-  const Eigen::MatrixXf oof_b = ClassNormalised(Softmax(oof, fit.temperature), fit.classifier.class_mass);
+  const Eigen::MatrixXf oof_b =
+      ClassNormalised(Softmax(oof, fit.temperature), fit.classifier.class_mass);
   std::vector<Eigen::MatrixXf> train_b, test_b;
   r = 0;
   for (size_t t : fit.train_index) {
@@ -200,8 +202,8 @@ ObjectModel BuildObjectModel(const TrackDataset& ds, const std::vector<BeliefTra
       if (static_cast<int>(t.arm) != arm) continue;
       for (const auto& f : t.frames) {
         const int bin = ob.BinOf(f.angle, m.arm_range[arm]);
-        const int p = static_cast<int>(std::max_element(f.belief.begin(), f.belief.end()) -
-                                       f.belief.begin());
+        const int p =
+            static_cast<int>(std::max_element(f.belief.begin(), f.belief.end()) - f.belief.begin());
         counts[(static_cast<size_t>(bin) * C + t.label) * C + p] += 1;
       }
     }
@@ -223,9 +225,8 @@ ObjectModel BuildObjectModel(const TrackDataset& ds, const std::vector<BeliefTra
           if (t.label != obj) continue;
           const AngleRange& range = m.arm_range[static_cast<int>(t.arm)];
           for (size_t f = 0; f < t.frames.size(); f += (s == 0 ? 1 : 3)) {
-            const size_t g = s == 0 ? f
-                                    : t.NearestFrame(m.actions.TargetAngle(
-                                          s - 1, t.frames[f].angle, range));
+            const size_t g =
+                s == 0 ? f : t.NearestFrame(m.actions.TargetAngle(s - 1, t.frames[f].angle, range));
             bs.push_back(t.frames[g].belief);
           }
         }
@@ -258,7 +259,9 @@ absl::Status SaveModelDir(const ObjectModel& model, const ObservationClassifier&
   const bool had = fs::exists(dir);
   if (had) {
     fs::rename(dir, old, ec);
-    if (ec) return absl::InternalError(absl::StrCat("cannot move ", dir.string(), " aside: ", ec.message()));
+    if (ec)
+      return absl::InternalError(
+          absl::StrCat("cannot move ", dir.string(), " aside: ", ec.message()));
   }
   fs::rename(staging, dir, ec);
   if (ec) {

@@ -36,8 +36,8 @@ struct ObservationFitOptions {
 
 struct ObservationFit {
   ObservationClassifier classifier;
-  std::vector<BeliefTrack> train;  // out-of-fold beliefs, training tracks
-  std::vector<BeliefTrack> test;   // final classifier's beliefs, test tracks
+  std::vector<BeliefTrack> train;               // out-of-fold beliefs, training tracks
+  std::vector<BeliefTrack> test;                // final classifier's beliefs, test tracks
   std::vector<size_t> train_index, test_index;  // dataset track index of each
   double oof_accuracy = 0, test_accuracy = 0, temperature = 1, oof_nll_t1 = 0, oof_nll_t = 0;
 };

@@ -116,11 +116,11 @@ absl::Status RunTrain(const Args& a) {
     }
     ti = std::chrono::steady_clock::now();
     BtsResult bts = RunBts(model, fit.train, bo, Log);
-    Log(absl::StrFormat("i%d bts: h %d, delta %.4f, %d rollouts, %d/%d roots with unequal action "
-                        "values, mean tree %.1f nodes (max %.0f), %.2f ms/root (%.1fs)",
-                        iter, bts.height, bts.delta, bts.rollouts.size(), bts.informative_roots,
-                        bts.root_q.size(), bts.mean_nodes,
-                        bts.max_nodes, bts.ms_per_root, Since(ti)));
+    Log(absl::StrFormat(
+        "i%d bts: h %d, delta %.4f, %d rollouts, %d/%d roots with unequal action "
+        "values, mean tree %.1f nodes (max %.0f), %.2f ms/root (%.1fs)",
+        iter, bts.height, bts.delta, bts.rollouts.size(), bts.informative_roots, bts.root_q.size(),
+        bts.mean_nodes, bts.max_nodes, bts.ms_per_root, Since(ti)));
     ti = std::chrono::steady_clock::now();
     const std::string pname = iter == 1 ? "lstm" : absl::StrCat("lstm-i", iter);
     LearnedPolicy lp;
@@ -185,7 +185,8 @@ absl::Status RunTrain(const Args& a) {
 
 // Test-frame beliefs through the model directory's image classifier.
 absl::StatusOr<std::vector<BeliefTrack>> TestBeliefs(const TrackDataset& ds, const fs::path& dir) {
-  absl::StatusOr<std::unique_ptr<ObservationModelRuntime>> rt = ObservationModelRuntime::Create(dir);
+  absl::StatusOr<std::unique_ptr<ObservationModelRuntime>> rt =
+      ObservationModelRuntime::Create(dir);
   if (!rt.ok()) return rt.status();
   std::vector<BeliefTrack> out;
   for (const auto& t : ds.tracks) {
@@ -243,7 +244,8 @@ absl::Status RunEval(const Args& a) {
       Row("lstm-i2", models[1], &tests[1], "lstm-i2"),
       Row("lstm-i3", models[2], &tests[2], "lstm-i3"),
       Row("random (i3 classifier)", models[2], &tests[2], "random"),
-      Row("random NB revisits", models[0], &tests[0], "random", BeliefUpdateKind::kNaiveBayes, false),
+      Row("random NB revisits", models[0], &tests[0], "random", BeliefUpdateKind::kNaiveBayes,
+          false),
       Row("random DR (Dirichlet, revisits)", models[0], &tests[0], "random",
           BeliefUpdateKind::kDirichlet, false),
       Row("random DN (Dirichlet, non-repeated)", models[0], &tests[0], "random",
@@ -285,10 +287,11 @@ absl::Status RunEval(const Args& a) {
   for (const auto& r : results)
     if (r.name.find("random ") != 0 || r.name == "random (i3 classifier)") main_rows.push_back(r);
   for (int arm = 0; arm < kNumArms; ++arm) {
-    st = WriteResultsPlot(main_rows, arm,
-                          absl::StrCat("COIL-20 GERMS-like benchmark, ",
-                                       ArmName(static_cast<Arm>(arm)), " arm: accuracy vs actions"),
-                          dst / absl::StrCat("aor-accuracy-", ArmName(static_cast<Arm>(arm)), ".png"));
+    st = WriteResultsPlot(
+        main_rows, arm,
+        absl::StrCat("COIL-20 GERMS-like benchmark, ", ArmName(static_cast<Arm>(arm)),
+                     " arm: accuracy vs actions"),
+        dst / absl::StrCat("aor-accuracy-", ArmName(static_cast<Arm>(arm)), ".png"));
     if (!st.ok()) return st;
   }
   Log(absl::StrFormat("eval: wrote results.md, results.csv and plots in %.1fs", Since(t0)));

@@ -7,11 +7,10 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
-#include <string>
-#include <vector>
-
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <string>
+#include <vector>
 
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
@@ -34,9 +33,9 @@ inline bool HaveFaceModels() {
   return fs::exists(FaceApiDir() / "face_landmark_68_model-weights_manifest.json") &&
          fs::exists(DemoDir() / "sample1.jpg");
 }
-#define RUBI_SKIP_WITHOUT_FACE_MODELS()                                                    \
-  if (!::rubi::testing::HaveFaceModels())                                                  \
-  GTEST_SKIP() << "face-api weights or demo photos missing under var/models; run "         \
+#define RUBI_SKIP_WITHOUT_FACE_MODELS()                                            \
+  if (!::rubi::testing::HaveFaceModels())                                          \
+  GTEST_SKIP() << "face-api weights or demo photos missing under var/models; run " \
                   "scripts/fetch-face-models.sh"
 
 inline std::string ReadFile(const fs::path& p) {
@@ -108,9 +107,9 @@ inline v1::Frame MakeFrame(v1::Image image, const std::string& classroom = "room
 
 // An ORL crop (s<person>/<index>.pgm), grey.
 inline cv::Mat OrlImage(int person, int index) {
-  return cv::imread((OrlDir() / ("s" + std::to_string(person)) / (std::to_string(index) + ".pgm"))
-                        .string(),
-                    cv::IMREAD_GRAYSCALE);
+  return cv::imread(
+      (OrlDir() / ("s" + std::to_string(person)) / (std::to_string(index) + ".pgm")).string(),
+      cv::IMREAD_GRAYSCALE);
 }
 
 // The crop centred on a mid-grey canvas three times its size, so a detector

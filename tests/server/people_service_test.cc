@@ -75,8 +75,8 @@ class PeopleTest : public ::testing::Test {
     return {resp.people().begin(), resp.people().end()};
   }
 
-  static v1::EnrollPersonRequest OrlRequest(const std::string& classroom, int person,
-                                            int first = 1, int last = 5) {
+  static v1::EnrollPersonRequest OrlRequest(const std::string& classroom, int person, int first = 1,
+                                            int last = 5) {
     v1::EnrollPersonRequest req;
     req.set_classroom_id(classroom);
     req.set_name(absl::StrFormat("orl-s%d", person));
@@ -336,10 +336,10 @@ TEST(PeoplePersistenceTest, EnrolmentSurvivesRestart) {
     grpc::ClientContext actx;
     SetDeadline(&actx, 30);
     v1::FrameAnalysis out;
-    ASSERT_TRUE(perception
-                    ->AnalyzeFrame(&actx, MakeFrame(Raw(InCanvas(OrlImage(20, i))), "persist-room"),
-                                   &out)
-                    .ok());
+    ASSERT_TRUE(
+        perception
+            ->AnalyzeFrame(&actx, MakeFrame(Raw(InCanvas(OrlImage(20, i))), "persist-room"), &out)
+            .ok());
     if (out.faces_size() == 1 && out.faces(0).identity().person_id() == person_id) ++known;
   }
   EXPECT_GE(known, 4);

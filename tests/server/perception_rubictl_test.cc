@@ -6,7 +6,6 @@
 #include <memory>
 
 #include "absl/strings/str_cat.h"
-
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "tests/server/face_test_util.h"
@@ -49,17 +48,17 @@ TEST(RubictlFacesTest, EnrollFolderThenAnalyze) {
       held_out += " " + p.string();
     }
   }
-  const std::vector<std::string> flags = {"--model-dir", model.string(), "--store",
-                                          (tmp / "rubi.db").string(), "--faceapi-dir",
-                                          FaceApiDir().string(), "--face-workers", "1"};
+  const std::vector<std::string> flags = {
+      "--model-dir",   model.string(),        "--store",        (tmp / "rubi.db").string(),
+      "--faceapi-dir", FaceApiDir().string(), "--face-workers", "1"};
   std::string enroll_out;
   {
     RubidProcess rubid;
     rubid.Start(flags);
     ASSERT_GT(rubid.port(), 0);
     auto [rc, out] = Shell(absl::StrCat(RUBICTL_PATH, " --target 127.0.0.1:", rubid.port(),
-                                      " --timeout 60 enroll --classroom room-ctl --folder ",
-                                      folder.string(), " --crops --role toddler"));
+                                        " --timeout 60 enroll --classroom room-ctl --folder ",
+                                        folder.string(), " --crops --role toddler"));
     EXPECT_EQ(rc, 1) << out;  // "nobody" failed
     EXPECT_THAT(out, HasSubstr("enrolled s1 as p_1 in room-ctl (5 images)"));
     EXPECT_THAT(out, HasSubstr("enrolled s3 as p_3 in room-ctl (5 images)"));
@@ -72,8 +71,8 @@ TEST(RubictlFacesTest, EnrollFolderThenAnalyze) {
   RubidProcess rubid;
   rubid.Start(flags);
   auto [rc, out] = Shell(absl::StrCat(RUBICTL_PATH, " --target 127.0.0.1:", rubid.port(),
-                                    " --timeout 60 analyze --classroom room-ctl", held_out, " ",
-                                    (DemoDir() / "sample1.jpg").string()));
+                                      " --timeout 60 analyze --classroom room-ctl", held_out, " ",
+                                      (DemoDir() / "sample1.jpg").string()));
   EXPECT_EQ(rc, 0) << out;
   EXPECT_THAT(out, HasSubstr("s2-held-out-6.png: 276x336, "));
   // The detector finds the face in most held-out crops; those are named.
@@ -82,8 +81,9 @@ TEST(RubictlFacesTest, EnrollFolderThenAnalyze) {
   EXPECT_THAT(out, HasSubstr("identity unknown"));
   EXPECT_THAT(out, ::testing::ContainsRegex("expressions [a-z]+ [01]\\.[0-9][0-9]"));
 
-  auto [rc2, out2] = Shell(absl::StrCat(RUBICTL_PATH, " --target 127.0.0.1:", rubid.port(),
-                                      " analyze --classroom room-ctl ", (tmp / "nope.jpg").string()));
+  auto [rc2, out2] =
+      Shell(absl::StrCat(RUBICTL_PATH, " --target 127.0.0.1:", rubid.port(),
+                         " analyze --classroom room-ctl ", (tmp / "nope.jpg").string()));
   EXPECT_EQ(rc2, 1);
   EXPECT_THAT(out2, HasSubstr("cannot read"));
   fs::remove_all(tmp);

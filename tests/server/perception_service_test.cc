@@ -8,7 +8,6 @@
 #include <set>
 
 #include "absl/strings/str_format.h"
-
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "tests/server/face_test_util.h"
@@ -47,7 +46,8 @@ class PerceptionTest : public ::testing::Test {
   // A frame the daemon must answer OK (no faces in a flat image).
   void ExpectStillServing() {
     v1::FrameAnalysis out;
-    grpc::Status s = Analyze(MakeFrame(Raw(cv::Mat(48, 64, CV_8UC3, cv::Scalar(90, 90, 90)))), &out);
+    grpc::Status s =
+        Analyze(MakeFrame(Raw(cv::Mat(48, 64, CV_8UC3, cv::Scalar(90, 90, 90)))), &out);
     EXPECT_TRUE(s.ok()) << s.error_message();
     EXPECT_EQ(out.width(), 64u);
     EXPECT_EQ(out.height(), 48u);
@@ -84,8 +84,8 @@ TEST_F(PerceptionTest, DemoPhotoFacesHaveSevenChannelsSummingToOne) {
   std::set<std::string> sightings;
   for (const v1::FaceAnalysis& f : out.faces()) {
     const v1::Expressions& e = f.expressions();
-    float channels[7] = {e.anger(), e.disgust(), e.fear(), e.joy(), e.sadness(), e.surprise(),
-                         e.neutral()};
+    float channels[7] = {e.anger(),   e.disgust(),  e.fear(),   e.joy(),
+                         e.sadness(), e.surprise(), e.neutral()};
     float sum = 0;
     for (float c : channels) {
       EXPECT_GE(c, 0.0f);
@@ -178,7 +178,8 @@ TEST_F(PerceptionTest, ZeroSizeIsInvalidArgument) {
               "frame.image is empty: set encoded (JPEG/PNG bytes) or raw pixels");
   v1::Image raw;
   raw.mutable_raw()->set_format(v1::PIXEL_FORMAT_BGR8);
-  ExpectError(MakeFrame(raw), grpc::StatusCode::INVALID_ARGUMENT, "frame.image has zero size (0x0)");
+  ExpectError(MakeFrame(raw), grpc::StatusCode::INVALID_ARGUMENT,
+              "frame.image has zero size (0x0)");
   // A JPEG header that claims 0 rows.
   std::string zero("\xFF\xD8\xFF\xC0\x00\x0B\x08\x00\x00\x00\x10\x01\x01\x11\x00\xFF\xD9", 17);
   ExpectError(MakeFrame(Encoded(zero)), grpc::StatusCode::INVALID_ARGUMENT,
@@ -198,9 +199,10 @@ TEST_F(PerceptionTest, HugeDimensionsRefusedBeforeDecoding) {
               "= 16777216");
   EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(5));
   // The same for a PNG IHDR.
-  std::string png("\x89PNG\r\n\x1A\n\x00\x00\x00\x0DIHDR\x00\x00\xEA\x60\x00\x00\xEA\x60\x08\x02"
-                  "\x00\x00\x00\x00\x00\x00\x00",
-                  33);
+  std::string png(
+      "\x89PNG\r\n\x1A\n\x00\x00\x00\x0DIHDR\x00\x00\xEA\x60\x00\x00\xEA\x60\x08\x02"
+      "\x00\x00\x00\x00\x00\x00\x00",
+      33);
   png += std::string("\x00\x00\x00\x00IEND\xAE\x42\x60\x82", 12);
   ExpectError(MakeFrame(Encoded(png)), grpc::StatusCode::RESOURCE_EXHAUSTED,
               "60000x60000 = 3600000000 pixels");
@@ -235,9 +237,9 @@ TEST_F(PerceptionTest, CaptureTimeFarOffIsInvalidArgument) {
   f.mutable_capture_time()->set_seconds(absl::ToUnixSeconds(absl::Now()) - 3600);
   ExpectError(f, grpc::StatusCode::INVALID_ARGUMENT, "behind the daemon's clock");
   f.mutable_capture_time()->set_seconds(absl::ToUnixSeconds(absl::Now()) + 3600);
+  ExpectError(f, grpc::StatusCode::INVALID_ARGUMENT, "s ahead of the daemon's clock");
   ExpectError(f, grpc::StatusCode::INVALID_ARGUMENT,
-              "s ahead of the daemon's clock");
-  ExpectError(f, grpc::StatusCode::INVALID_ARGUMENT, "the limit is faces.max_clock_skew_seconds = 300");
+              "the limit is faces.max_clock_skew_seconds = 300");
   // Within the limit is fine.
   f.mutable_capture_time()->set_seconds(absl::ToUnixSeconds(absl::Now()) - 100);
   v1::FrameAnalysis out;
@@ -251,7 +253,8 @@ TEST_F(PerceptionTest, OtherBadFrames) {
               "frame.classroom_id is required");
   std::string metrics = server_->metrics().Scrape();
   EXPECT_THAT(metrics, HasSubstr("rubi_frames_total{outcome=\"invalid_argument\"}"));
-  EXPECT_THAT(metrics, ::testing::Not(HasSubstr("rubi_frames_total{outcome=\"invalid_argument\"} 0")));
+  EXPECT_THAT(metrics,
+              ::testing::Not(HasSubstr("rubi_frames_total{outcome=\"invalid_argument\"} 0")));
 }
 
 // A file store in a fresh directory: after analysing frames with faces the
@@ -269,9 +272,9 @@ TEST(PerceptionPrivacyTest, NoFilesBesidesTheDatabase) {
     grpc::ClientContext ctx;
     SetDeadline(&ctx, 30);
     v1::FrameAnalysis out;
-    ASSERT_TRUE(stub->AnalyzeFrame(&ctx, MakeFrame(Encoded(ReadFile(DemoDir() / "sample1.jpg"))),
-                                   &out)
-                    .ok());
+    ASSERT_TRUE(
+        stub->AnalyzeFrame(&ctx, MakeFrame(Encoded(ReadFile(DemoDir() / "sample1.jpg"))), &out)
+            .ok());
     ASSERT_GE(out.faces_size(), 1);
     auto rec = server->face_store().GetSighting(
         *server::ParseSightingId(out.faces(0).sighting_id(), "id"));

@@ -25,11 +25,13 @@ class DatasetTest : public ::testing::Test {
     fs::remove_all(dir_);
     fs::create_directories(dir_ / "img");
     cv::Mat img(32, 32, CV_8UC3, cv::Scalar(10, 100, 200));
-    for (const char* n : {"a0", "a1", "b0", "b1"}) cv::imwrite((dir_ / "img" / (std::string(n) + ".png")).string(), img);
+    for (const char* n : {"a0", "a1", "b0", "b1"})
+      cv::imwrite((dir_ / "img" / (std::string(n) + ".png")).string(), img);
   }
   void TearDown() override { fs::remove_all(dir_); }
   void Write(const std::string& tracks) {
-    std::ofstream(dir_ / "tracks.json") << R"({"labels": ["a", "b"], "tracks": [)" << tracks << "]}";
+    std::ofstream(dir_ / "tracks.json")
+        << R"({"labels": ["a", "b"], "tracks": [)" << tracks << "]}";
   }
   static std::string Track(const std::string& id, const std::string& label,
                            const std::string& split, const std::string& frames) {
@@ -38,7 +40,8 @@ class DatasetTest : public ::testing::Test {
   }
   static std::string Frames(const std::string& prefix) {
     return R"({"image": "img/)" + prefix + R"(0.png", "angle": 1.0, "bbox": [2, 2, 20, 20]},
-              {"image": "img/)" + prefix + R"(1.png", "angle": 0.5})";
+              {"image": "img/)" +
+           prefix + R"(1.png", "angle": 0.5})";
   }
   fs::path dir_;
 };

@@ -38,14 +38,16 @@ TEST(LogRegTest, GradientMatchesFiniteDifferences) {
     LogReg p = m, q = m;
     p.weight.data()[i] += eps;
     q.weight.data()[i] -= eps;
-    const double num = (LogRegLoss(p, z, y, w, 0.1, nullptr) - LogRegLoss(q, z, y, w, 0.1, nullptr)) / (2 * eps);
+    const double num =
+        (LogRegLoss(p, z, y, w, 0.1, nullptr) - LogRegLoss(q, z, y, w, 0.1, nullptr)) / (2 * eps);
     EXPECT_NEAR(g.weight.data()[i], num, 2e-3) << "weight " << i;
   }
   for (int i = 0; i < 3; ++i) {
     LogReg p = m, q = m;
     p.bias[i] += eps;
     q.bias[i] -= eps;
-    const double num = (LogRegLoss(p, z, y, w, 0.1, nullptr) - LogRegLoss(q, z, y, w, 0.1, nullptr)) / (2 * eps);
+    const double num =
+        (LogRegLoss(p, z, y, w, 0.1, nullptr) - LogRegLoss(q, z, y, w, 0.1, nullptr)) / (2 * eps);
     EXPECT_NEAR(g.bias[i], num, 2e-3) << "bias " << i;
   }
 }
@@ -101,7 +103,7 @@ TEST(ClassNormalisedTest, DividesColumnsByMassAndRenormalises) {
   mass << 1.0f, 4.0f;  // class 1 is predicted 4x as much overall
   const Eigen::MatrixXf l = ClassNormalised(p, mass);
   EXPECT_NEAR(l(0, 0), 0.5 / (0.5 + 0.125), 1e-6);  // 0.8
-  EXPECT_NEAR(l(1, 0), 0.2 / (0.2 + 0.2), 1e-6);     // 0.5
+  EXPECT_NEAR(l(1, 0), 0.2 / (0.2 + 0.2), 1e-6);    // 0.5
 }
 
 TEST(MlpTest, GradientMatchesFiniteDifferences) {
@@ -208,8 +210,10 @@ TEST(DqlTest, BeatsRandomOnAToyWhereOnlyOnePoseIsInformative) {
   std::vector<BeliefTrack> train;
   for (int o = 0; o < 2; ++o) {
     const float lo = 0.45f;  // uninformative poses lean slightly wrong
-    std::vector<float> bad = o == 0 ? std::vector<float>{lo, 1 - lo} : std::vector<float>{1 - lo, lo};
-    std::vector<float> good = o == 0 ? std::vector<float>{0.9f, 0.1f} : std::vector<float>{0.1f, 0.9f};
+    std::vector<float> bad =
+        o == 0 ? std::vector<float>{lo, 1 - lo} : std::vector<float>{1 - lo, lo};
+    std::vector<float> good =
+        o == 0 ? std::vector<float>{0.9f, 0.1f} : std::vector<float>{0.1f, 0.9f};
     train.push_back(Track(o, {{0.0, bad}, {kPi / 2, bad}, {kPi, good}}));
   }
   DqlOptions d;

@@ -1,0 +1,339 @@
+#include "client/dashboard/dashboard_api.h"
+
+#include <cmath>
+#include <optional>
+#include <set>
+#include <utility>
+
+#include "absl/status/statusor.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "absl/time/time.h"
+#include "google/protobuf/util/json_util.h"
+#include "grpcpp/support/status_code_enum.h"
+#include "nlohmann/json.hpp"
+
+namespace rubi::dashboard {
+namespace {
+
+using json = nlohmann::json;
+
+// A validation failure that becomes HTTP 400 without calling rubid.
+struct Bad {
+  std::string message;
+};
+
+std::string Allowed(const std::set<std::string>& allowed) {
+  return absl::StrJoin(allowed, ", ");
+}
+
+// Unknown and repeated parameters are refused: a typo ("treshold") must not
+// silently fall back to a default.
+std::optional<Bad> CheckParams(const Query& q, const std::set<std::string>& allowed) {
+  if (!q.repeated.empty()) {
+    return Bad{absl::StrCat("query parameter '", q.repeated, "' is given more than once")};
+  }
+  for (const auto& [name, value] : q.params) {
+    if (!allowed.count(name)) {
+      return Bad{absl::StrCat("unknown query parameter '", name, "'; allowed: ", Allowed(allowed))};
+    }
+  }
+  return std::nullopt;
+}
+
+const std::string* Get(const Query& q, const std::string& name) {
+  auto it = q.params.find(name);
+  return it == q.params.end() || it->second.empty() ? nullptr : &it->second;
+}
+
+std::optional<Bad> SetTime(const std::string* text, const char* field,
+                           google::protobuf::Timestamp* out) {
+  if (!text) return std::nullopt;
+  absl::Time t;
+  std::string err;
+  if (!absl::ParseTime(absl::RFC3339_full, *text, &t, &err)) {
+    return Bad{absl::StrCat(field, " = '", *text,
+                            "' is not an RFC 3339 time (e.g. 2024-03-01T09:00:00Z): ", err)};
+  }
+  const int64_t s = absl::ToUnixSeconds(t);
+  out->set_seconds(s);
+  out->set_nanos(static_cast<int32_t>(absl::ToInt64Nanoseconds(t - absl::FromUnixSeconds(s))));
+  return std::nullopt;
+}
+
+std::optional<Bad> SetCommon(const Query& q, std::string* classroom, v1::TimeRange* range) {
+  const std::string* c = Get(q, "classroom");
+  if (!c) return Bad{"query parameter 'classroom' is required (the classroom id)"};
+  *classroom = *c;
+  if (auto b = SetTime(Get(q, "from"), "from", range->mutable_start_time())) return b;
+  if (auto b = SetTime(Get(q, "to"), "to", range->mutable_end_time())) return b;
+  return std::nullopt;
+}
+
+std::optional<Bad> ParseNumber(const std::string& text, const char* field, double* out) {
+  if (!absl::SimpleAtod(text, out) || !std::isfinite(*out)) {
+    return Bad{absl::StrCat(field, " = '", text, "' is not a finite number")};
+  }
+  return std::nullopt;
+}
+
+std::optional<Bad> ParseChannel(const std::string* text, v1::ExpressionChannel* out) {
+  static const std::pair<const char*, v1::ExpressionChannel> kNames[] = {
+      {"anger", v1::EXPRESSION_CHANNEL_ANGER},     {"disgust", v1::EXPRESSION_CHANNEL_DISGUST},
+      {"fear", v1::EXPRESSION_CHANNEL_FEAR},       {"joy", v1::EXPRESSION_CHANNEL_JOY},
+      {"sadness", v1::EXPRESSION_CHANNEL_SADNESS}, {"surprise", v1::EXPRESSION_CHANNEL_SURPRISE},
+      {"neutral", v1::EXPRESSION_CHANNEL_NEUTRAL}};
+  if (!text) {
+    *out = v1::EXPRESSION_CHANNEL_JOY;
+    return std::nullopt;
+  }
+  for (const auto& [name, value] : kNames) {
+    if (*text == name) {
+      *out = value;
+      return std::nullopt;
+    }
+  }
+  return Bad{absl::StrCat("channel = '", *text,
+                          "' is not one of anger, disgust, fear, joy, sadness, surprise, neutral")};
+}
+
+int HttpStatusFor(grpc::StatusCode code) {
+  switch (code) {
+    case grpc::StatusCode::INVALID_ARGUMENT:
+    case grpc::StatusCode::OUT_OF_RANGE:
+      return 400;
+    case grpc::StatusCode::NOT_FOUND:
+      return 404;
+    case grpc::StatusCode::FAILED_PRECONDITION:
+      return 409;
+    case grpc::StatusCode::UNAUTHENTICATED:
+      return 401;
+    case grpc::StatusCode::PERMISSION_DENIED:
+      return 403;
+    case grpc::StatusCode::UNAVAILABLE:
+    case grpc::StatusCode::DEADLINE_EXCEEDED:
+      return 502;
+    default:
+      return 500;
+  }
+}
+
+const char* CodeName(grpc::StatusCode code) {
+  static const char* kNames[] = {"OK",
+                                 "CANCELLED",
+                                 "UNKNOWN",
+                                 "INVALID_ARGUMENT",
+                                 "DEADLINE_EXCEEDED",
+                                 "NOT_FOUND",
+                                 "ALREADY_EXISTS",
+                                 "PERMISSION_DENIED",
+                                 "RESOURCE_EXHAUSTED",
+                                 "FAILED_PRECONDITION",
+                                 "ABORTED",
+                                 "OUT_OF_RANGE",
+                                 "UNIMPLEMENTED",
+                                 "INTERNAL",
+                                 "UNAVAILABLE",
+                                 "DATA_LOSS",
+                                 "UNAUTHENTICATED"};
+  const int i = static_cast<int>(code);
+  return i >= 0 && i < 17 ? kNames[i] : "UNKNOWN";
+}
+
+HttpReply BadRequest(const Bad& bad) {
+  return DashboardApi::Error(400, "INVALID_ARGUMENT", bad.message);
+}
+
+}  // namespace
+
+DashboardApi::DashboardApi(std::shared_ptr<grpc::Channel> channel, std::string token,
+                           std::chrono::milliseconds timeout)
+    : token_(std::move(token)),
+      timeout_(timeout),
+      analytics_(v1::Analytics::NewStub(channel)),
+      classroom_(v1::Classroom::NewStub(channel)) {}
+
+HttpReply DashboardApi::Error(int http_status, const std::string& code,
+                              const std::string& message) {
+  return {http_status, json{{"error", message}, {"code", code}}.dump()};
+}
+
+void DashboardApi::Prepare(grpc::ClientContext* ctx) const {
+  ctx->set_deadline(std::chrono::system_clock::now() + timeout_);
+  if (!token_.empty()) ctx->AddMetadata("authorization", "Bearer " + token_);
+}
+
+HttpReply DashboardApi::FromGrpc(const grpc::Status& status,
+                                 const google::protobuf::Message& answer) {
+  if (!status.ok()) {
+    return Error(HttpStatusFor(status.error_code()), CodeName(status.error_code()),
+                 status.error_message());
+  }
+  google::protobuf::util::JsonPrintOptions options;
+  options.preserve_proto_field_names = true;
+  options.always_print_primitive_fields = true;
+  std::string out;
+  auto s = google::protobuf::util::MessageToJsonString(answer, &out, options);
+  if (!s.ok()) return Error(500, "INTERNAL", "could not print the answer as JSON");
+  return {200, out};
+}
+
+HttpReply DashboardApi::Activities(const Query& q) const {
+  if (auto b = CheckParams(q, {"classroom", "from", "to", "name"})) return BadRequest(*b);
+  v1::ListActivitiesRequest req;
+  if (auto b = SetCommon(q, req.mutable_classroom_id(), req.mutable_range())) {
+    return BadRequest(*b);
+  }
+  if (const std::string* n = Get(q, "name")) req.set_name(*n);
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::ListActivitiesResponse resp;
+  return FromGrpc(classroom_->ListActivities(&ctx, req, &resp), resp);
+}
+
+HttpReply DashboardApi::RubiGram(const Query& q) const {
+  if (auto b = CheckParams(q, {"classroom", "from", "to", "weighting", "min_support"})) {
+    return BadRequest(*b);
+  }
+  v1::GetRubiGramRequest req;
+  if (auto b = SetCommon(q, req.mutable_classroom_id(), req.mutable_range())) {
+    return BadRequest(*b);
+  }
+  if (const std::string* w = Get(q, "weighting")) {
+    if (*w == "intervals") {
+      req.set_weighting(v1::RUBIGRAM_WEIGHTING_INTERVALS);
+    } else if (*w == "seconds") {
+      req.set_weighting(v1::RUBIGRAM_WEIGHTING_SECONDS);
+    } else {
+      return BadRequest({absl::StrCat("weighting = '", *w, "' is not intervals or seconds")});
+    }
+  }
+  if (const std::string* m = Get(q, "min_support")) {
+    uint32_t v = 0;
+    if (!absl::SimpleAtoi(*m, &v) || v > 1000000) {
+      return BadRequest(
+          {absl::StrCat("min_support = '", *m, "' is not an integer in [0, 1000000]")});
+    }
+    req.set_min_support(v);
+  }
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::RubiGram resp;
+  return FromGrpc(analytics_->GetRubiGram(&ctx, req, &resp), resp);
+}
+
+HttpReply DashboardApi::Preferences(const Query& q) const {
+  if (auto b = CheckParams(q, {"classroom", "from", "to", "channel", "threshold"})) {
+    return BadRequest(*b);
+  }
+  v1::GetActivityPreferencesRequest req;
+  if (auto b = SetCommon(q, req.mutable_classroom_id(), req.mutable_range())) {
+    return BadRequest(*b);
+  }
+  v1::ExpressionChannel channel;
+  if (auto b = ParseChannel(Get(q, "channel"), &channel)) return BadRequest(*b);
+  req.set_channel(channel);
+  if (const std::string* t = Get(q, "threshold")) {
+    double v = 0;
+    if (auto b = ParseNumber(*t, "threshold", &v)) return BadRequest(*b);
+    req.set_threshold(v);
+  }
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::ActivityPreferences resp;
+  return FromGrpc(analytics_->GetActivityPreferences(&ctx, req, &resp), resp);
+}
+
+HttpReply DashboardApi::Timeline(const Query& q) const {
+  if (auto b = CheckParams(q, {"classroom", "from", "to", "activity", "channel", "bin"})) {
+    return BadRequest(*b);
+  }
+  v1::GetExpressionTimelineRequest req;
+  if (auto b = SetCommon(q, req.mutable_classroom_id(), req.mutable_range())) {
+    return BadRequest(*b);
+  }
+  const std::string* a = Get(q, "activity");
+  if (!a) return BadRequest({"query parameter 'activity' is required (the activity name)"});
+  req.set_activity_name(*a);
+  v1::ExpressionChannel channel;
+  if (auto b = ParseChannel(Get(q, "channel"), &channel)) return BadRequest(*b);
+  req.set_channel(channel);
+  double bin = 5.0;
+  if (const std::string* t = Get(q, "bin")) {
+    if (auto b = ParseNumber(*t, "bin", &bin)) return BadRequest(*b);
+  }
+  req.set_bin_width_seconds(bin);
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::ExpressionTimeline resp;
+  return FromGrpc(analytics_->GetExpressionTimeline(&ctx, req, &resp), resp);
+}
+
+HttpReply DashboardApi::Compare(const Query&, const std::string& body) const {
+  json doc = json::parse(body, nullptr, /*allow_exceptions=*/false);
+  if (doc.is_discarded() || !doc.is_object()) {
+    return BadRequest({"the request body is not a JSON object"});
+  }
+  static const std::set<std::string> kKeys = {"classroom", "from",  "to",
+                                              "threshold", "score", "judges"};
+  Query as_query;
+  for (auto it = doc.begin(); it != doc.end(); ++it) {
+    if (!kKeys.count(it.key())) {
+      return BadRequest({absl::StrCat("unknown key '", it.key(), "'; allowed: ", Allowed(kKeys))});
+    }
+    if ((it.key() == "classroom" || it.key() == "from" || it.key() == "to")) {
+      if (!it.value().is_string()) return BadRequest({absl::StrCat(it.key(), " must be a string")});
+      as_query.params[it.key()] = it.value().get<std::string>();
+    }
+  }
+  v1::CompareWithRatingsRequest req;
+  if (auto b = SetCommon(as_query, req.mutable_classroom_id(), req.mutable_range())) {
+    return BadRequest(*b);
+  }
+  if (doc.contains("threshold")) {
+    if (!doc["threshold"].is_number()) return BadRequest({"threshold must be a number"});
+    req.set_threshold(doc["threshold"].get<double>());
+  }
+  if (doc.contains("score")) {
+    const json& s = doc["score"];
+    const std::string v = s.is_string() ? s.get<std::string>() : "";
+    if (v == "raw_count") {
+      req.set_score(v1::PREFERENCE_SCORE_RAW_COUNT);
+    } else if (v == "normalized") {
+      req.set_score(v1::PREFERENCE_SCORE_NORMALIZED);
+    } else if (v == "per_minute") {
+      req.set_score(v1::PREFERENCE_SCORE_PER_MINUTE);
+    } else {
+      return BadRequest({absl::StrCat("score = ", s.dump(),
+                                      " is not \"raw_count\", \"normalized\" or \"per_minute\"")});
+    }
+  }
+  if (!doc.contains("judges") || !doc["judges"].is_array() || doc["judges"].empty()) {
+    return BadRequest({"judges must be a non-empty array of {\"judge\": name, \"ranks\": {...}}"});
+  }
+  size_t index = 0;
+  for (const json& j : doc["judges"]) {
+    const std::string where = absl::StrCat("judges[", index++, "]");
+    if (!j.is_object() || !j.contains("judge") || !j["judge"].is_string() ||
+        !j.contains("ranks") || !j["ranks"].is_object()) {
+      return BadRequest(
+          {absl::StrCat(where, " must be {\"judge\": string, \"ranks\": {activity: rank}}")});
+    }
+    v1::JudgeRanking* out = req.add_judges();
+    out->set_judge(j["judge"].get<std::string>());
+    for (auto it = j["ranks"].begin(); it != j["ranks"].end(); ++it) {
+      if (!it.value().is_number()) {
+        return BadRequest({absl::StrCat(where, ".ranks[\"", it.key(), "\"] = ", it.value().dump(),
+                                        " is not a number")});
+      }
+      (*out->mutable_ranks())[it.key()] = it.value().get<double>();
+    }
+  }
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::RatingsComparison resp;
+  return FromGrpc(analytics_->CompareWithRatings(&ctx, req, &resp), resp);
+}
+
+}  // namespace rubi::dashboard
