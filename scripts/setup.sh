@@ -19,6 +19,8 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   # foreign client test (Python grpcio)
   python3 python3-grpcio python3-grpc-tools
+  # teacher dashboard (cpp-httplib) and its headless-browser test
+  libcpp-httplib-dev chromium
 )
 
 # Node.js + npm fetch the pinned face-api weights (scripts/fetch-face-models.sh)

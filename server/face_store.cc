@@ -3,6 +3,7 @@
 #include <sqlite3.h>
 
 #include <cstring>
+#include <filesystem>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_format.h"
@@ -201,6 +202,19 @@ class FaceStoreTxn {
 };
 
 absl::StatusOr<std::unique_ptr<FaceStore>> FaceStore::Open(const std::string& path) {
+  if (path != ":memory:") {
+    // A first run from a fresh checkout has no var/ yet.
+    std::filesystem::path parent = std::filesystem::path(path).parent_path();
+    std::error_code ec;
+    if (!parent.empty() && !std::filesystem::exists(parent, ec)) {
+      std::filesystem::create_directories(parent, ec);
+      if (ec) {
+        return absl::UnavailableError(absl::StrFormat(
+            "cannot create the directory %s of the store (store.path / --store): %s",
+            parent.string(), ec.message()));
+      }
+    }
+  }
   sqlite3* db = nullptr;
   int rc =
       sqlite3_open_v2(path.c_str(), &db,

@@ -11,8 +11,8 @@
 //   - The schema is versioned: table schema_migrations records each applied
 //     migration; Open applies the missing ones in order, each in its own
 //     transaction, and refuses (FAILED_PRECONDITION) a database written by a
-//     newer rubid. Later issues append migrations (activities, sighting
-//     columns) to the list in face_store.cc; never edit an applied one.
+//     newer rubid. A missing parent directory is created. Later issues append migrations
+//     (activities, sighting columns) to the list in face_store.cc; never edit an applied one.
 //   - Ids on the wire are "p_<n>" (people) and "s_<n>" (sightings); n is the
 //     table's AUTOINCREMENT key, never reused after deletion.
 //   - Names are personal data: this class never logs.

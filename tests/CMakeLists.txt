@@ -42,3 +42,14 @@ foreach(src ${RUBI_PY_TESTS})
   set_tests_properties(python.${name} PROPERTIES LABELS python TIMEOUT 120
     ENVIRONMENT "RUBID=$<TARGET_FILE:rubid>;RUBI_SIM=$<TARGET_FILE:rubi-sim>;RUBI_PROTO_DIR=${PROJECT_SOURCE_DIR}/proto")
 endforeach()
+
+# Teacher dashboard in headless Chromium against a real rubid + the demo
+# session (tests/browser/test_dashboard.py); exits 77 = skipped when chromium
+# or the face-api files are missing.
+if(TARGET rubi-dashboard AND TARGET rubi-robot-sim)
+  add_test(NAME browser.dashboard COMMAND /usr/bin/python3
+    ${CMAKE_CURRENT_SOURCE_DIR}/browser/test_dashboard.py)
+  set_tests_properties(browser.dashboard PROPERTIES LABELS browser TIMEOUT 900
+    SKIP_RETURN_CODE 77
+    ENVIRONMENT "RUBID=$<TARGET_FILE:rubid>;RUBI_DASHBOARD=$<TARGET_FILE:rubi-dashboard>;RUBI_ROBOT_SIM=$<TARGET_FILE:rubi-robot-sim>;RUBI_REPO=${PROJECT_SOURCE_DIR}")
+endif()

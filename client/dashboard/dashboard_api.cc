@@ -24,9 +24,7 @@ struct Bad {
   std::string message;
 };
 
-std::string Allowed(const std::set<std::string>& allowed) {
-  return absl::StrJoin(allowed, ", ");
-}
+std::string Allowed(const std::set<std::string>& allowed) { return absl::StrJoin(allowed, ", "); }
 
 // Unknown and repeated parameters are refused: a typo ("treshold") must not
 // silently fall back to a default.
@@ -315,8 +313,8 @@ HttpReply DashboardApi::Compare(const Query&, const std::string& body) const {
   size_t index = 0;
   for (const json& j : doc["judges"]) {
     const std::string where = absl::StrCat("judges[", index++, "]");
-    if (!j.is_object() || !j.contains("judge") || !j["judge"].is_string() ||
-        !j.contains("ranks") || !j["ranks"].is_object()) {
+    if (!j.is_object() || !j.contains("judge") || !j["judge"].is_string() || !j.contains("ranks") ||
+        !j["ranks"].is_object()) {
       return BadRequest(
           {absl::StrCat(where, " must be {\"judge\": string, \"ranks\": {activity: rank}}")});
     }

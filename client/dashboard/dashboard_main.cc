@@ -140,9 +140,8 @@ int main(int argc, char** argv) {
   });
   server.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
     if (!res.body.empty()) return;  // a handler already answered (e.g. 400 JSON)
-    const std::string msg = res.status == 404
-                                ? "no such endpoint: " + req.method + " " + req.path
-                                : "HTTP " + std::to_string(res.status);
+    const std::string msg = res.status == 404 ? "no such endpoint: " + req.method + " " + req.path
+                                              : "HTTP " + std::to_string(res.status);
     Send(res, DashboardApi::Error(res.status, res.status == 404 ? "NOT_FOUND" : "INVALID_ARGUMENT",
                                   msg));
   });
