@@ -13,13 +13,17 @@ add_library(rubi_server STATIC
   image_decode.cc
   perception_service.cc
   perception_stream.cc
-  rubid_server.cc)
+  rubid_server.cc
+  classroom_service.cc
+  analytics_service.cc)
 find_package(SQLite3 REQUIRED)
 target_include_directories(rubi_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(rubi_server PUBLIC
   rubi_proto
   rubi_models
+  rubi_aor_learn
   rubi_faces
+  rubi_analytics
   SQLite::SQLite3
   gRPC::grpc++
   gRPC::grpc++_reflection

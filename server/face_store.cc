@@ -47,6 +47,21 @@ CREATE TABLE sightings (
 CREATE INDEX sightings_by_person ON sightings(person_id);
 CREATE INDEX sightings_by_classroom_time ON sightings(classroom, capture_time);
 )sql",
+    // v2: classroom activities (Classroom service) and the indexes the
+    // analytics queries use (docs/analytics.md). end_time NULL = open.
+    R"sql(
+CREATE TABLE activities (
+  id INTEGER PRIMARY KEY AUTOINCREMENT,
+  classroom TEXT NOT NULL,
+  robot TEXT NOT NULL,
+  name TEXT NOT NULL,
+  kind INTEGER NOT NULL,
+  start_time INTEGER NOT NULL,   -- unix microseconds
+  end_time INTEGER);
+CREATE INDEX activities_by_robot ON activities(robot, start_time);
+CREATE INDEX activities_by_classroom ON activities(classroom, start_time);
+CREATE INDEX sightings_by_activity ON sightings(classroom, activity_id, person_id, capture_time);
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
@@ -74,6 +89,9 @@ const std::map<std::string, const char*>& Statements() {
       {"classroom_features",
        "SELECT f.person_id, f.feature FROM features f JOIN people p ON p.id = f.person_id "
        "WHERE p.classroom = ?1 AND f.pipeline = ?2 ORDER BY f.person_id, f.id"},
+      {"activity_at",
+       "SELECT id FROM activities WHERE robot = ?1 AND classroom = ?2 AND start_time <= ?3 AND "
+       "(end_time IS NULL OR end_time > ?3) ORDER BY start_time DESC LIMIT 1"},
       {"insert_sighting",
        "INSERT INTO sightings (person_id, classroom, robot, camera, capture_time, activity_id, "
        "box_x, box_y, box_w, box_h, identity_confidence, anger, disgust, fear, joy, sadness, "
@@ -452,6 +470,23 @@ absl::StatusOr<std::vector<StoredFeature>> FaceStore::ClassroomFeatures(
   return out;
 }
 
+// A frame without an activity id belongs to its robot's activity whose
+// [start, end) (open: to the future) contains the capture time, if any.
+std::string FaceStore::OpenActivityAt(const SightingRecord& r) {
+  if (r.robot.empty()) return "";
+  Bound q(Stmt("activity_at"));
+  q.Text(1, r.robot);
+  q.Text(2, r.classroom);
+  q.Int(3, Micros(r.capture_time));
+  if (q.Step() != SQLITE_ROW) return "";
+  return "a_" + std::to_string(sqlite3_column_int64(q.get(), 0));
+}
+
+absl::Status FaceStore::WithDatabase(absl::FunctionRef<absl::Status(sqlite3*)> fn) {
+  absl::MutexLock lock(&mu_);
+  return fn(db_);
+}
+
 absl::StatusOr<std::vector<int64_t>> FaceStore::AddSightings(
     const std::vector<SightingRecord>& sightings) {
   std::vector<int64_t> ids;
@@ -466,7 +501,7 @@ absl::StatusOr<std::vector<int64_t>> FaceStore::AddSightings(
     q.Text(3, r.robot);
     q.Text(4, r.camera);
     q.Int(5, Micros(r.capture_time));
-    q.Text(6, r.activity_id);
+    q.Text(6, r.activity_id.empty() ? OpenActivityAt(r) : r.activity_id);
     for (int i = 0; i < 4; ++i) q.Real(7 + i, r.box[i]);
     q.Real(11, r.identity_confidence);
     for (int i = 0; i < 7; ++i) q.Real(12 + i, r.expressions[i]);

@@ -32,6 +32,7 @@
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
+#include "absl/functional/function_ref.h"
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
@@ -121,7 +122,14 @@ class FaceStore {
   // sighting's classroom.
   absl::StatusOr<RelabelOutcome> Relabel(int64_t sighting_id, std::optional<int64_t> person_id);
 
+  // Runs `fn` on the connection under the store's mutex: the classroom and
+  // analytics stores (classroom_service.cc, analytics_service.cc) keep their
+  // SQL next to their services but share this connection and its
+  // serialisation. `fn` manages its own transaction and statements.
+  absl::Status WithDatabase(absl::FunctionRef<absl::Status(sqlite3*)> fn);
+
  private:
+  std::string OpenActivityAt(const SightingRecord& r) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   explicit FaceStore(sqlite3* db) : db_(db) {}
   absl::Status Migrate();
   absl::Status Prepare();

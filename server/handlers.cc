@@ -5,10 +5,14 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <optional>
+#include <span>
 #include <vector>
 
 #include "absl/container/inlined_vector.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "server/image_decode.h"
 
 namespace rubi::server {
 namespace {
@@ -76,15 +80,44 @@ void ActionToProto(const aor::ActionChoice& a, v1::Action* out) {
   out->set_target_angle(a.target_angle);
 }
 
+// The object box in whole pixels: it must lie inside the image (a box that
+// only partly overlaps it is a client bug, not something to crop silently).
+absl::StatusOr<std::optional<cv::Rect>> BoxFromProto(const v1::ImageObservation& obs,
+                                                     const cv::Mat& image) {
+  if (!obs.has_bbox()) return std::optional<cv::Rect>();
+  const v1::Box& b = obs.bbox();
+  if (!std::isfinite(b.x()) || !std::isfinite(b.y()) || !std::isfinite(b.width()) ||
+      !std::isfinite(b.height())) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("image.bbox (x=%g, y=%g, width=%g, height=%g) must be finite", b.x(), b.y(),
+                        b.width(), b.height()));
+  }
+  if (b.width() < 4 || b.height() < 4) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "image.bbox is %gx%g pixels; width and height must be >= 4", b.width(), b.height()));
+  }
+  if (b.x() < 0 || b.y() < 0 || b.x() + b.width() > image.cols || b.y() + b.height() > image.rows) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "image.bbox (x=%g, y=%g, width=%g, height=%g) is not inside the %dx%d image", b.x(), b.y(),
+        b.width(), b.height(), image.cols, image.rows));
+  }
+  const int x0 = static_cast<int>(std::floor(b.x()));
+  const int y0 = static_cast<int>(std::floor(b.y()));
+  const int x1 = static_cast<int>(std::ceil(b.x() + b.width()));
+  const int y1 = static_cast<int>(std::ceil(b.y() + b.height()));
+  return std::optional<cv::Rect>(cv::Rect(x0, y0, x1 - x0, y1 - y0));
+}
+
 }  // namespace
 
 Handlers::Handlers(const ModelRegistry* models, EpisodeStore* store, Metrics* metrics,
-                   const Clock* clock, int default_max_steps)
+                   const Clock* clock, int default_max_steps, int64_t max_image_pixels)
     : models_(models),
       store_(store),
       metrics_(metrics),
       clock_(clock),
-      default_max_steps_(default_max_steps) {}
+      default_max_steps_(default_max_steps),
+      max_image_pixels_(max_image_pixels) {}
 
 absl::Status Handlers::StartEpisode(const v1::StartEpisodeRequest& req, Access binding,
                                     v1::StartEpisodeResponse* resp) {
@@ -147,15 +180,39 @@ absl::Status Handlers::Observe(const v1::ObserveRequest& req, std::string_view e
   aor::Episode& episode = lease->episode();
   const aor::ObjectModel& model = episode.model();
 
-  if (req.observation_case() != v1::ObserveRequest::kBelief) {
-    return absl::InvalidArgumentError(absl::StrFormat(
-        "observation is required: set belief.probabilities (%d entries, one per label)",
-        model.num_labels()));
+  std::vector<float> image_belief;
+  std::span<const float> belief;
+  switch (req.observation_case()) {
+    case v1::ObserveRequest::kBelief:
+      belief = std::span<const float>(req.belief().probabilities().data(),
+                                      req.belief().probabilities().size());
+      break;
+    case v1::ObserveRequest::kImage: {
+      const aor::learn::ObservationModelRuntime* classifier = models_->ImageModel(model.name);
+      if (classifier == nullptr) {
+        return absl::FailedPreconditionError(absl::StrFormat(
+            "model %s has no image classifier; send belief observations", model.name));
+      }
+      const v1::ImageObservation& obs = req.image();
+      auto image = DecodeImage(obs.image(), max_image_pixels_, "image.image");
+      if (!image.ok()) return image.status();
+      auto box = BoxFromProto(obs, *image);
+      if (!box.ok()) return box.status();
+      auto b = classifier->BeliefFromImage(*image, *box);
+      if (!b.ok()) {
+        return absl::Status(b.status().code(), absl::StrCat("image: ", b.status().message()));
+      }
+      image_belief = *std::move(b);
+      belief = image_belief;
+      break;
+    }
+    default:
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "observation is required: set belief.probabilities (%d entries, one per label) or "
+          "image (an ImageObservation; GetModelInfo's accepts_images says which models take it)",
+          model.num_labels()));
   }
-  const auto& probs = req.belief().probabilities();
-  auto result =
-      episode.Observe(req.wrist_angle(), std::span<const float>(probs.data(), probs.size()),
-                      static_cast<int>(req.step()));
+  auto result = episode.Observe(req.wrist_angle(), belief, static_cast<int>(req.step()));
   if (!result.ok()) return result.status();
   metrics_->Observation(episode.options().belief_update);
 
@@ -252,6 +309,7 @@ absl::Status Handlers::GetModelInfo(const v1::GetModelInfoRequest& req,
     info->set_has_observation_model(has_observation_model);
     info->set_angle_tolerance(m->angle_tolerance);
     info->set_provenance(m->provenance);
+    info->set_accepts_images(models_->ImageModel(m->name) != nullptr);
   }
   return absl::OkStatus();
 }

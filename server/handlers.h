@@ -8,11 +8,18 @@
 //       -> EpisodeStore::Acquire (find + lock the episode)
 //         -> aor::Episode::Observe (validate belief, fuse, choose next action)
 //
+// An ImageObservation is turned into a view belief first, on the calling
+// thread (well under a millisecond for the 96 x 96 benchmark images): decoded
+// by server/image_decode (pixel limit checked before decoding), its bbox
+// checked against the image, then the model's ObservationModelRuntime
+// (ModelRegistry::ImageModel); from there it follows the belief path.
+//
 // Errors are absl::Status with messages naming the field, value and limit;
 // server/status.h turns them into grpc::Status. Thread-safe; never blocks.
 #ifndef RUBI_SERVER_HANDLERS_H_
 #define RUBI_SERVER_HANDLERS_H_
 
+#include <cstdint>
 #include <string>
 #include <string_view>
 
@@ -30,7 +37,7 @@ inline constexpr uint32_t kDefaultTopK = 5;
 class Handlers {
  public:
   Handlers(const ModelRegistry* models, EpisodeStore* store, Metrics* metrics, const Clock* clock,
-           int default_max_steps);
+           int default_max_steps, int64_t max_image_pixels = 4096 * 4096);
 
   // `binding` kStream marks the new episode as owned by the calling stream.
   absl::Status StartEpisode(const v1::StartEpisodeRequest& request, Access binding,
@@ -49,6 +56,7 @@ class Handlers {
   Metrics* metrics_;
   const Clock* clock_;
   int default_max_steps_;
+  int64_t max_image_pixels_;
 };
 
 }  // namespace rubi::server

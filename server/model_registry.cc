@@ -7,10 +7,14 @@
 #include "absl/strings/str_join.h"
 
 namespace rubi::server {
+namespace {
+constexpr char kClassifierFile[] = "observation_classifier.json";
+}  // namespace
 
 absl::StatusOr<std::unique_ptr<ModelRegistry>> ModelRegistry::Load(
     const std::vector<std::filesystem::path>& dirs) {
   std::vector<std::shared_ptr<const aor::ObjectModel>> models;
+  std::vector<std::shared_ptr<const aor::learn::ObservationModelRuntime>> image_models;
   absl::flat_hash_map<std::string, std::filesystem::path> seen;
   for (const auto& dir : dirs) {
     auto model = aor::LoadObjectModel(dir);
@@ -26,13 +30,42 @@ absl::StatusOr<std::unique_ptr<ModelRegistry>> ModelRegistry::Load(
           "unique",
           (*model)->name, it->second.string(), dir.string()));
     }
+    std::error_code ec;
+    if (!std::filesystem::exists(dir / kClassifierFile, ec)) {
+      image_models.push_back(nullptr);  // belief-only model
+      models.push_back(*std::move(model));
+      continue;
+    }
+    // A classifier file that is there but unreadable is a startup error: a
+    // silently belief-only model would fail every image Observe later.
+    auto runtime = aor::learn::ObservationModelRuntime::Create(dir);
+    if (!runtime.ok()) {
+      return absl::Status(runtime.status().code(),
+                          absl::StrFormat("loading the image classifier of %s: %s", dir.string(),
+                                          runtime.status().message()));
+    }
+    if ((*runtime)->classifier().labels != (*model)->labels) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "object model directory %s: %s labels [%s] differ from the model's labels [%s]; "
+          "retrain or rewrite one of them",
+          dir.string(), kClassifierFile, absl::StrJoin((*runtime)->classifier().labels, ", "),
+          absl::StrJoin((*model)->labels, ", ")));
+    }
+    image_models.push_back(*std::move(runtime));
     models.push_back(*std::move(model));
   }
-  return FromModels(std::move(models));
+  return FromModels(std::move(models), std::move(image_models));
 }
 
 absl::StatusOr<std::unique_ptr<ModelRegistry>> ModelRegistry::FromModels(
-    std::vector<std::shared_ptr<const aor::ObjectModel>> models) {
+    std::vector<std::shared_ptr<const aor::ObjectModel>> models,
+    std::vector<std::shared_ptr<const aor::learn::ObservationModelRuntime>> image_models) {
+  if (image_models.empty()) image_models.resize(models.size());
+  if (image_models.size() != models.size()) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("%d image classifiers for %d models; pass one (or nullptr) per model",
+                        image_models.size(), models.size()));
+  }
   absl::flat_hash_map<std::string, int> seen;
   for (const auto& m : models) {
     if (!seen.emplace(m->name, 1).second) {
@@ -42,7 +75,15 @@ absl::StatusOr<std::unique_ptr<ModelRegistry>> ModelRegistry::FromModels(
   }
   auto registry = std::unique_ptr<ModelRegistry>(new ModelRegistry());
   registry->models_ = std::move(models);
+  registry->image_models_ = std::move(image_models);
   return registry;
+}
+
+const aor::learn::ObservationModelRuntime* ModelRegistry::ImageModel(std::string_view name) const {
+  for (size_t i = 0; i < models_.size(); ++i) {
+    if (models_[i]->name == name) return image_models_[i].get();
+  }
+  return nullptr;
 }
 
 absl::StatusOr<std::shared_ptr<const aor::ObjectModel>> ModelRegistry::Find(

@@ -97,6 +97,8 @@ absl::Status RubidServer::StartFaces() {
       face_engine_.get(), pool_.get(), &metrics_,
       config_.stream_drop_policy == "wait" ? v1::DROP_POLICY_WAIT : v1::DROP_POLICY_DROP_OLDEST);
   people_service_ = std::make_unique<PeopleService>(face_engine_.get(), pool_.get(), &metrics_);
+  classroom_service_ = std::make_unique<ClassroomService>(face_store_.get());
+  analytics_service_ = std::make_unique<AnalyticsService>(face_store_.get());
   return absl::OkStatus();
 }
 
@@ -118,7 +120,7 @@ absl::StatusOr<std::unique_ptr<RubidServer>> RubidServer::Start(
   store_options.tombstones = static_cast<size_t>(config.tombstones);
   s->store_ = std::make_unique<EpisodeStore>(store_options, clock, s->metrics_.StoreHooks());
   s->handlers_ = std::make_unique<Handlers>(s->models_.get(), s->store_.get(), &s->metrics_, clock,
-                                            config.default_max_steps);
+                                            config.default_max_steps, config.max_pixels);
   s->service_ = std::make_unique<ActiveRecognitionService>(s->handlers_.get(), &s->metrics_);
   if (absl::Status st = s->StartFaces(); !st.ok()) return st;
 
@@ -140,6 +142,8 @@ absl::StatusOr<std::unique_ptr<RubidServer>> RubidServer::Start(
   builder.RegisterService(s->service_.get());
   builder.RegisterService(s->perception_service_.get());
   builder.RegisterService(s->people_service_.get());
+  builder.RegisterService(s->classroom_service_.get());
+  builder.RegisterService(s->analytics_service_.get());
   s->server_ = builder.BuildAndStart();
   if (!s->server_ || s->port_ == 0) {
     s->server_.reset();

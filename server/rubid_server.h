@@ -19,6 +19,8 @@
 #include "absl/synchronization/notification.h"
 #include "grpcpp/grpcpp.h"
 #include "server/active_recognition_service.h"
+#include "server/analytics_service.h"
+#include "server/classroom_service.h"
 #include "server/clock.h"
 #include "server/config.h"
 #include "server/episode_store.h"
@@ -66,6 +68,8 @@ class RubidServer {
   std::unique_ptr<WorkerPool> pool_;
   std::unique_ptr<PerceptionService> perception_service_;
   std::unique_ptr<PeopleService> people_service_;
+  std::unique_ptr<ClassroomService> classroom_service_;
+  std::unique_ptr<AnalyticsService> analytics_service_;
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;
   absl::Notification stop_reaper_;

@@ -64,8 +64,13 @@ std::optional<Bad> SetCommon(const Query& q, std::string* classroom, v1::TimeRan
   const std::string* c = Get(q, "classroom");
   if (!c) return Bad{"query parameter 'classroom' is required (the classroom id)"};
   *classroom = *c;
-  if (auto b = SetTime(Get(q, "from"), "from", range->mutable_start_time())) return b;
-  if (auto b = SetTime(Get(q, "to"), "to", range->mutable_end_time())) return b;
+  // mutable_*() would create an epoch-0 bound, so only touch a given one.
+  if (const std::string* f = Get(q, "from")) {
+    if (auto b = SetTime(f, "from", range->mutable_start_time())) return b;
+  }
+  if (const std::string* t = Get(q, "to")) {
+    if (auto b = SetTime(t, "to", range->mutable_end_time())) return b;
+  }
   return std::nullopt;
 }
 

@@ -26,6 +26,10 @@ import urllib.error
 import urllib.request
 
 SKIP = 77
+# rubid needs one object model to start; reuse the Python tests' toy model writer.
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                                "python"))
+import test_python_client as toy  # noqa: E402
 
 
 def skip(msg):
@@ -86,11 +90,13 @@ def main():
             failures.append(msg)
 
     try:
+        toy.write_model(os.path.join(tmp, "models", "toy"))
         log = open(os.path.join(tmp, "rubid.log"), "w")
         procs.append(subprocess.Popen(
             [rubid, "--listen", "127.0.0.1:0", "--port-file", os.path.join(tmp, "port"),
              "--metrics-listen", "127.0.0.1:0", "--metrics-port-file",
              os.path.join(tmp, "mport"), "--store", os.path.join(tmp, "rubi.db"),
+             "--model-dir", os.path.join(tmp, "models", "toy"),
              "--faces", "true", "--faceapi-dir", faceapi, "--max-clock-skew", "100000000"],
             stdout=log, stderr=log))
         port = wait_port(os.path.join(tmp, "port"), procs[-1], "rubid", 60)
@@ -157,7 +163,7 @@ def main():
         check(set(rows) >= {"Bus Song", "Animals", "Give and Take", "Photos"},
               f"preference rows for the demo activities ({rows})")
         check('class="mean"' in dom and 'class="band"' in dom, "joy timeline line and band")
-        check("http://" not in re.sub(r'xmlns="http://www.w3.org/2000/svg"', "", dom)
+        check("http://" not in dom.replace("http://www.w3.org/2000/svg", "")
               and "https://" not in dom, "the page references no external URL")
 
         shot = os.environ.get("RUBI_SCREENSHOT") or os.path.join(tmp, "dashboard.png")

@@ -75,16 +75,18 @@ def generate_stubs(proto_dir, out_dir):
     one the C++ build uses) with Debian's grpc_python_plugin generates the
     stubs; grpc_tools.protoc is the fallback where it is new enough."""
     proto = os.path.join(proto_dir, "rubi", "v1", "active_recognition.proto")
+    # active_recognition.proto imports perception.proto (ImageObservation).
+    perception = os.path.join(proto_dir, "rubi", "v1", "perception.proto")
     protoc = shutil.which("protoc")
     plugin = shutil.which("grpc_python_plugin")
     if protoc and plugin:
         cmd = [protoc, "--plugin=protoc-gen-grpc_python=" + plugin, "-I", proto_dir,
-               "--python_out", out_dir, "--grpc_python_out", out_dir, proto]
+               "--python_out", out_dir, "--grpc_python_out", out_dir, proto, perception]
         rc = subprocess.call(cmd)
     else:
         from grpc_tools import protoc as grpc_protoc
         rc = grpc_protoc.main(["grpc_tools.protoc", "-I", proto_dir, "--python_out", out_dir,
-                               "--grpc_python_out", out_dir, proto])
+                               "--grpc_python_out", out_dir, proto, perception])
     if rc != 0:
         raise RuntimeError("generating Python stubs from %s failed with %d" % (proto, rc))
     sys.path.insert(0, out_dir)

@@ -1,0 +1,624 @@
+// rubi-bench-faces: the face pipeline's speed, side by side in one run (issue 3 item 9):
+//   (a) face-api 1.7.15 in Node (tfjs wasm, one thread) - its own detectAllFaces chain with the
+//       Tiny detector at our input size + landmarks + expressions + descriptors (tests/node/
+//       bench.mjs), on the very same pixels (raw RGB files written here);
+//   (b) FacePipeline::Analyze in this process (cv::setNumThreads(1), one net set);
+//   (c) a real rubid, exec'd (--faces true, one face worker, Tiny detector, SQLite store on a
+//       temp file and/or :memory:), driven with raw BGR frames through AnalyzeFrame (one call at
+//       a time) and StreamFrames (WAIT policy, so every frame is analysed).
+// Frames: 640x480 grey canvas with 1, 2 or 3 Yale scenes pasted on it (the same frames as
+// rubi-faces-bench); the three subjects are enrolled on both (b) and (c), so identity includes
+// the classifier's decision. Every side runs on the same CPU (sched_setaffinity on this thread,
+// on rubid and on node), so frames/s is per core; the bench's gRPC client threads run on the
+// other CPUs. The sides alternate in slices so that background load (other builds on the
+// machine) hits all of them alike. Prints a markdown table; --out writes it into the
+// "bench-faces" section of docs/faces-results.md.
+#include <sched.h>
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <numeric>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
+#include "client/rubi_client.h"
+#include "models/aor/object_model.h"
+#include "models/aor/sim.h"
+#include "models/faces/pipeline.h"
+#include "models/faces/tools/results_file.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+using namespace rubi;  // NOLINT: a tool's main file
+
+constexpr int kMaxFaces = 3;
+const char* kWho[] = {"subject02", "subject05", "subject09"};
+
+double MsSince(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())))];
+}
+double Median(const std::vector<double>& v) { return Quantile(v, 0.5); }
+double Mean(const std::vector<double>& v) {
+  return v.empty() ? 0 : std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size());
+}
+void Append(std::vector<double>* to, const std::vector<double>& from) {
+  to->insert(to->end(), from.begin(), from.end());
+}
+
+// Per-stage samples of one side for one face count.
+struct Samples {
+  std::vector<double> total, detect, landmarks, identity, expression, decode;
+  double wall_ms = 0;  // streams: first write to last answer, summed over slices
+  int frames = 0;      // streams: frames answered
+  size_t faces = 0;    // faces found in the last frame
+};
+
+// 640x480 grey canvas with `n` Yale scenes (320x243, one face each) at fixed places.
+cv::Mat Frame(const fs::path& yale, int n) {
+  static const char* kScene[] = {"subject02.normal", "subject05.happy", "subject09.surprised"};
+  static const cv::Point kAt[] = {{0, 0}, {320, 0}, {160, 237}};
+  cv::Mat canvas(480, 640, CV_8UC3, cv::Scalar(120, 120, 120));
+  for (int i = 0; i < n; ++i) {
+    cv::Mat g = cv::imread((yale / (std::string(kScene[i]) + ".png")).string(), cv::IMREAD_COLOR);
+    if (g.empty()) return cv::Mat();
+    g.copyTo(canvas(cv::Rect(kAt[i], g.size())));
+  }
+  return canvas;
+}
+
+void PinTo(pid_t pid, int cpu) {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  CPU_SET(cpu, &set);
+  sched_setaffinity(pid, sizeof(set), &set);
+}
+
+// fork + exec, pinned to `cpu` (when >= 0), with OPENCV_FOR_THREADS_NUM=1 so OpenCV keeps to one
+// thread; stdout/stderr go to `log` when given.
+pid_t Spawn(const std::vector<std::string>& argv_in, int cpu, const std::string& log) {
+  std::fflush(stdout);  // or the child repeats what is still buffered
+  std::fflush(stderr);
+  const pid_t pid = fork();
+  if (pid == 0) {
+    prctl(PR_SET_PDEATHSIG, SIGTERM);  // never outlive the bench
+    if (cpu >= 0) PinTo(0, cpu);
+    setenv("OPENCV_FOR_THREADS_NUM", "1", 1);
+    if (!log.empty()) {
+      if (FILE* f = std::freopen(log.c_str(), "w", stdout)) dup2(fileno(f), 2);
+    }
+    std::vector<char*> argv;
+    for (const std::string& a : argv_in) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    execvp(argv[0], argv.data());
+    std::perror("execvp");
+    _exit(127);
+  }
+  return pid;
+}
+
+int WaitExit(pid_t pid) {
+  int status = 0;
+  if (waitpid(pid, &status, 0) != pid) return -1;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+// ---- (a) Node ----------------------------------------------------------------------------------
+
+struct NodeSide {
+  std::string skip;  // non-empty: why Node is not measured
+  fs::path dir;      // installed copy of tests/node
+};
+
+NodeSide InstallNode(const fs::path& repo, const fs::path& dir) {
+  NodeSide n;
+  n.dir = dir;
+  if (std::system("node --version > /dev/null 2>&1") != 0) {
+    n.skip = "node is not on PATH (install nodejs)";
+    return n;
+  }
+  fs::create_directories(dir);
+  const std::string src = (repo / "tests/node").string();
+  const std::string cmd = "cd '" + dir.string() + "' && flock .install.lock sh -c 'cp " + src +
+                          "/package.json " + src + "/package-lock.json " + src +
+                          "/bench.mjs . && (test -d node_modules/@vladmandic/face-api || npm ci "
+                          "--prefer-offline --no-audit --no-fund --loglevel=error > npm-ci.log "
+                          "2>&1)'";
+  if (std::system(cmd.c_str()) != 0) {
+    n.skip = "npm ci failed in " + dir.string() +
+             " (see npm-ci.log; needs the npm registry or a "
+             "warm npm cache once)";
+  }
+  return n;
+}
+
+// One Node process over all frames; appends its samples. False (with a message) on failure.
+bool RunNode(const NodeSide& node, const fs::path& work, const std::string& faceapi, int input_size,
+             int iterations, int cpu, std::vector<Samples>* out, std::string* backend) {
+  nlohmann::json job;
+  job["model_dir"] = fs::absolute(faceapi).string();
+  job["input_size"] = input_size;
+  job["score_threshold"] = 0.5;
+  job["iterations"] = iterations;
+  job["warmup"] = 2;
+  for (int n = 1; n <= kMaxFaces; ++n) {
+    job["frames"].push_back({{"id", std::to_string(n)},
+                             {"raw", (work / absl::StrFormat("frame%d.rgb", n)).string()},
+                             {"width", 640},
+                             {"height", 480}});
+  }
+  const fs::path job_path = work / "node-job.json", out_path = work / "node-out.json";
+  std::ofstream(job_path) << job.dump();
+  fs::remove(out_path);
+  const pid_t pid =
+      Spawn({"node", (node.dir / "bench.mjs").string(), job_path.string(), out_path.string()}, cpu,
+            (work / "node.log").string());
+  if (WaitExit(pid) != 0) {
+    std::fprintf(stderr, "node bench.mjs failed; see %s\n", (work / "node.log").c_str());
+    return false;
+  }
+  try {
+    std::ifstream in(out_path);
+    const nlohmann::json r = nlohmann::json::parse(in);
+    *backend = r.value("backend", "?") + " (tfjs " + r.value("tfjs", "?") + ")";
+    for (const auto& f : r.at("frames")) {
+      Samples& s = (*out)[std::stoi(f.at("id").get<std::string>()) - 1];
+      s.faces = f.at("faces").get<size_t>();
+      const auto& sm = f.at("samples");
+      const auto d = sm.at("D").get<std::vector<double>>();
+      const auto dl = sm.at("DL").get<std::vector<double>>();
+      const auto dle = sm.at("DLE").get<std::vector<double>>();
+      const auto dler = sm.at("DLER").get<std::vector<double>>();
+      Append(&s.detect, d);
+      Append(&s.total, dler);
+      // Stage = difference of the chains' medians within this slice (same iterations).
+      s.landmarks.push_back(Median(dl) - Median(d));
+      s.expression.push_back(Median(dle) - Median(dl));
+      s.identity.push_back(Median(dler) - Median(dle));
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "cannot read %s: %s\n", out_path.c_str(), e.what());
+    return false;
+  }
+  return true;
+}
+
+// ---- (c) rubid ---------------------------------------------------------------------------------
+
+struct Rubid {
+  std::string name;  // "file" | "memory"
+  pid_t pid = -1;
+  std::unique_ptr<client::RubiClient> client;
+};
+
+absl::Status StartRubid(const std::string& binary, const std::string& store, const fs::path& work,
+                        const std::string& model_dir, const std::string& faceapi, int cpu,
+                        Rubid* r) {
+  const std::string port_file = (work / ("rubid-" + r->name + ".port")).string();
+  fs::remove(port_file);
+  // rubid's Tiny input size is the PipelineConfig default, the same as the in-process side's.
+  const std::vector<std::string> args = {binary,
+                                         "--listen",
+                                         "127.0.0.1:0",
+                                         "--port-file",
+                                         port_file,
+                                         "--metrics-listen",
+                                         "",
+                                         "--model-dir",
+                                         model_dir,
+                                         "--faces",
+                                         "true",
+                                         "--faceapi-dir",
+                                         faceapi,
+                                         "--face-detector",
+                                         "tiny",
+                                         "--face-identity",
+                                         "deep",
+                                         "--face-workers",
+                                         "1",
+                                         "--store",
+                                         store,
+                                         "--stream-drop-policy",
+                                         "wait",
+                                         "--log-level",
+                                         "warn"};
+  r->pid = Spawn(args, cpu, (work / ("rubid-" + r->name + ".log")).string());
+  std::string port;
+  for (int i = 0; i < 600 && port.empty(); ++i) {  // model loading takes a few seconds
+    std::ifstream in(port_file);
+    std::getline(in, port);
+    if (!port.empty()) break;
+    int st;
+    if (waitpid(r->pid, &st, WNOHANG) == r->pid) {
+      return absl::InternalError("rubid exited during start-up; see " +
+                                 (work / ("rubid-" + r->name + ".log")).string());
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  if (port.empty()) return absl::DeadlineExceededError("rubid wrote no port file in 30 s");
+  client::ClientOptions o;
+  o.target = "127.0.0.1:" + port;
+  o.timeout = std::chrono::seconds(30);
+  r->client = std::make_unique<client::RubiClient>(o);
+  if (!r->client->WaitForConnected(std::chrono::seconds(10))) {
+    return absl::UnavailableError("cannot connect to rubid at " + o.target);
+  }
+  return absl::OkStatus();
+}
+
+absl::Status EnrollOnRubid(client::RubiClient& c, const fs::path& yale) {
+  for (const char* who : kWho) {
+    v1::EnrollPersonRequest req;
+    req.set_classroom_id("bench");
+    req.set_name(who);
+    req.set_role(v1::ROLE_ADULT);
+    std::ifstream in(yale / (std::string(who) + ".noglasses.png"), std::ios::binary);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    req.add_images()->mutable_image()->set_encoded(ss.str());
+    auto p = c.EnrollPerson(req);
+    if (!p.ok()) return p.status();
+  }
+  return absl::OkStatus();
+}
+
+v1::Frame ToFrame(const cv::Mat& bgr) {
+  v1::Frame f;
+  v1::RawImage* raw = f.mutable_image()->mutable_raw();
+  raw->set_width(static_cast<uint32_t>(bgr.cols));
+  raw->set_height(static_cast<uint32_t>(bgr.rows));
+  raw->set_format(v1::PIXEL_FORMAT_BGR8);
+  raw->set_pixels(std::string(reinterpret_cast<const char*>(bgr.data), bgr.total() * 3));
+  f.set_camera_id("cam0");
+  f.set_robot_id("bench-robot");
+  f.set_classroom_id("bench");
+  return f;
+}
+
+void AddServerTimes(const v1::FrameAnalysis& a, Samples* s) {
+  s->decode.push_back(a.timings().decode_ms());
+  s->detect.push_back(a.timings().detect_ms());
+  s->landmarks.push_back(a.timings().landmarks_ms());
+  s->identity.push_back(a.timings().identity_ms());
+  s->expression.push_back(a.timings().expression_ms());
+  s->faces = static_cast<size_t>(a.faces_size());
+}
+
+absl::Status RunUnary(client::RubiClient& c, v1::Frame frame, int iterations, Samples* s) {
+  for (int i = 0; i < iterations + 1; ++i) {
+    frame.set_sequence(static_cast<uint64_t>(i));
+    const auto t0 = Clock::now();
+    auto a = c.AnalyzeFrame(frame);
+    const double ms = MsSince(t0);
+    if (!a.ok()) return a.status();
+    if (i == 0) continue;  // warm-up
+    s->total.push_back(ms);
+    AddServerTimes(*a, s);
+  }
+  return absl::OkStatus();
+}
+
+// One stream of `frames` frames (WAIT): a writer thread sends as fast as rubid lets it, this
+// thread reads. Latency = from the start of the frame's Write to its analysis.
+absl::Status RunStream(client::RubiClient& c, v1::Frame frame, int frames, Samples* s) {
+  v1::Perception::Stub stub(c.channel());
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::minutes(5));
+  auto stream = stub.StreamFrames(&ctx);
+  std::vector<std::atomic<int64_t>> sent(static_cast<size_t>(frames));
+  const auto t0 = Clock::now();
+  std::thread writer([&] {
+    for (int i = 0; i < frames; ++i) {
+      frame.set_sequence(static_cast<uint64_t>(i));
+      frame.set_drop_policy(i == 0 ? v1::DROP_POLICY_WAIT : v1::DROP_POLICY_UNSPECIFIED);
+      sent[static_cast<size_t>(i)] = (Clock::now() - t0).count();
+      if (!stream->Write(frame)) break;
+    }
+    stream->WritesDone();
+  });
+  v1::FrameAnalysis a;
+  int got = 0;
+  std::string error;
+  while (stream->Read(&a)) {
+    const int64_t now = (Clock::now() - t0).count();
+    if (a.has_error() && error.empty()) error = a.error().message();
+    if (a.sequence() < static_cast<uint64_t>(frames)) {
+      const int64_t at = sent[a.sequence()];
+      s->total.push_back(static_cast<double>(now - at) / 1e6);
+    }
+    AddServerTimes(a, s);
+    ++got;
+  }
+  const double wall = MsSince(t0);
+  writer.join();
+  const grpc::Status st = stream->Finish();
+  if (!st.ok()) return client::ToAbslStatus(st);
+  if (!error.empty()) return absl::InternalError("stream analysis error: " + error);
+  if (got != frames) {
+    return absl::InternalError(absl::StrFormat("stream answered %d of %d frames", got, frames));
+  }
+  s->wall_ms += wall;
+  s->frames += got;
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app("Face pipeline speed: face-api in Node vs in-process vs rubid over gRPC");
+  std::string repo = ".", shared = "../shared", faceapi = "var/models/face-api", rubid, out;
+  std::string work_dir, node_dir, stores = "file,memory";
+  int iterations = 10, stream_frames = 30, slices = 3, cpu = -1;
+  bool skip_node = false;
+  app.add_option("--repo", repo, "repository root (tests/node)");
+  app.add_option("--shared", shared, "shared folder (data/faces/yale/png)");
+  app.add_option("--faceapi", faceapi, "face-api weights directory");
+  app.add_option("--rubid", rubid, "rubid binary (default: ../server/rubid next to this binary)");
+  app.add_option("--out", out, "Markdown file to write the 'bench-faces' section into");
+  app.add_option("--work-dir", work_dir, "temp dir for frames, stores and logs (default: mkdtemp)");
+  app.add_option("--node-dir", node_dir, "where tests/node is installed (default: <work>/node)");
+  app.add_option("--stores", stores, "rubid stores to run: file, memory or file,memory");
+  app.add_option("--iterations", iterations, "timed frames per side, face count and slice")
+      ->check(CLI::Range(1, 10000));
+  app.add_option("--stream-frames", stream_frames, "frames per stream and slice")
+      ->check(CLI::Range(2, 100000));
+  app.add_option("--slices", slices, "alternating slices")->check(CLI::Range(1, 100));
+  app.add_option("--cpu", cpu, "CPU every side runs on (default: the last allowed one)");
+  app.add_flag("--skip-node", skip_node, "do not run face-api in Node");
+  CLI11_PARSE(app, argc, argv);
+  std::string command = "rubi-bench-faces";
+  for (int i = 1; i < argc; ++i) command += std::string(" ") + argv[i];
+  cv::setNumThreads(1);
+
+  cpu_set_t allowed;
+  sched_getaffinity(0, sizeof(allowed), &allowed);
+  if (cpu < 0) {
+    for (int i = 0; i < CPU_SETSIZE; ++i) {
+      if (CPU_ISSET(i, &allowed)) cpu = i;
+    }
+  }
+  if (rubid.empty()) {
+    rubid = (fs::read_symlink("/proc/self/exe").parent_path() / "../server/rubid").string();
+  }
+  if (work_dir.empty()) {
+    char tmpl[] = "/tmp/rubi-bench-faces-XXXXXX";
+    if (!mkdtemp(tmpl)) return std::perror("mkdtemp"), 1;
+    work_dir = tmpl;
+  }
+  const fs::path work = fs::absolute(work_dir), yale = fs::absolute(shared) / "data/faces/yale/png";
+  fs::create_directories(work);
+  faceapi = fs::absolute(faceapi).string();
+  repo = fs::absolute(repo).string();
+  if (!node_dir.empty()) node_dir = fs::absolute(node_dir).string();
+
+  // rubid refuses to start without an object model (AOR); a tiny simulated one will do.
+  aor::SimOptions sim;
+  sim.num_objects = 4;
+  sim.train_tracks_per_arm = 2;
+  sim.test_tracks_per_arm = 1;
+  sim.fit_dirichlet = false;
+  sim.model_name = "bench-faces-sim";
+  const std::string model_dir = (work / sim.model_name).string();
+  absl::Status saved;
+  if (auto world = aor::GenerateSimWorld(sim); !world.ok()) {
+    saved = world.status();
+  } else if (auto model = aor::BuildSimModel(*world, sim); !model.ok()) {
+    saved = model.status();
+  } else {
+    saved = aor::SaveObjectModel(*model, model_dir, aor::SimModelCard(*world, sim));
+  }
+  if (!saved.ok()) return std::fprintf(stderr, "sim model: %s\n", saved.ToString().c_str()), 1;
+
+  // Frames, and the raw RGB copies Node reads.
+  std::vector<cv::Mat> frames;
+  for (int n = 1; n <= kMaxFaces; ++n) {
+    cv::Mat f = Frame(yale, n);
+    if (f.empty()) return std::fprintf(stderr, "Yale PNGs not found under %s\n", yale.c_str()), 1;
+    cv::Mat rgb;
+    cv::cvtColor(f, rgb, cv::COLOR_BGR2RGB);
+    std::ofstream(work / absl::StrFormat("frame%d.rgb", n), std::ios::binary)
+        .write(reinterpret_cast<const char*>(rgb.data),
+               static_cast<std::streamsize>(rgb.total() * 3));
+    cv::imwrite((work / absl::StrFormat("frame%d.png", n)).string(), f);
+    frames.push_back(f);
+  }
+
+  // (b) the in-process pipeline, configured as rubid configures it.
+  faces::PipelineConfig pc;
+  pc.detector.faceapi_dir = faceapi;
+  pc.detector.kind = faces::DetectorKind::kTinyFaceDetector;
+  pc.identity = faces::IdentityPipeline::kDeep;
+  pc.workers = 1;
+  const int input_size = pc.detector.tiny_input_size;
+  auto pipeline = faces::FacePipeline::Create(pc);
+  if (!pipeline.ok()) return std::fprintf(stderr, "%s\n", pipeline.status().ToString().c_str()), 1;
+  std::vector<faces::LabelledFeature> enrolled;
+  for (const char* who : kWho) {
+    auto f = (*pipeline)->EnrollmentFeature(
+        cv::imread((yale / (std::string(who) + ".noglasses.png")).string()), false);
+    if (!f.ok())
+      return std::fprintf(stderr, "enrol %s: %s\n", who, f.status().ToString().c_str()), 1;
+    enrolled.push_back({who, *f});
+  }
+  auto classifier = faces::TrainIdentityClassifier(faces::IdentityPipeline::kDeep, enrolled);
+  if (!classifier.ok())
+    return std::fprintf(stderr, "%s\n", classifier.status().ToString().c_str()), 1;
+
+  // (a) Node.
+  NodeSide node;
+  if (skip_node)
+    node.skip = "--skip-node";
+  else
+    node = InstallNode(repo, node_dir.empty() ? work / "node" : fs::path(node_dir));
+  if (!node.skip.empty()) std::printf("Node side skipped: %s\n", node.skip.c_str());
+
+  // (c) rubid(s).
+  std::vector<Rubid> rubids;
+  for (absl::string_view s : absl::StrSplit(stores, ',')) {
+    Rubid r;
+    r.name = std::string(s);
+    if (r.name != "file" && r.name != "memory") {
+      return std::fprintf(stderr, "--stores: '%s' is neither file nor memory\n", r.name.c_str()), 2;
+    }
+    const std::string store = r.name == "file" ? (work / "rubi.db").string() : ":memory:";
+    absl::Status st = StartRubid(rubid, store, work, model_dir, faceapi, cpu, &r);
+    if (st.ok()) st = EnrollOnRubid(*r.client, yale);
+    if (!st.ok()) {
+      std::fprintf(stderr, "rubid (%s store): %s\n", r.name.c_str(), st.ToString().c_str());
+      for (Rubid& x : rubids) kill(x.pid, SIGTERM);
+      if (r.pid > 0) kill(r.pid, SIGTERM);
+      return 1;
+    }
+    rubids.push_back(std::move(r));
+  }
+  std::fprintf(stderr, "work dir %s, every side on CPU %d\n", work.c_str(), cpu);
+
+  std::vector<Samples> node_s(kMaxFaces), inproc(kMaxFaces);
+  std::map<std::string, std::vector<Samples>> unary, stream;
+  std::string backend = "-";
+  for (int slice = 0; slice < slices; ++slice) {
+    std::fprintf(stderr, "slice %d/%d\n", slice + 1, slices);
+    if (node.skip.empty() &&
+        !RunNode(node, work, faceapi, input_size, iterations, cpu, &node_s, &backend)) {
+      node.skip = "bench.mjs failed (see " + (work / "node.log").string() + ")";
+    }
+    for (int n = 1; n <= kMaxFaces; ++n) {
+      const cv::Mat& frame = frames[n - 1];
+      // In-process on the same CPU as the others, then back to all CPUs for the client.
+      PinTo(0, cpu);
+      Samples& s = inproc[n - 1];
+      for (int i = 0; i < iterations + 1; ++i) {
+        const auto t0 = Clock::now();
+        auto r = (*pipeline)->Analyze(frame, classifier->get());
+        const double ms = MsSince(t0);
+        if (!r.ok()) return std::fprintf(stderr, "%s\n", r.status().ToString().c_str()), 1;
+        if (i == 0) continue;
+        s.total.push_back(ms);
+        s.detect.push_back(r->times.detect_ms), s.landmarks.push_back(r->times.landmarks_ms);
+        s.identity.push_back(r->times.identity_ms), s.expression.push_back(r->times.expression_ms);
+        s.faces = r->faces.size();
+      }
+      sched_setaffinity(0, sizeof(allowed), &allowed);
+      const v1::Frame proto = ToFrame(frame);
+      for (Rubid& r : rubids) {
+        auto& u = unary[r.name];
+        auto& st = stream[r.name];
+        u.resize(kMaxFaces), st.resize(kMaxFaces);
+        absl::Status a = RunUnary(*r.client, proto, iterations, &u[n - 1]);
+        if (a.ok()) a = RunStream(*r.client, proto, stream_frames, &st[n - 1]);
+        if (!a.ok()) {
+          std::fprintf(stderr, "rubid (%s store): %s\n", r.name.c_str(), a.ToString().c_str());
+          for (Rubid& x : rubids) kill(x.pid, SIGTERM);
+          return 1;
+        }
+      }
+    }
+  }
+  for (Rubid& r : rubids) {
+    kill(r.pid, SIGTERM);
+    WaitExit(r.pid);
+  }
+
+  // ---- report ----
+  std::ifstream la("/proc/loadavg");
+  std::string load;
+  la >> load;
+  std::ostringstream md;
+  md << "## Speed side by side (rubi-bench-faces)\n\nCommand (from the repository root):\n\n```\n"
+     << command << "\n```\n\n"
+     << "640x480 frames with 1-3 Yale scenes on a grey canvas (the same pixels for every side: "
+        "Node reads the raw RGB the bench wrote). Tiny face detector at input "
+     << input_size
+     << ", 68-point landmarks, 128-d descriptor with a 3-person classifier, expressions. Every "
+        "side on one CPU (CPU "
+     << cpu << "), one thread: Node " << backend
+     << " (face-api 1.7.15, single-threaded wasm in Node); in-process FacePipeline::Analyze "
+        "(cv::setNumThreads(1)); rubid with --face-workers 1, OPENCV_FOR_THREADS_NUM=1, pinned "
+        "to that CPU (its gRPC threads too), raw BGR frames, the client on the other CPU(s). "
+     << slices << " alternating slices of " << iterations << " frames per side and face count ("
+     << stream_frames << " per stream), after warm-up. Load average at the end: " << load
+     << ".\n\n";
+  md << "Per-stage latency, ms (medians; Node's stages are differences of its chained tasks' "
+        "medians, see tests/node/bench.mjs; rubid's are its own StageTimings):\n\n"
+     << "| side | faces | found | detect | landmarks | identity | expression | end to end p50 | "
+        "p99 | frames/s |\n|---|---|---|---|---|---|---|---|---|---|\n";
+  auto row = [&](const std::string& side, int n, const Samples& s, double fps) {
+    const std::string line =
+        absl::StrFormat("| %s | %d | %zu | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f |\n",
+                        side, n, s.faces, Median(s.detect), Median(s.landmarks), Median(s.identity),
+                        Median(s.expression), Median(s.total), Quantile(s.total, 0.99), fps);
+    md << line;
+    std::printf("%s", line.c_str());
+  };
+  for (int n = 1; n <= kMaxFaces; ++n) {
+    const int i = n - 1;
+    if (node.skip.empty()) row("Node face-api", n, node_s[i], 1000.0 / Mean(node_s[i].total));
+    row("in-process", n, inproc[i], 1000.0 / Mean(inproc[i].total));
+    for (Rubid& r : rubids) {
+      row("rubid AnalyzeFrame (" + r.name + " store)", n, unary[r.name][i],
+          1000.0 / Mean(unary[r.name][i].total));
+      const Samples& st = stream[r.name][i];
+      row("rubid StreamFrames (" + r.name + " store)", n, st, 1000.0 * st.frames / st.wall_ms);
+    }
+  }
+  md << "\nframes/s: one call at a time = 1000 / mean latency; StreamFrames = frames / wall "
+        "time of the stream (the next frame is already waiting, so this is throughput). Stream "
+        "latency runs from the start of a frame's Write to its analysis, so it includes the "
+        "frame waiting behind the one being analysed.\n\n"
+     << "Ratios (medians of end-to-end latency; frames/s is per core since every side has one "
+        "CPU):\n\n| faces | ours vs Node (speed-up) |";
+  for (Rubid& r : rubids) md << " AnalyzeFrame overhead vs in-process (" << r.name << ") |";
+  for (Rubid& r : rubids) md << " StreamFrames frames/s (" << r.name << ") vs in-process |";
+  md << "\n|---|---|";
+  for (size_t k = 0; k < 2 * rubids.size(); ++k) md << "---|";
+  md << "\n";
+  for (int n = 1; n <= kMaxFaces; ++n) {
+    const int i = n - 1;
+    const double in = Median(inproc[i].total);
+    md << "| " << n << " | "
+       << (node.skip.empty() ? absl::StrFormat("%.1fx", Median(node_s[i].total) / in)
+                             : "skipped: " + node.skip)
+       << " |";
+    for (Rubid& r : rubids) {
+      md << absl::StrFormat(" %+.1f%% |", 100.0 * (Median(unary[r.name][i].total) / in - 1));
+    }
+    for (Rubid& r : rubids) {
+      const Samples& st = stream[r.name][i];
+      const double fps = 1000.0 * st.frames / st.wall_ms, in_fps = 1000.0 / Mean(inproc[i].total);
+      md << absl::StrFormat(" %.1f vs %.1f (%+.1f%%) |", fps, in_fps, 100.0 * (in_fps / fps - 1));
+    }
+    md << "\n";
+  }
+  md << "\nGoals (issue 3 item 9): >= 5x faster than face-api in Node; gRPC overhead <= 10%; "
+        ">= 20 frames/s per core end to end with one face.\n";
+  std::printf("\n%s", md.str().c_str());
+  if (!out.empty() && !faces::tools::WriteResultsSection(out, "bench-faces", md.str())) {
+    return std::fprintf(stderr, "cannot write %s\n", out.c_str()), 1;
+  }
+  return 0;
+}
