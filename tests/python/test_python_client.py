@@ -111,7 +111,7 @@ class PythonClientTest(unittest.TestCase):
         cls.log = open(os.path.join(cls.tmp, "rubid.log"), "w+")
         cls.proc = subprocess.Popen(
             [os.environ["RUBID"], "--listen", "127.0.0.1:0", "--port-file", port_file,
-             "--metrics-listen", "", "--model-dir", model_dir],
+             "--metrics-listen", "", "--model-dir", model_dir, "--store", ":memory:"],
             stdout=cls.log, stderr=subprocess.STDOUT)
         deadline = time.time() + 20
         port = None

@@ -51,6 +51,8 @@ class AorImageTest : public ::testing::Test {
     learn::ObservationFitOptions fo;
     fo.pca_components = 20;
     learn::ObservationFit fit = learn::FitObservation(*dataset_, *feats, nullptr, {}, fo);
+    std::printf("fixture classifier: out-of-fold accuracy %.3f, test accuracy %.3f\n",
+                fit.oof_accuracy, fit.test_accuracy);
     learn::ModelBuildOptions mo;
     mo.name = "coil4";
     aor::ObjectModel model = learn::BuildObjectModel(*dataset_, fit.train, mo);
@@ -85,13 +87,14 @@ class AorImageTest : public ::testing::Test {
     stub_ = MakeStub(rubid_.port());
   }
 
-  std::string Start(const std::string& model, v1::Arm arm, double angle, uint32_t max_steps) {
+  std::string Start(const std::string& model, v1::Arm arm, double angle, uint32_t max_steps,
+                    const std::string& policy = "infogain") {
     grpc::ClientContext ctx;
     SetDeadline(&ctx);
     v1::StartEpisodeRequest req;
     req.set_model(model);
     req.set_arm(arm);
-    req.set_policy("infogain");
+    req.set_policy(policy);
     req.set_max_steps(max_steps);
     req.set_seed(7);
     req.set_initial_wrist_angle(angle);
@@ -169,65 +172,71 @@ TEST_F(AorImageTest, ModelInfoSaysWhichModelsAcceptImages) {
 // the runtime computes in-process (so the image path is the belief path), and
 // after 3 observations the label must be right on most tracks.
 TEST_F(AorImageTest, ImageEpisodesReachTheRightLabel) {
-  int tracks = 0, correct_first = 0, correct_final = 0;
+  constexpr int kSteps = 4;
+  int episodes = 0, correct_first = 0, correct_final = 0;
   double ms_total = 0;
   int ms_count = 0;
   for (const learn::ImageTrack& t : dataset_->tracks) {
     if (t.split != learn::Split::kTest) continue;
     const v1::Arm arm = t.arm == aor::Arm::kLeft ? v1::ARM_LEFT : v1::ARM_RIGHT;
-    size_t frame = t.frames.size() / 2;
-    const std::string image_ep = Start("coil4", arm, t.frames[frame].angle, 3);
-    const std::string belief_ep = Start("coil4", arm, t.frames[frame].angle, 3);
-    ++tracks;
-    for (int step = 1; step <= 3; ++step) {
-      v1::ObserveRequest req = ImageRequest(image_ep, t, frame);
-      v1::ObserveResponse got;
-      grpc::Status s = Observe(req, &got);
-      ASSERT_TRUE(s.ok()) << t.id << " step " << step << ": " << s.error_message();
+    for (size_t start = 0; start < t.frames.size(); start += 4) {
+      size_t frame = start;
+      const std::string image_ep = Start("coil4", arm, t.frames[frame].angle, kSteps);
+      const std::string belief_ep = Start("coil4", arm, t.frames[frame].angle, kSteps);
+      ++episodes;
+      for (int step = 1; step <= kSteps; ++step) {
+        v1::ObserveRequest req = ImageRequest(image_ep, t, frame);
+        v1::ObserveResponse got;
+        grpc::Status s = Observe(req, &got);
+        ASSERT_TRUE(s.ok()) << t.id << " step " << step << ": " << s.error_message();
 
-      const learn::ImageFrame& f = t.frames[frame];
-      cv::Mat bgr = cv::imread(dataset_->ImagePath(f).string(), cv::IMREAD_COLOR);
-      auto t0 = std::chrono::steady_clock::now();
-      auto b = runtime_->BeliefFromImage(bgr, f.bbox);
-      ms_total +=
-          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-      ++ms_count;
-      ASSERT_TRUE(b.ok()) << b.status();
-      v1::ObserveRequest breq;
-      breq.set_episode_id(belief_ep);
-      breq.set_wrist_angle(f.angle);
-      breq.set_include_posterior(true);
-      for (float p : *b) breq.mutable_belief()->add_probabilities(p);
-      v1::ObserveResponse want;
-      ASSERT_TRUE(Observe(breq, &want).ok());
+        const learn::ImageFrame& f = t.frames[frame];
+        cv::Mat bgr = cv::imread(dataset_->ImagePath(f).string(), cv::IMREAD_COLOR);
+        auto t0 = std::chrono::steady_clock::now();
+        auto b = runtime_->BeliefFromImage(bgr, f.bbox);
+        ms_total += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
+                        .count();
+        ++ms_count;
+        ASSERT_TRUE(b.ok()) << b.status();
+        v1::ObserveRequest breq;
+        breq.set_episode_id(belief_ep);
+        breq.set_wrist_angle(f.angle);
+        breq.set_include_posterior(true);
+        for (float p : *b) breq.mutable_belief()->add_probabilities(p);
+        v1::ObserveResponse want;
+        ASSERT_TRUE(Observe(breq, &want).ok());
 
-      ASSERT_EQ(got.posterior_size(), 4);
-      for (int c = 0; c < 4; ++c) EXPECT_FLOAT_EQ(got.posterior(c), want.posterior(c)) << c;
-      EXPECT_EQ(got.predicted_label_index(), want.predicted_label_index());
-      EXPECT_EQ(got.next_action().target_angle(), want.next_action().target_angle());
-      EXPECT_EQ(got.step(), static_cast<uint32_t>(step));
-      if (step == 1) correct_first += got.predicted_label_index() == static_cast<uint32_t>(t.label);
-      if (got.done()) {
-        EXPECT_EQ(step, 3);
-        EXPECT_EQ(got.done_reason(), v1::DONE_REASON_BUDGET);
-        correct_final += got.predicted_label_index() == static_cast<uint32_t>(t.label);
-        break;
+        ASSERT_EQ(got.posterior_size(), 4);
+        for (int c = 0; c < 4; ++c) EXPECT_FLOAT_EQ(got.posterior(c), want.posterior(c)) << c;
+        EXPECT_EQ(got.predicted_label_index(), want.predicted_label_index());
+        EXPECT_EQ(got.next_action().target_angle(), want.next_action().target_angle());
+        EXPECT_EQ(got.step(), static_cast<uint32_t>(step));
+        const bool right = got.predicted_label_index() == static_cast<uint32_t>(t.label);
+        if (step == 1) correct_first += right;
+        if (got.done()) {
+          EXPECT_EQ(step, kSteps);
+          EXPECT_EQ(got.done_reason(), v1::DONE_REASON_BUDGET);
+          correct_final += right;
+          break;
+        }
+        ASSERT_TRUE(got.has_next_action());
+        frame = t.NearestFrame(got.next_action().target_angle());
       }
-      ASSERT_TRUE(got.has_next_action());
-      frame = t.NearestFrame(got.next_action().target_angle());
     }
   }
   std::printf(
-      "image episodes: %d tracks, correct after 1 view %d, after 3 views %d; "
+      "image episodes: %d, correct after 1 view %d, after %d views %d; "
       "BeliefFromImage %.3f ms per 96x96 image\n",
-      tracks, correct_first, correct_final, ms_total / ms_count);
-  EXPECT_EQ(tracks, 8);  // 4 objects x 2 arms x 1 test grasp
-  EXPECT_GE(correct_final, 7);
-  EXPECT_GE(correct_final, correct_first);
+      episodes, correct_first, kSteps, correct_final, ms_total / ms_count);
+  EXPECT_EQ(episodes, 72);  // 4 objects x 2 arms x 1 test grasp x 9 starts
+  // Deterministic (seeded data, training and episodes). This classifier's
+  // test accuracy is 0.569 per view; fusing 4 novel views must beat one.
+  EXPECT_GE(correct_final, correct_first + 8);
+  EXPECT_GE(correct_final, 45);  // measured 48 of 72 (37 after one view)
 }
 
 TEST_F(AorImageTest, ImageOnBeliefOnlyModelIsFailedPrecondition) {
-  const std::string id = Start("beliefonly", v1::ARM_LEFT, 0.5, 3);
+  const std::string id = Start("beliefonly", v1::ARM_LEFT, 0.5, 3, "random");
   v1::ObserveRequest req = AnyImageRequest(id);
   req.set_wrist_angle(0.5);
   v1::ObserveResponse resp;

@@ -63,7 +63,7 @@ class RubictlTest : public ::testing::Test {
       prctl(PR_SET_PDEATHSIG, SIGKILL);
       execl(RUBID_PATH, RUBID_PATH, "--listen", "127.0.0.1:0", "--port-file", port_file.c_str(),
             "--metrics-listen", "", "--model-dir", model_dir.c_str(), "--log-level", "warn",
-            static_cast<char*>(nullptr));
+            "--store", ":memory:", static_cast<char*>(nullptr));
       _exit(127);
     }
     for (int i = 0; i < 200 && port_ == 0; ++i) {

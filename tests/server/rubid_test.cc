@@ -101,8 +101,8 @@ TEST_F(RubidTest, ServesHealthMetricsAndEpisodesThenExitsCleanlyOnSigterm) {
 
 TEST_F(RubidTest, MissingModelDirectoryIsAStartupError) {
   RubidProcess rubid;
-  rubid.Spawn({"--listen", "127.0.0.1:0", "--metrics-listen", "", "--model-dir",
-               (models_ / "does_not_exist").string()});
+  rubid.Spawn({"--listen", "127.0.0.1:0", "--metrics-listen", "", "--store", ":memory:",
+               "--model-dir", (models_ / "does_not_exist").string()});
   auto status = rubid.WaitExit(std::chrono::seconds(10));
   ASSERT_TRUE(status.has_value());
   ASSERT_TRUE(WIFEXITED(*status));
@@ -131,7 +131,7 @@ TEST_F(RubidTest, BusyPortIsAStartupError) {
   ASSERT_NO_FATAL_FAILURE(first.Start({"--model-dir", model.string()}));
   RubidProcess second;
   second.Spawn({"--listen", "127.0.0.1:" + std::to_string(first.port()), "--metrics-listen", "",
-                "--model-dir", model.string()});
+                "--store", ":memory:", "--model-dir", model.string()});
   auto status = second.WaitExit(std::chrono::seconds(10));
   ASSERT_TRUE(status.has_value());
   EXPECT_EQ(WEXITSTATUS(*status), 1);

@@ -13,6 +13,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
@@ -108,6 +109,10 @@ class RubidProcess {
         "--listen",         "127.0.0.1:0", "--port-file",         (dir_ / "port").string(),
         "--metrics-listen", "127.0.0.1:0", "--metrics-port-file", (dir_ / "metrics_port").string()};
     args.insert(args.end(), extra.begin(), extra.end());
+    // Keep the store in this test's temp dir, never in the working directory.
+    if (std::find(extra.begin(), extra.end(), "--store") == extra.end()) {
+      args.insert(args.end(), {"--store", (dir_ / "rubi.db").string()});
+    }
     Spawn(args);
     auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
     while (std::chrono::steady_clock::now() < deadline) {

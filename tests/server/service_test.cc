@@ -21,6 +21,7 @@ class ServiceTest : public ::testing::Test {
   void StartServer(int64_t max_episodes = 100) {
     Config config;
     config.listen = "127.0.0.1:0";
+    config.store_path = ":memory:";
     config.metrics_listen = "";  // Scrape() reads the registry directly
     config.max_episodes = max_episodes;
     config.shutdown_grace_seconds = 0.5;
