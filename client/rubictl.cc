@@ -4,6 +4,7 @@
 //   rubictl models [--model M]
 //   rubictl episode --model M --policy P --tracks FILE --track ID [...]
 //   rubictl run --model M --tracks FILE --policy P1,P2 --episodes N --max-steps K [...]
+//   rubictl run-images --model M --tracks DATASET [...]   (client/rubictl_aor_images.h)
 //   rubictl enroll --classroom C --folder DIR [--role toddler|adult|teacher] [--crops]
 //   rubictl analyze --classroom C IMAGE...
 //
@@ -28,6 +29,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "client/rubi_client.h"
+#include "client/rubictl_aor_images.h"
 #include "client/rubictl_faces.h"
 #include "models/aor/tracks.h"
 
@@ -181,9 +183,12 @@ int CmdModels(RubiClient& client, const std::string& model) {
       std::printf("  arm %s: [%.4f, %.4f]\n", v1::Arm_Name(r.arm()).c_str(), r.min_angle(),
                   r.max_angle());
     }
-    std::printf("  policies: %s (default %s)\n  dirichlet: %s, observation model: %s\n",
-                absl::StrJoin(m.policies(), ", ").c_str(), m.default_policy().c_str(),
-                m.has_dirichlet() ? "yes" : "no", m.has_observation_model() ? "yes" : "no");
+    std::printf(
+        "  policies: %s (default %s)\n  dirichlet: %s, observation model: %s, accepts images: "
+        "%s\n",
+        absl::StrJoin(m.policies(), ", ").c_str(), m.default_policy().c_str(),
+        m.has_dirichlet() ? "yes" : "no", m.has_observation_model() ? "yes" : "no",
+        m.accepts_images() ? "yes" : "no");
   }
   return 0;
 }
@@ -359,6 +364,9 @@ int main(int argc, char** argv) {
   run_cmd->add_flag("--stream", run.stream, "Use StreamEpisode instead of unary calls");
   run_cmd->add_option("--csv", csv_out, "Also write the table as CSV");
 
+  rubi::client::RunImagesArgs run_images;
+  CLI::App* run_images_cmd = rubi::client::AddRunImagesCommand(app, &run_images);
+
   std::string enroll_classroom, enroll_folder, enroll_role = "toddler";
   bool enroll_crops = false;
   CLI::App* enroll = app.add_subcommand(
@@ -383,6 +391,7 @@ int main(int argc, char** argv) {
   if (models->parsed()) return CmdModels(client, models_filter);
   if (episode->parsed()) return CmdEpisode(client, ep, track_id, arm_name, start_angle);
   if (run_cmd->parsed()) return CmdRun(client, run, policies, episodes, csv_out);
+  if (run_images_cmd->parsed()) return rubi::client::CmdRunImages(client, run_images);
   if (enroll->parsed()) {
     return rubi::client::CmdEnroll(client, enroll_classroom, enroll_folder, enroll_role,
                                    enroll_crops);

@@ -28,7 +28,7 @@ target_link_libraries(rubi-bench-aor PRIVATE rubi_bench_proto rubi_proto rubi_mo
 add_dependencies(rubi-bench-aor rubid)
 
 # rubi-bench-faces: face-api in Node vs the in-process pipeline vs rubid over gRPC, in one run.
-add_executable(rubi-bench-faces bench_faces.cc)
+add_executable(rubi-bench-faces bench_faces.cc bench_faces_sides.cc)
 target_include_directories(rubi-bench-faces PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(rubi-bench-faces PRIVATE rubi_client rubi_faces rubi_models CLI11::CLI11
   nlohmann_json::nlohmann_json absl::strings absl::str_format Threads::Threads)

@@ -1,20 +1,33 @@
 #!/usr/bin/env bash
-# The demo: a SIMULATED toy world (rubi-sim), served by a real rubid, driven by
-# rubictl. Prints accuracy after 0..5 actions for the random, sequential and
-# infogain policies over the same random starts.
+# The demo: a real rubid driven by rubictl, printing accuracy after 0..N
+# actions per policy over the same random starts.
+#
+#   - With COIL-20 at ../shared/data/objects/coil20 (relative to the repo; or
+#     DEMO_COIL=DIR): a REALLY TRAINED model. `rubi-train coil` turns COIL-20
+#     into the GERMS-like image benchmark, `rubi-train train` fits the image
+#     classifier, DQL and BTS + LSTM (i1..i3), and `rubictl run-images` drives
+#     episodes with the test tracks' IMAGES (the daemon classifies each one):
+#     random vs infogain vs lstm-i3 vs dql (docs/aor-learning.md, "Demo").
+#   - Without it: the SIMULATED toy world (rubi-sim) with belief tracks and
+#     the random, sequential and infogain policies, and the output says so.
 #
 #   RUBI_BUILD=build scripts/demo.sh      (run from the repository root)
 #
 # Env: RUBI_BUILD (build dir, default "build"), DEMO_EPISODES (default 300),
-# DEMO_SEED (default 1), DEMO_DIR (default var/demo).
+# DEMO_SEED (default 1), DEMO_DIR (default var/demo), DEMO_COIL (COIL-20
+# directory), DEMO_SIMULATED=1 (force the simulated world), DEMO_REUSE=1 (keep
+# an already trained DEMO_DIR/coil-train/model instead of retraining).
 set -euo pipefail
 
 build="${RUBI_BUILD:-build}"
 episodes="${DEMO_EPISODES:-300}"
 seed="${DEMO_SEED:-1}"
 dir="${DEMO_DIR:-var/demo}"
+repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+coil="${DEMO_COIL:-$repo/../shared/data/objects/coil20}"
 
 rubi_sim="$build/models/rubi-sim"
+rubi_train="$build/models/aor_learn/rubi-train"
 rubid="$build/server/rubid"
 rubictl="$build/client/rubictl"
 for bin in "$rubi_sim" "$rubid" "$rubictl"; do
@@ -24,17 +37,46 @@ for bin in "$rubi_sim" "$rubid" "$rubictl"; do
   fi
 done
 
+mode=simulated
+if [[ "${DEMO_SIMULATED:-0}" != 1 && -d "$coil" ]]; then
+  if [[ -x "$rubi_train" ]]; then
+    mode=coil
+  else
+    echo "demo: COIL-20 found at $coil but $rubi_train is missing; using the simulated world"
+  fi
+fi
+
 mkdir -p "$dir"
-echo "== generating the simulated world into $dir (seed $seed)"
-"$rubi_sim" --out-model "$dir/model" --out-tracks "$dir/test_tracks.csv" --seed "$seed" \
-  --name sim-toys
+start_s=$SECONDS
+if [[ $mode == coil ]]; then
+  model_dir="$dir/coil-train/model"
+  model_name=coil20-aor-i3
+  echo "== REAL DATA: COIL-20 at $coil -> a really trained model (seed $seed)"
+  if [[ "${DEMO_REUSE:-0}" == 1 && -f "$model_dir/observation_classifier.json" ]]; then
+    echo "== DEMO_REUSE=1: keeping the model already trained in $model_dir"
+  else
+    echo "== rubi-train coil: the GERMS-like image benchmark into $dir/coil-data"
+    "$rubi_train" coil --coil "$coil" --out "$dir/coil-data" --seed "$seed"
+    echo "== rubi-train train: observation model, DQL, BTS + LSTM, i2, i3 (about 2 minutes)"
+    "$rubi_train" train --data "$dir/coil-data" --out "$dir/coil-train" --seed "$seed"
+  fi
+  echo "== trained in $((SECONDS - start_s)) s"
+else
+  model_dir="$dir/model"
+  model_name=sim-toys
+  echo "== SIMULATED WORLD: no COIL-20 at $coil (../shared absent), so this demo uses"
+  echo "   rubi-sim's procedural toy model and belief tracks, not a trained image model"
+  echo "== generating the simulated world into $dir (seed $seed)"
+  "$rubi_sim" --out-model "$model_dir" --out-tracks "$dir/test_tracks.csv" --seed "$seed" \
+    --name sim-toys
+fi
 
 port_file="$dir/rubid.port"
 log="$dir/rubid.log"
 rm -f "$port_file"
 echo "== starting rubid (log: $log)"
 "$rubid" --listen 127.0.0.1:0 --port-file "$port_file" --metrics-listen "" \
-  --model-dir "$dir/model" >"$log" 2>&1 &
+  --model-dir "$model_dir" >"$log" 2>&1 &
 rubid_pid=$!
 
 stop_rubid() {
@@ -75,12 +117,19 @@ if [[ $healthy -ne 1 ]]; then
   exit 1
 fi
 echo "== rubid serving on $target"
-"$rubictl" --target "$target" models --model sim-toys
+"$rubictl" --target "$target" models --model "$model_name"
 
-echo "== $episodes episodes per policy, 6 views each (5 actions)"
-"$rubictl" --target "$target" --timeout 10 run --model sim-toys \
-  --tracks "$dir/test_tracks.csv" --policy random,sequential,infogain \
-  --episodes "$episodes" --max-steps 6 --seed "$seed" --csv "$dir/accuracy.csv"
+if [[ $mode == coil ]]; then
+  echo "== $episodes image episodes per policy, 5 views each (4 actions), from the test tracks"
+  "$rubictl" --target "$target" --timeout 10 run-images --model "$model_name" \
+    --tracks "$dir/coil-data" --policy random,infogain,lstm-i3,dql \
+    --episodes "$episodes" --max-steps 5 --seed "$seed" --csv "$dir/accuracy.csv"
+else
+  echo "== $episodes episodes per policy, 6 views each (5 actions) [simulated world]"
+  "$rubictl" --target "$target" --timeout 10 run --model sim-toys \
+    --tracks "$dir/test_tracks.csv" --policy random,sequential,infogain \
+    --episodes "$episodes" --max-steps 6 --seed "$seed" --csv "$dir/accuracy.csv"
+fi
 
 echo "== stopping rubid"
 trap - EXIT
@@ -90,4 +139,4 @@ if ! wait "$rubid_pid"; then
   cat "$log" >&2
   exit 1
 fi
-echo "== done; table also in $dir/accuracy.csv"
+echo "== done in $((SECONDS - start_s)) s ($mode); table also in $dir/accuracy.csv"
