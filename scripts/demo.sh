@@ -64,8 +64,12 @@ if [[ $mode == coil ]]; then
 else
   model_dir="$dir/model"
   model_name=sim-toys
-  echo "== SIMULATED WORLD: no COIL-20 at $coil (../shared absent), so this demo uses"
-  echo "   rubi-sim's procedural toy model and belief tracks, not a trained image model"
+  if [[ "${DEMO_SIMULATED:-0}" == 1 ]]; then
+    echo "== SIMULATED WORLD (DEMO_SIMULATED=1)"
+  else
+    echo "== SIMULATED WORLD: no COIL-20 at $coil (../shared absent)"
+  fi
+  echo "   this demo uses rubi-sim's procedural toy model and belief tracks, not a trained model"
   echo "== generating the simulated world into $dir (seed $seed)"
   "$rubi_sim" --out-model "$model_dir" --out-tracks "$dir/test_tracks.csv" --seed "$seed" \
     --name sim-toys
