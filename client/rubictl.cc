@@ -5,6 +5,7 @@
 //   rubictl episode --model M --policy P --tracks FILE --track ID [...]
 //   rubictl run --model M --tracks FILE --policy P1,P2 --episodes N --max-steps K [...]
 //   rubictl run-images --model M --tracks DATASET [...]   (client/rubictl_aor_images.h)
+//   rubictl analytics rubigram|preferences|compare|timeline ...  (client/rubictl_analytics.h)
 //   rubictl enroll --classroom C --folder DIR [--role toddler|adult|teacher] [--crops]
 //   rubictl analyze --classroom C IMAGE...
 //
@@ -30,6 +31,7 @@
 #include "absl/strings/str_split.h"
 #include "client/rubi_client.h"
 #include "client/rubictl_aor_images.h"
+#include "client/rubictl_analytics.h"
 #include "client/rubictl_faces.h"
 #include "models/aor/tracks.h"
 
@@ -384,6 +386,9 @@ int main(int argc, char** argv) {
   analyze->add_option("--classroom", analyze_classroom, "Classroom id")->required();
   analyze->add_option("images", analyze_images, "Image files")->required();
 
+  rubi::client::AnalyticsArgs analytics_args;
+  CLI::App* analytics_cmd = rubi::client::AddAnalyticsCommand(app, &analytics_args);
+
   CLI11_PARSE(app, argc, argv);
   options.timeout = std::chrono::milliseconds(static_cast<int64_t>(timeout_s * 1000));
   RubiClient client(options);
@@ -392,6 +397,7 @@ int main(int argc, char** argv) {
   if (episode->parsed()) return CmdEpisode(client, ep, track_id, arm_name, start_angle);
   if (run_cmd->parsed()) return CmdRun(client, run, policies, episodes, csv_out);
   if (run_images_cmd->parsed()) return rubi::client::CmdRunImages(client, run_images);
+  if (analytics_cmd->parsed()) return rubi::client::CmdAnalytics(client, analytics_args);
   if (enroll->parsed()) {
     return rubi::client::CmdEnroll(client, enroll_classroom, enroll_folder, enroll_role,
                                    enroll_crops);

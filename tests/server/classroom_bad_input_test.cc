@@ -47,7 +47,8 @@ class ClassroomBadInputTest : public ::testing::Test {
         person_ids_.push_back(p->id);
       }
     }
-    rubid_.Start({"--store", store_path_, "--faces", "false", "--log-level", "warn"});
+    rubid_.Start({"--model-dir", testing::WriteTestModel(rubid_.dir()).string(), "--store",
+                  store_path_, "--faces", "false", "--log-level", "warn"});
     ASSERT_GT(rubid_.port(), 0);
     auto channel = grpc::CreateChannel("127.0.0.1:" + std::to_string(rubid_.port()),
                                        grpc::InsecureChannelCredentials());
