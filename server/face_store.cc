@@ -595,4 +595,6 @@ absl::StatusOr<RelabelOutcome> FaceStore::Relabel(int64_t sighting_id,
   return out;
 }
 
+int FaceStore::latest_schema_version() { return kSchemaVersion; }
+
 }  // namespace rubi::server

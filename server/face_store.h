@@ -93,6 +93,8 @@ class FaceStore {
   FaceStore& operator=(const FaceStore&) = delete;
 
   int schema_version() const { return schema_version_; }
+  // The version this build migrates every store file to.
+  static int latest_schema_version();
 
   // Inserts the person and all features in one transaction.
   absl::StatusOr<PersonRecord> AddPerson(const std::string& classroom, const std::string& name,

@@ -343,7 +343,7 @@ TEST(PeoplePersistenceTest, EnrolmentSurvivesRestart) {
     if (out.faces_size() == 1 && out.faces(0).identity().person_id() == person_id) ++known;
   }
   EXPECT_GE(known, 4);
-  EXPECT_EQ(server->face_store().schema_version(), 1);
+  EXPECT_EQ(server->face_store().schema_version(), server::FaceStore::latest_schema_version());
   server.reset();
   fs::remove_all(tmp);
 }
