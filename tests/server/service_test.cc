@@ -3,6 +3,8 @@
 // streaming) and every bad input with its exact gRPC code and message.
 #include <cmath>
 #include <limits>
+#include <string>
+#include <thread>
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -382,8 +384,13 @@ TEST_F(ServiceTest, StreamingWholeEpisode) {
   grpc::Status s = stream->Finish();
   EXPECT_TRUE(s.ok()) << s.error_message();
   ExpectObserveError(id, {1, 1, 1}, 1.0, grpc::StatusCode::NOT_FOUND, "was ended at");
-  EXPECT_THAT(server_->metrics().Scrape(),
-              HasSubstr("rubi_rpc_requests_total{code=\"OK\",method=\"StreamEpisode\"} 1"));
+  // The reactor records the stream in OnDone, which gRPC may run just after
+  // the client's Finish returns: wait for it (bounded).
+  const std::string want = "rubi_rpc_requests_total{code=\"OK\",method=\"StreamEpisode\"} 1";
+  for (int i = 0; i < 200 && server_->metrics().Scrape().find(want) == std::string::npos; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_THAT(server_->metrics().Scrape(), HasSubstr(want));
 }
 
 TEST_F(ServiceTest, ClosingTheStreamEndsTheEpisode) {
