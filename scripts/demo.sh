@@ -79,8 +79,10 @@ port_file="$dir/rubid.port"
 log="$dir/rubid.log"
 rm -f "$port_file"
 echo "== starting rubid (log: $log)"
+# A fresh store each run (the classroom part below enrols and records into it).
+rm -f "$dir/rubi.db" "$dir/rubi.db-wal" "$dir/rubi.db-shm"
 "$rubid" --listen 127.0.0.1:0 --port-file "$port_file" --metrics-listen "" \
-  --model-dir "$model_dir" >"$log" 2>&1 &
+  --model-dir "$model_dir" --store "$dir/rubi.db" >"$log" 2>&1 &
 rubid_pid=$!
 
 stop_rubid() {
@@ -133,6 +135,28 @@ else
   "$rubictl" --target "$target" --timeout 10 run --model sim-toys \
     --tracks "$dir/test_tracks.csv" --policy random,sequential,infogain \
     --episodes "$episodes" --max-steps 6 --seed "$seed" --csv "$dir/accuracy.csv"
+fi
+
+# The classroom side: the face-api demo photos play a classroom session (the
+# people in them are enrolled, then 8 activities are replayed through
+# StreamFrames), and the RUBIGram of who was seen with whom is printed.
+robot_sim="$build/client/robot_sim/rubi-robot-sim"
+demo_photos="${RUBI_MODELS:-var/models}/face-api-demo"
+if [[ -x "$robot_sim" && -f "$demo_photos/sample1.jpg" ]]; then
+  echo "== classroom session from the face-api demo photos (rubi-robot-sim demo)"
+  if "$robot_sim" --target "$target" demo --demo-dir "$demo_photos" --speed 0 --start now \
+       --crops-dir "$dir/crops" >"$dir/robot-sim.log" 2>&1; then
+    tail -n 3 "$dir/robot-sim.log"
+    echo "== RUBIGram: P(x) per child, then P(x,y) and the chance-corrected P(x,y)-P(x)P(y) per pair (first rows; the teacher dashboard, rubi-dashboard, draws it)"
+    "$rubictl" --target "$target" analytics rubigram --classroom demo-classroom | head -n 20
+  else
+    echo "demo: the classroom session failed; its log:" >&2
+    cat "$dir/robot-sim.log" >&2
+    exit 1
+  fi
+else
+  echo "== classroom session skipped: face-api demo photos or rubi-robot-sim missing" \
+       "(scripts/fetch-face-models.sh fetches the photos)"
 fi
 
 echo "== stopping rubid"
