@@ -63,8 +63,8 @@ int main(int argc, char** argv) {
     }
   }
   spdlog::info(
-      "serving rubi.v1.ActiveRecognition, rubi.v1.Perception{}, rubi.v1.People on "
-      "port {}; metrics {}",
+      "serving rubi.v1.ActiveRecognition, rubi.v1.Perception{}, rubi.v1.People, "
+      "rubi.v1.Classroom, rubi.v1.Analytics on port {}; metrics {}",
       (*server)->face_engine().available() ? "" : " (unavailable)", (*server)->port(),
       (*server)->metrics_port() > 0 ? "on port " + std::to_string((*server)->metrics_port())
                                     : std::string("disabled"));

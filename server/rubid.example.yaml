@@ -14,5 +14,18 @@ episodes:
   default_max_steps: 6         # when StartEpisode leaves max_steps at 0
   tombstones: 100000           # closed ids remembered for precise NOT_FOUND messages
 grpc:
-  max_message_bytes: 4194304   # largest request or response accepted
+  max_message_bytes: 8388608   # largest request or response accepted (a raw 640x480 frame is ~0.9 MB)
   shutdown_grace_seconds: 5    # in-flight calls get this long after SIGTERM
+faces:
+  enabled: auto                # auto: on when the face-api weights exist; true: missing weights stop startup
+  faceapi_dir: /var/lib/rubi/models/face-api   # scripts/fetch-face-models.sh
+  detector: auto               # auto | tiny | ssd | haar | yunet
+  identity: deep               # deep (128-d descriptor) | classic (LBP pyramid + PCA + LR)
+  workers: 0                   # 0 = one per core
+  max_pixels: 16777216         # refuse larger images before decoding
+  max_clock_skew_seconds: 300  # capture_time this far from the clock is refused
+  stream_drop_policy: drop_oldest
+store:
+  path: /var/lib/rubi/rubi.db  # SQLite (WAL): people, features, activities, sightings
+privacy:
+  store_thumbnails: false      # no face image is ever written unless this is true
