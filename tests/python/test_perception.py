@@ -62,25 +62,8 @@ class PerceptionPythonTest(unittest.TestCase):
 
         model_dir = os.path.join(cls.tmp, "pytoys")
         base.write_model(model_dir)
-        port_file = os.path.join(cls.tmp, "port")
-        cls.log = open(os.path.join(cls.tmp, "rubid.log"), "w+")
-        cls.proc = subprocess.Popen(
-            [os.environ["RUBID"], "--listen", "127.0.0.1:0", "--port-file", port_file,
-             "--metrics-listen", "", "--model-dir", model_dir, "--store", ":memory:",
-             "--faceapi-dir", FACEAPI, "--face-workers", "1"],
-            stdout=cls.log, stderr=subprocess.STDOUT)
-        deadline = time.time() + 30
-        port = None
-        while time.time() < deadline and port is None:
-            if cls.proc.poll() is not None:
-                raise RuntimeError("rubid exited: " + cls.read_log())
-            if os.path.exists(port_file):
-                with open(port_file) as f:
-                    text = f.read().strip()
-                port = int(text) if text else None
-            time.sleep(0.02)
-        if port is None:
-            raise RuntimeError("rubid wrote no port file: " + cls.read_log())
+        cls.proc, cls.log, port = base.start_rubid(
+            cls.tmp, model_dir, ["--faceapi-dir", FACEAPI, "--face-workers", "1"], timeout=30)
         cls.channel = grpc.insecure_channel("127.0.0.1:%d" % port, options=[
             ("grpc.max_send_message_length", 16 << 20)])
         cls.stub = pb_grpc.PerceptionStub(cls.channel)

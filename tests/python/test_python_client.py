@@ -92,6 +92,39 @@ def generate_stubs(proto_dir, out_dir):
     sys.path.insert(0, out_dir)
 
 
+def start_rubid(tmp, model_dir, extra_args=(), timeout=20):
+    """Starts $RUBID on 127.0.0.1:0 with `model_dir` and an in-memory store.
+
+    Returns (process, log file, port); raises with rubid's log if it exits or
+    writes no port file within `timeout` seconds.
+    """
+    port_file = os.path.join(tmp, "port")
+    log = open(os.path.join(tmp, "rubid.log"), "w+")
+    proc = subprocess.Popen(
+        [os.environ["RUBID"], "--listen", "127.0.0.1:0", "--port-file", port_file,
+         "--metrics-listen", "", "--model-dir", model_dir, "--store", ":memory:",
+         *extra_args],
+        stdout=log, stderr=subprocess.STDOUT)
+
+    def read_log():
+        log.flush()
+        log.seek(0)
+        return log.read()
+
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError("rubid exited: " + read_log())
+        if os.path.exists(port_file):
+            with open(port_file) as f:
+                text = f.read().strip()
+            if text:
+                return proc, log, int(text)
+        time.sleep(0.02)
+    proc.kill()
+    raise RuntimeError("rubid wrote no port file: " + read_log())
+
+
 class PythonClientTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
@@ -107,24 +140,7 @@ class PythonClientTest(unittest.TestCase):
 
         model_dir = os.path.join(cls.tmp, "pytoys")
         write_model(model_dir)
-        port_file = os.path.join(cls.tmp, "port")
-        cls.log = open(os.path.join(cls.tmp, "rubid.log"), "w+")
-        cls.proc = subprocess.Popen(
-            [os.environ["RUBID"], "--listen", "127.0.0.1:0", "--port-file", port_file,
-             "--metrics-listen", "", "--model-dir", model_dir, "--store", ":memory:"],
-            stdout=cls.log, stderr=subprocess.STDOUT)
-        deadline = time.time() + 20
-        port = None
-        while time.time() < deadline and port is None:
-            if cls.proc.poll() is not None:
-                raise RuntimeError("rubid exited: " + cls.read_log())
-            if os.path.exists(port_file):
-                with open(port_file) as f:
-                    text = f.read().strip()
-                port = int(text) if text else None
-            time.sleep(0.02)
-        if port is None:
-            raise RuntimeError("rubid wrote no port file: " + cls.read_log())
+        cls.proc, cls.log, port = start_rubid(cls.tmp, model_dir)
         cls.channel = grpc.insecure_channel("127.0.0.1:%d" % port)
         cls.stub = pb_grpc.ActiveRecognitionStub(cls.channel)
 
