@@ -34,6 +34,7 @@
 #include "models/aor/object_model.h"
 #include "models/aor/sim.h"
 #include "models/faces/pipeline.h"
+#include "models/faces/tools/bench_frames.h"
 #include "models/faces/tools/results_file.h"
 
 using namespace rubi;               // NOLINT: a tool's main file
@@ -107,7 +108,7 @@ int main(int argc, char** argv) {
   // Frames, and the raw RGB copies Node reads.
   std::vector<cv::Mat> frames;
   for (int n = 1; n <= kMaxFaces; ++n) {
-    cv::Mat f = Frame(yale, n);
+    cv::Mat f = rubi::faces::tools::BenchFrame(yale, n);
     if (f.empty()) return std::fprintf(stderr, "Yale PNGs not found under %s\n", yale.c_str()), 1;
     cv::Mat rgb;
     cv::cvtColor(f, rgb, cv::COLOR_BGR2RGB);

@@ -42,18 +42,6 @@ double Mean(const std::vector<double>& v) {
   return v.empty() ? 0 : std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size());
 }
 
-cv::Mat Frame(const fs::path& yale, int n) {
-  static const char* kScene[] = {"subject02.normal", "subject05.happy", "subject09.surprised"};
-  static const cv::Point kAt[] = {{0, 0}, {320, 0}, {160, 237}};
-  cv::Mat canvas(480, 640, CV_8UC3, cv::Scalar(120, 120, 120));
-  for (int i = 0; i < n; ++i) {
-    cv::Mat g = cv::imread((yale / (std::string(kScene[i]) + ".png")).string(), cv::IMREAD_COLOR);
-    if (g.empty()) return cv::Mat();
-    g.copyTo(canvas(cv::Rect(kAt[i], g.size())));
-  }
-  return canvas;
-}
-
 void PinTo(pid_t pid, int cpu) {
   cpu_set_t set;
   CPU_ZERO(&set);

@@ -38,9 +38,6 @@ struct Samples {
   size_t faces = 0;    // faces found in the last frame
 };
 
-// 640x480 grey canvas with `n` Yale scenes (320x243, one face each) at fixed places.
-cv::Mat Frame(const fs::path& yale, int n);
-
 void PinTo(pid_t pid, int cpu);
 // fork + exec, pinned to `cpu` (when >= 0), with OPENCV_FOR_THREADS_NUM=1 so OpenCV keeps to one
 // thread; stdout/stderr go to `log` when given.

@@ -2,9 +2,8 @@
 // and 3 faces (Yale scenes pasted on a grey canvas), single-threaded by default, and frames/s.
 // Writes the "bench" section of docs/faces-results.md with the exact command.
 //   rubi-faces-bench --shared ../shared --faceapi var/models/face-api --out docs/faces-results.md
-// --target HOST:PORT is reserved for driving a running rubid's Perception.StreamFrames with the
-// same frames (issue 3 item 9); the gRPC client lives in the server tree, so this tool only says
-// so until that side lands.
+// The same frames through rubid (AnalyzeFrame, StreamFrames) and face-api in Node:
+// loadtest/rubi-bench-faces.
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
@@ -20,25 +19,13 @@
 
 #include "absl/strings/str_format.h"
 #include "models/faces/pipeline.h"
+#include "models/faces/tools/bench_frames.h"
 #include "models/faces/tools/results_file.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 using namespace rubi::faces;  // NOLINT: a tool's main file
-
-// 640x480 grey canvas with `n` Yale scenes (320x243, one face each) at fixed places.
-cv::Mat Frame(const fs::path& yale, int n) {
-  static const char* kWho[] = {"subject02.normal", "subject05.happy", "subject09.surprised"};
-  static const cv::Point kAt[] = {{0, 0}, {320, 0}, {160, 237}};
-  cv::Mat canvas(480, 640, CV_8UC3, cv::Scalar(120, 120, 120));
-  for (int i = 0; i < n; ++i) {
-    cv::Mat g = cv::imread((yale / (std::string(kWho[i]) + ".png")).string(), cv::IMREAD_COLOR);
-    if (g.empty()) return cv::Mat();
-    g.copyTo(canvas(cv::Rect(kAt[i], g.size())));
-  }
-  return canvas;
-}
 
 std::string LoadAverage() {
   std::ifstream in("/proc/loadavg");
@@ -57,7 +44,7 @@ double Median(std::vector<double> v) {
 int main(int argc, char** argv) {
   CLI::App app("Per-stage latency and frames/s of the in-process face pipeline");
   std::string shared = "../shared", faceapi = "var/models/face-api", out, detector = "tiny";
-  std::string target, identity = "deep";
+  std::string identity = "deep";
   int iterations = 30, threads = 1, tiny_size = 0;
   app.add_option("--shared", shared, "shared folder (data/faces/yale/png)");
   app.add_option("--faceapi", faceapi, "face-api weights directory");
@@ -68,7 +55,6 @@ int main(int argc, char** argv) {
   app.add_option("--iterations", iterations, "timed frames per face count")
       ->check(CLI::Range(1, 100000));
   app.add_option("--threads", threads, "cv::setNumThreads")->check(CLI::Range(1, 64));
-  app.add_option("--target", target, "HOST:PORT of a running rubid (StreamFrames; reserved)");
   CLI11_PARSE(app, argc, argv);
   cv::setNumThreads(threads);
   std::string command = "rubi-faces-bench";
@@ -119,7 +105,7 @@ int main(int argc, char** argv) {
      << "| faces | found | detect ms | landmarks ms | identity ms | expression ms | total ms | "
         "min total ms | frames/s |\n|---|---|---|---|---|---|---|---|---|\n";
   for (int n = 1; n <= 3; ++n) {
-    const cv::Mat frame = Frame(yale, n);
+    const cv::Mat frame = tools::BenchFrame(yale, n);
     if (frame.empty()) {
       std::fprintf(stderr, "Yale images not found under %s\n", yale.string().c_str());
       return 1;
@@ -154,12 +140,6 @@ int main(int argc, char** argv) {
         "columns are medians; `min total` is the fastest frame, the best estimate of an "
         "uncontended core when other processes share the machine (load average at run time: "
      << LoadAverage() << ").\n";
-  if (!target.empty()) {
-    std::printf(
-        "--target %s: driving rubid's StreamFrames is not built into this tool yet (the "
-        "Perception client lands with the server side); in-process figures only.\n",
-        target.c_str());
-  }
   if (!out.empty() && !rubi::faces::tools::WriteResultsSection(out, "bench", md.str())) {
     std::fprintf(stderr, "cannot write %s\n", out.c_str());
     return 1;
