@@ -67,6 +67,33 @@ inline std::unique_ptr<server::RubidServer> StartFaceServer(const server::Config
   return s.ok() ? *std::move(s) : nullptr;
 }
 
+// One in-process, face-enabled rubid (in-memory store) shared by the tests of
+// a suite: building the nets takes about a second. SetUp skips every test
+// when the face-api weights are absent; derived SetUps return early then.
+class SharedFaceServerTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    if (!HaveFaceModels()) return;
+    tmp_ = new fs::path(MakeTempDir("rubi_faces_"));
+    server_ = StartFaceServer(FaceConfig(*tmp_, ":memory:")).release();
+  }
+  static void TearDownTestSuite() {
+    delete server_;
+    server_ = nullptr;
+    if (tmp_) fs::remove_all(*tmp_);
+    delete tmp_;
+    tmp_ = nullptr;
+  }
+  void SetUp() override {
+    RUBI_SKIP_WITHOUT_FACE_MODELS();
+    ASSERT_NE(server_, nullptr);
+  }
+  bool Ready() const { return !IsSkipped() && !HasFatalFailure(); }
+
+  static inline fs::path* tmp_ = nullptr;
+  static inline server::RubidServer* server_ = nullptr;
+};
+
 inline std::shared_ptr<grpc::Channel> Channel(int port) {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(64 << 20);

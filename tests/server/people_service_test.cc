@@ -18,23 +18,11 @@ using ::testing::HasSubstr;
 
 bool HaveOrl() { return fs::exists(OrlDir() / "s1" / "10.pgm"); }
 
-class PeopleTest : public ::testing::Test {
+class PeopleTest : public SharedFaceServerTest {
  protected:
-  static void SetUpTestSuite() {
-    if (!HaveFaceModels()) return;
-    tmp_ = new fs::path(MakeTempDir("rubi_people_"));
-    server_ = StartFaceServer(FaceConfig(*tmp_, ":memory:")).release();
-  }
-  static void TearDownTestSuite() {
-    delete server_;
-    server_ = nullptr;
-    if (tmp_) fs::remove_all(*tmp_);
-    delete tmp_;
-    tmp_ = nullptr;
-  }
   void SetUp() override {
-    RUBI_SKIP_WITHOUT_FACE_MODELS();
-    ASSERT_NE(server_, nullptr);
+    SharedFaceServerTest::SetUp();
+    if (!Ready()) return;
     people_ = v1::People::NewStub(Channel(server_->port()));
     perception_ = v1::Perception::NewStub(Channel(server_->port()));
   }
@@ -89,14 +77,9 @@ class PeopleTest : public ::testing::Test {
     return req;
   }
 
-  static fs::path* tmp_;
-  static server::RubidServer* server_;
   std::unique_ptr<v1::People::Stub> people_;
   std::unique_ptr<v1::Perception::Stub> perception_;
 };
-
-fs::path* PeopleTest::tmp_ = nullptr;
-server::RubidServer* PeopleTest::server_ = nullptr;
 
 TEST_F(PeopleTest, EnrolOrlAndRecogniseHeldOutImages) {
   if (!HaveOrl()) GTEST_SKIP() << "ORL not found under " << OrlDir() << " (RUBI_SHARED_DIR)";

@@ -17,23 +17,11 @@ namespace {
 
 using ::testing::HasSubstr;
 
-class PerceptionTest : public ::testing::Test {
+class PerceptionTest : public SharedFaceServerTest {
  protected:
-  static void SetUpTestSuite() {
-    if (!HaveFaceModels()) return;
-    tmp_ = new fs::path(MakeTempDir("rubi_perception_"));
-    server_ = StartFaceServer(FaceConfig(*tmp_, ":memory:")).release();
-  }
-  static void TearDownTestSuite() {
-    delete server_;
-    server_ = nullptr;
-    if (tmp_) fs::remove_all(*tmp_);
-    delete tmp_;
-    tmp_ = nullptr;
-  }
   void SetUp() override {
-    RUBI_SKIP_WITHOUT_FACE_MODELS();
-    ASSERT_NE(server_, nullptr);
+    SharedFaceServerTest::SetUp();
+    if (!Ready()) return;
     stub_ = v1::Perception::NewStub(Channel(server_->port()));
   }
 
@@ -61,13 +49,8 @@ class PerceptionTest : public ::testing::Test {
     ExpectStillServing();
   }
 
-  static fs::path* tmp_;
-  static server::RubidServer* server_;
   std::unique_ptr<v1::Perception::Stub> stub_;
 };
-
-fs::path* PerceptionTest::tmp_ = nullptr;
-server::RubidServer* PerceptionTest::server_ = nullptr;
 
 TEST_F(PerceptionTest, DemoPhotoFacesHaveSevenChannelsSummingToOne) {
   std::string jpeg = ReadFile(DemoDir() / "sample1.jpg");
