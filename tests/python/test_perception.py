@@ -70,12 +70,6 @@ class PerceptionPythonTest(unittest.TestCase):
         cls.people = ppb_grpc.PeopleStub(cls.channel)
 
     @classmethod
-    def read_log(cls):
-        cls.log.flush()
-        cls.log.seek(0)
-        return cls.log.read()
-
-    @classmethod
     def tearDownClass(cls):
         if getattr(cls, "proc", None) and cls.proc.poll() is None:
             cls.proc.send_signal(signal.SIGTERM)

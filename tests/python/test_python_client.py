@@ -92,6 +92,13 @@ def generate_stubs(proto_dir, out_dir):
     sys.path.insert(0, out_dir)
 
 
+def read_log(log):
+    """Everything written to an open (w+) log file so far."""
+    log.flush()
+    log.seek(0)
+    return log.read()
+
+
 def start_rubid(tmp, model_dir, extra_args=(), timeout=20):
     """Starts $RUBID on 127.0.0.1:0 with `model_dir` and an in-memory store.
 
@@ -106,15 +113,10 @@ def start_rubid(tmp, model_dir, extra_args=(), timeout=20):
          *extra_args],
         stdout=log, stderr=subprocess.STDOUT)
 
-    def read_log():
-        log.flush()
-        log.seek(0)
-        return log.read()
-
     deadline = time.time() + timeout
     while time.time() < deadline:
         if proc.poll() is not None:
-            raise RuntimeError("rubid exited: " + read_log())
+            raise RuntimeError("rubid exited: " + read_log(log))
         if os.path.exists(port_file):
             with open(port_file) as f:
                 text = f.read().strip()
@@ -122,7 +124,7 @@ def start_rubid(tmp, model_dir, extra_args=(), timeout=20):
                 return proc, log, int(text)
         time.sleep(0.02)
     proc.kill()
-    raise RuntimeError("rubid wrote no port file: " + read_log())
+    raise RuntimeError("rubid wrote no port file: " + read_log(log))
 
 
 class PythonClientTest(unittest.TestCase):
@@ -143,12 +145,6 @@ class PythonClientTest(unittest.TestCase):
         cls.proc, cls.log, port = start_rubid(cls.tmp, model_dir)
         cls.channel = grpc.insecure_channel("127.0.0.1:%d" % port)
         cls.stub = pb_grpc.ActiveRecognitionStub(cls.channel)
-
-    @classmethod
-    def read_log(cls):
-        cls.log.flush()
-        cls.log.seek(0)
-        return cls.log.read()
 
     @classmethod
     def tearDownClass(cls):
@@ -258,8 +254,8 @@ class PythonClientTest(unittest.TestCase):
         self.channel.close()
         self.proc.send_signal(signal.SIGTERM)
         rc = self.proc.wait(timeout=10)
-        self.assertEqual(rc, 0, self.read_log())
-        self.assertIn("shutting down", self.read_log())
+        self.assertEqual(rc, 0, read_log(self.log))
+        self.assertIn("shutting down", read_log(self.log))
 
 
 if __name__ == "__main__":
