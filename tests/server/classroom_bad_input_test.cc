@@ -215,39 +215,28 @@ TEST_F(ClassroomBadInputTest, ReversedTimeRanges) {
   v1::TimeRange reversed;
   *reversed.mutable_start_time() = At(100);
   *reversed.mutable_end_time() = At(50);
-  {
-    v1::ListActivitiesRequest req;
+  // Every query that takes a range refuses a reversed one the same way.
+  auto expect_refused = [&](auto req, auto resp, auto call) {
     req.set_classroom_id(kRoom);
     *req.mutable_range() = reversed;
-    v1::ListActivitiesResponse resp;
     grpc::ClientContext ctx;
     testing::SetDeadline(&ctx);
-    grpc::Status s = classroom_->ListActivities(&ctx, req, &resp);
+    grpc::Status s = call(&ctx, req, &resp);
     EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
     EXPECT_THAT(s.error_message(), HasSubstr("time range is reversed"));
-  }
-  {
-    v1::GetRubiGramRequest req;
-    req.set_classroom_id(kRoom);
-    *req.mutable_range() = reversed;
-    v1::RubiGram resp;
-    grpc::ClientContext ctx;
-    testing::SetDeadline(&ctx);
-    grpc::Status s = analytics_->GetRubiGram(&ctx, req, &resp);
-    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-    EXPECT_THAT(s.error_message(), HasSubstr("time range is reversed"));
-  }
-  {
-    v1::GetActivityPreferencesRequest req;
-    req.set_classroom_id(kRoom);
-    *req.mutable_range() = reversed;
-    v1::ActivityPreferences resp;
-    grpc::ClientContext ctx;
-    testing::SetDeadline(&ctx);
-    grpc::Status s = analytics_->GetActivityPreferences(&ctx, req, &resp);
-    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-    EXPECT_THAT(s.error_message(), HasSubstr("time range is reversed"));
-  }
+  };
+  expect_refused(v1::ListActivitiesRequest(), v1::ListActivitiesResponse(),
+                 [&](auto* ctx, const auto& req, auto* resp) {
+                   return classroom_->ListActivities(ctx, req, resp);
+                 });
+  expect_refused(v1::GetRubiGramRequest(), v1::RubiGram(),
+                 [&](auto* ctx, const auto& req, auto* resp) {
+                   return analytics_->GetRubiGram(ctx, req, resp);
+                 });
+  expect_refused(v1::GetActivityPreferencesRequest(), v1::ActivityPreferences(),
+                 [&](auto* ctx, const auto& req, auto* resp) {
+                   return analytics_->GetActivityPreferences(ctx, req, resp);
+                 });
 }
 
 TEST_F(ClassroomBadInputTest, RatingsWrongLengthAndTies) {
