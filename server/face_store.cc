@@ -515,15 +515,23 @@ absl::StatusOr<std::vector<int64_t>> FaceStore::AddSightings(
   return ids;
 }
 
+namespace {
+
+absl::Status SightingNotFound(int64_t sighting_id) {
+  return absl::NotFoundError(
+      absl::StrFormat("sighting %s does not exist (or was deleted with its person)",
+                      SightingIdString(sighting_id)));
+}
+
+}  // namespace
+
 absl::StatusOr<SightingRecord> FaceStore::GetSighting(int64_t sighting_id) {
   absl::MutexLock lock(&mu_);
   Bound q(Stmt("get_sighting"));
   q.Int(1, sighting_id);
   int rc = q.Step();
   if (rc == SQLITE_DONE) {
-    return absl::NotFoundError(
-        absl::StrFormat("sighting %s does not exist (or was deleted with its person)",
-                        SightingIdString(sighting_id)));
+    return SightingNotFound(sighting_id);
   }
   if (rc != SQLITE_ROW) return Error("reading a sighting");
   sqlite3_stmt* s = q.get();
@@ -565,9 +573,7 @@ absl::StatusOr<RelabelOutcome> FaceStore::Relabel(int64_t sighting_id,
     q.Int(1, sighting_id);
     int rc = q.Step();
     if (rc == SQLITE_DONE) {
-      return absl::NotFoundError(
-          absl::StrFormat("sighting %s does not exist (or was deleted with its person)",
-                          SightingIdString(sighting_id)));
+      return SightingNotFound(sighting_id);
     }
     if (rc != SQLITE_ROW) return Error("reading a sighting");
     if (sqlite3_column_type(q.get(), 0) != SQLITE_NULL) {

@@ -12,24 +12,11 @@
 namespace rubi::testing {
 namespace {
 
-class StreamTest : public ::testing::Test {
+class StreamTest : public SharedFaceServerTest {
  protected:
-  static void SetUpTestSuite() {
-    if (!HaveFaceModels()) return;
-    tmp_ = new fs::path(MakeTempDir("rubi_stream_"));
-    server::Config c = FaceConfig(*tmp_, ":memory:");
-    server_ = StartFaceServer(c).release();
-  }
-  static void TearDownTestSuite() {
-    delete server_;
-    server_ = nullptr;
-    if (tmp_) fs::remove_all(*tmp_);
-    delete tmp_;
-    tmp_ = nullptr;
-  }
   void SetUp() override {
-    RUBI_SKIP_WITHOUT_FACE_MODELS();
-    ASSERT_NE(server_, nullptr);
+    SharedFaceServerTest::SetUp();
+    if (!Ready()) return;
     stub_ = v1::Perception::NewStub(Channel(server_->port()));
     photo_ = ReadFile(DemoDir() / "sample1.jpg");
   }
@@ -68,14 +55,9 @@ class StreamTest : public ::testing::Test {
     return got;
   }
 
-  static fs::path* tmp_;
-  static server::RubidServer* server_;
   std::unique_ptr<v1::Perception::Stub> stub_;
   std::string photo_;
 };
-
-fs::path* StreamTest::tmp_ = nullptr;
-server::RubidServer* StreamTest::server_ = nullptr;
 
 TEST_F(StreamTest, WaitAnalysesEveryFrameInOrder) {
   std::vector<v1::FrameAnalysis> got = Run(8, v1::DROP_POLICY_WAIT, /*read_concurrently=*/true);
