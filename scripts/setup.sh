@@ -13,6 +13,8 @@ packages=(
   # core libraries
   libeigen3-dev libspdlog-dev prometheus-cpp-dev libyaml-cpp-dev libcli11-dev nlohmann-json3-dev
   libsqlite3-dev libopencv-dev opencv-data
+  # XNNPACK: the face nets' default inference library (models/faces/net_backend.h)
+  libxnnpack-dev libpthreadpool-dev
   # real photos (OpenCV's sample images) used as clutter by `rubi-train coil`
   opencv-doc
   # tests and benchmarks

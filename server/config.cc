@@ -52,10 +52,11 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   }
   YAML::Node faces = root["faces"];
   if (faces && faces.IsMap()) {
-    UnknownKeys(faces,
-                {"enabled", "faceapi_dir", "detector", "identity", "yunet_model", "haar_cascade",
-                 "workers", "max_pixels", "max_clock_skew_seconds", "stream_drop_policy"},
-                "faces.", &unknown);
+    UnknownKeys(
+        faces,
+        {"enabled", "faceapi_dir", "detector", "identity", "net_backend", "yunet_model",
+         "haar_cascade", "workers", "max_pixels", "max_clock_skew_seconds", "stream_drop_policy"},
+        "faces.", &unknown);
   }
   YAML::Node store = root["store"];
   if (store && store.IsMap()) UnknownKeys(store, {"path"}, "store.", &unknown);
@@ -90,6 +91,7 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
     Read(faces, "faceapi_dir", &c.faceapi_dir);
     Read(faces, "detector", &c.face_detector);
     Read(faces, "identity", &c.face_identity);
+    Read(faces, "net_backend", &c.face_net_backend);
     Read(faces, "yunet_model", &c.yunet_model);
     Read(faces, "haar_cascade", &c.haar_cascade);
     Read(faces, "workers", &c.face_workers);
@@ -130,6 +132,8 @@ std::optional<int> ParseFlags(int argc, char** argv, Flags* flags) {
   app.add_option("--faceapi-dir", flags->faceapi_dir, "face-api weights directory");
   app.add_option("--face-detector", flags->face_detector, "auto|tiny|ssd|haar|yunet");
   app.add_option("--face-identity", flags->face_identity, "deep|classic");
+  app.add_option("--face-net-backend", flags->face_net_backend,
+                 "xnnpack|opencv: inference library of the face-api nets");
   app.add_option("--yunet-model", flags->yunet_model,
                  "YuNet ONNX file (for --face-detector yunet)");
   app.add_option("--face-workers", flags->face_workers,
@@ -187,6 +191,7 @@ absl::StatusOr<Config> BuildConfig(const Flags& flags) {
   if (flags.faceapi_dir) c.faceapi_dir = *flags.faceapi_dir;
   if (flags.face_detector) c.face_detector = *flags.face_detector;
   if (flags.face_identity) c.face_identity = *flags.face_identity;
+  if (flags.face_net_backend) c.face_net_backend = *flags.face_net_backend;
   if (flags.yunet_model) c.yunet_model = *flags.yunet_model;
   if (flags.face_workers) c.face_workers = *flags.face_workers;
   if (flags.max_pixels) c.max_pixels = *flags.max_pixels;
@@ -240,6 +245,10 @@ absl::Status ValidateConfig(const Config& c) {
     return bad("faces.identity (--face-identity) \"%s\" is not one of deep, classic",
                c.face_identity);
   }
+  if (c.face_net_backend != "xnnpack" && c.face_net_backend != "opencv") {
+    return bad("faces.net_backend (--face-net-backend) \"%s\" is not one of xnnpack, opencv",
+               c.face_net_backend);
+  }
   if (c.face_workers < 0 || c.face_workers > 256) {
     return bad("faces.workers (--face-workers) must be in 0..256 (0: one per core), got %d",
                c.face_workers);
@@ -271,13 +280,14 @@ std::string ConfigSummary(const Config& c) {
   return absl::StrFormat(
       "listen=%s metrics_listen=%s models=[%s] idle_timeout=%gs capacity=%d "
       "default_max_steps=%d max_message_bytes=%d shutdown_grace=%gs log_level=%s faces=%s "
-      "detector=%s identity=%s faceapi_dir=%s face_workers=%d max_pixels=%d store=%s "
+      "detector=%s identity=%s net_backend=%s faceapi_dir=%s face_workers=%d max_pixels=%d "
+      "store=%s "
       "store_thumbnails=%s",
       c.listen, c.metrics_listen.empty() ? "(disabled)" : c.metrics_listen,
       absl::StrJoin(c.model_dirs, ", "), c.idle_timeout_seconds, c.max_episodes,
       c.default_max_steps, c.max_message_bytes, c.shutdown_grace_seconds, c.log_level,
-      c.faces_enabled, c.face_detector, c.face_identity, c.faceapi_dir, c.face_workers,
-      c.max_pixels, c.store_path, c.store_thumbnails ? "true" : "false");
+      c.faces_enabled, c.face_detector, c.face_identity, c.face_net_backend, c.faceapi_dir,
+      c.face_workers, c.max_pixels, c.store_path, c.store_thumbnails ? "true" : "false");
 }
 
 }  // namespace rubi::server

@@ -32,8 +32,9 @@ struct Config {
   // faces (Perception and People services)
   std::string faces_enabled = "auto";  // auto | true | false
   std::string faceapi_dir = "var/models/face-api";
-  std::string face_detector = "auto";  // auto | tiny | ssd | haar | yunet
-  std::string face_identity = "deep";  // deep | classic
+  std::string face_detector = "auto";        // auto | tiny | ssd | haar | yunet
+  std::string face_identity = "deep";        // deep | classic
+  std::string face_net_backend = "xnnpack";  // xnnpack | opencv (models/faces/net_backend.h)
   std::string yunet_model;
   std::string haar_cascade;  // empty: opencv-data's frontalface_alt2
   int face_workers = 0;      // 0: one per core
@@ -53,8 +54,8 @@ struct Flags {
   std::vector<std::string> model_dirs;  // non-empty replaces the file's list
   std::optional<double> idle_timeout, shutdown_grace;
   std::optional<int64_t> max_episodes, max_message_bytes;
-  std::optional<std::string> faces_enabled, faceapi_dir, face_detector, face_identity, yunet_model,
-      stream_drop_policy, store_path;
+  std::optional<std::string> faces_enabled, faceapi_dir, face_detector, face_identity,
+      face_net_backend, yunet_model, stream_drop_policy, store_path;
   std::optional<int> face_workers;
   std::optional<int64_t> max_pixels;
   std::optional<double> max_clock_skew;

@@ -21,6 +21,7 @@ faces:
   faceapi_dir: /var/lib/rubi/models/face-api   # scripts/fetch-face-models.sh
   detector: auto               # auto | tiny | ssd | haar | yunet
   identity: deep               # deep (128-d descriptor) | classic (LBP pyramid + PCA + LR)
+  net_backend: xnnpack         # xnnpack | opencv: inference library of the face-api nets
   workers: 0                   # 0 = one per core
   max_pixels: 16777216         # refuse larger images before decoding
   max_clock_skew_seconds: 300  # capture_time this far from the clock is refused

@@ -33,6 +33,9 @@ absl::StatusOr<std::unique_ptr<faces::FacePipeline>> MakeFacePipeline(const Conf
   pc.detector.haar_cascade =
       config.haar_cascade.empty() ? std::string(kDefaultHaarCascade) : config.haar_cascade;
   pc.detector.yunet_model = config.yunet_model;
+  auto backend = faces::ParseNetBackend(config.face_net_backend);
+  if (!backend.ok()) return backend.status();
+  pc.detector.net_backend = *backend;
   std::error_code ec;
   if (!std::filesystem::exists(std::filesystem::path(config.faceapi_dir) / kFaceApiProbe, ec)) {
     std::string msg = absl::StrFormat(

@@ -212,6 +212,7 @@ absl::StatusOr<std::unique_ptr<FaceDetector>> MakeFaceDetector(const DetectorCon
       TinyFaceDetector::Options o;
       o.input_size = config.tiny_input_size;
       o.score_threshold = config.score_threshold;
+      o.backend = config.net_backend;
       auto net = TinyFaceDetector::Create(config.faceapi_dir, o);
       if (!net.ok()) {
         return absl::Status(net.status().code(),
@@ -227,6 +228,7 @@ absl::StatusOr<std::unique_ptr<FaceDetector>> MakeFaceDetector(const DetectorCon
       }
       SsdMobilenetV1::Options o;
       o.min_confidence = config.score_threshold;
+      o.backend = config.net_backend;
       auto net = SsdMobilenetV1::Create(config.faceapi_dir, o);
       if (!net.ok()) {
         return absl::Status(net.status().code(),

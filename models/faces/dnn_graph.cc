@@ -1,5 +1,6 @@
 #include "models/faces/dnn_graph.h"
 
+#include <algorithm>
 #include <cfloat>
 
 #include "absl/strings/str_cat.h"
@@ -22,11 +23,14 @@ int ValidOut(int in, int k, int s) { return (in - k) / s + 1; }
 
 }  // namespace
 
-GraphBuilder::GraphBuilder(const TfjsWeights& weights, cv::dnn::Net& net, int channels, int height,
-                           int width)
-    : weights_(weights), net_(net) {
-  input_ = Node{0, "data", channels, height, width};
-  net_.setInputsNames({"data"});
+GraphBuilder::GraphBuilder(const TfjsWeights& weights, int channels, int height, int width)
+    : weights_(weights) {
+  Op in;
+  in.kind = OpKind::kInput;
+  in.c = channels;
+  in.h = height;
+  in.w = width;
+  def_.ops.push_back(std::move(in));
 }
 
 bool GraphBuilder::Fail(absl::Status s) {
@@ -34,19 +38,9 @@ bool GraphBuilder::Fail(absl::Status s) {
   return false;
 }
 
-Node GraphBuilder::Add(const std::string& type, cv::dnn::LayerParams& params,
-                       const std::vector<Node>& inputs, int c, int h, int w) {
-  Node n;
-  n.name = absl::StrCat(type, "_", counter_++);
-  n.c = c;
-  n.h = h;
-  n.w = w;
-  params.name = n.name;
-  params.type = type;
-  n.id = net_.addLayer(n.name, type, params);
-  for (size_t i = 0; i < inputs.size(); ++i) {
-    net_.connect(inputs[i].id, 0, n.id, static_cast<int>(i));
-  }
+Node GraphBuilder::Add(Op op) {
+  Node n{static_cast<int>(def_.ops.size()), op.c, op.h, op.w};
+  def_.ops.push_back(std::move(op));
   return n;
 }
 
@@ -84,9 +78,10 @@ Node GraphBuilder::ConvImpl(const Node& x, const std::string& filters, bool dept
                                                  cout)));
     return x;
   }
+  Op op;
+  op.kind = depthwise ? OpKind::kDepthwise : OpKind::kConv;
   const int in_per_group = depthwise ? 1 : cin;
-  cv::Mat blob({cout, in_per_group, kh, kw}, CV_32F);
-  float* dst = blob.ptr<float>();
+  op.weights.resize(static_cast<size_t>(cout) * in_per_group * kh * kw);
   const std::vector<float>& src = (*t)->values;
   const int tf_out = depthwise ? 1 : cout;
   for (int o = 0; o < cout; ++o) {
@@ -98,42 +93,40 @@ Node GraphBuilder::ConvImpl(const Node& x, const std::string& filters, bool dept
           const int tin = depthwise ? o : i;
           const int tout = depthwise ? 0 : o;
           const size_t si = ((static_cast<size_t>(y) * kw + xk) * cin + tin) * tf_out + tout;
-          dst[((static_cast<size_t>(o) * in_per_group + i) * kh + y) * kw + xk] = src[si] * s;
+          op.weights[((static_cast<size_t>(o) * in_per_group + i) * kh + y) * kw + xk] =
+              src[si] * s;
         }
       }
     }
   }
+  op.bias = bias;
 
   Node in = x;
-  int pad_h = 0, pad_w = 0, out_h, out_w;
   if (pad == Pad::kSame) {
     const SamePad ph = TfSame(x.h, kh, stride), pw = TfSame(x.w, kw, stride);
-    out_h = ph.out;
-    out_w = pw.out;
+    op.h = ph.out;
+    op.w = pw.out;
     if (ph.before == ph.after && pw.before == pw.after) {
-      pad_h = ph.before;
-      pad_w = pw.before;
+      op.pad_h = ph.before;
+      op.pad_w = pw.before;
     } else {
       in = PadConst(x, 0, ph.before, ph.after, pw.before, pw.after, 0.0f);
     }
   } else {
-    out_h = ValidOut(x.h, kh, stride);
-    out_w = ValidOut(x.w, kw, stride);
+    op.h = ValidOut(x.h, kh, stride);
+    op.w = ValidOut(x.w, kw, stride);
   }
-
-  cv::dnn::LayerParams p;
-  p.set("kernel_h", kh);
-  p.set("kernel_w", kw);
-  p.set("stride", stride);
-  p.set("pad_h", pad_h);
-  p.set("pad_w", pad_w);
-  p.set("num_output", cout);
-  p.set("group", depthwise ? cout : 1);
-  p.set("bias_term", !bias.empty());
-  p.blobs.push_back(blob);
-  if (!bias.empty())
-    p.blobs.push_back(cv::Mat(1, cout, CV_32F, const_cast<float*>(bias.data())).clone());
-  return Add("Convolution", p, {in}, cout, out_h, out_w);
+  if (op.h < 1 || op.w < 1) {
+    Fail(absl::InvalidArgumentError(
+        absl::StrCat("'", filters, "' on a ", x.h, "x", x.w, " input leaves no output")));
+    return x;
+  }
+  op.inputs = {in.id};
+  op.c = cout;
+  op.kernel_h = kh;
+  op.kernel_w = kw;
+  op.stride = stride;
+  return Add(std::move(op));
 }
 
 Node GraphBuilder::Conv(const Node& x, const std::string& filters, const std::vector<float>& bias,
@@ -150,87 +143,113 @@ Node GraphBuilder::Relu(const Node& x) { return Leaky(x, 0.0f); }
 
 Node GraphBuilder::Leaky(const Node& x, float slope) {
   if (!status_.ok()) return x;
-  cv::dnn::LayerParams p;
-  p.set("negative_slope", slope);
-  return Add("ReLU", p, {x}, x.c, x.h, x.w);
+  Op op;
+  op.kind = OpKind::kLeakyRelu;
+  op.inputs = {x.id};
+  op.c = x.c;
+  op.h = x.h;
+  op.w = x.w;
+  op.value = slope;
+  return Add(std::move(op));
 }
 
 Node GraphBuilder::Relu6(const Node& x) {
   if (!status_.ok()) return x;
-  cv::dnn::LayerParams p;
-  p.set("min_value", 0.0f);
-  p.set("max_value", 6.0f);
-  return Add("ReLU6", p, {x}, x.c, x.h, x.w);
+  Op op;
+  op.kind = OpKind::kClamp;
+  op.inputs = {x.id};
+  op.c = x.c;
+  op.h = x.h;
+  op.w = x.w;
+  op.value = 0.0f;
+  op.value2 = 6.0f;
+  return Add(std::move(op));
 }
 
 Node GraphBuilder::Sum(const std::vector<Node>& xs) {
   if (!status_.ok()) return xs.front();
+  Op op;
+  op.kind = OpKind::kSum;
   for (const Node& n : xs) {
     if (n.c != xs[0].c || n.h != xs[0].h || n.w != xs[0].w) {
-      Fail(absl::InternalError(absl::StrCat("sum of mismatched shapes at ", n.name)));
+      Fail(absl::InternalError(absl::StrCat("sum of mismatched shapes at op ", n.id)));
       return xs.front();
     }
+    op.inputs.push_back(n.id);
   }
-  cv::dnn::LayerParams p;
-  p.set("operation", "sum");
-  return Add("Eltwise", p, xs, xs[0].c, xs[0].h, xs[0].w);
+  op.c = xs[0].c;
+  op.h = xs[0].h;
+  op.w = xs[0].w;
+  return Add(std::move(op));
 }
 
 Node GraphBuilder::MaxPool(const Node& x, int k, int stride, Pad pad) {
   if (!status_.ok()) return x;
   Node in = x;
-  int out_h = ValidOut(x.h, k, stride), out_w = ValidOut(x.w, k, stride);
   if (pad == Pad::kSame) {
     const SamePad ph = TfSame(x.h, k, stride), pw = TfSame(x.w, k, stride);
-    out_h = ph.out;
-    out_w = pw.out;
     // TF ignores padded cells in a max; -FLT_MAX never wins a max over real values.
     if (ph.before + ph.after + pw.before + pw.after > 0) {
       in = PadConst(x, 0, ph.before, ph.after, pw.before, pw.after, -FLT_MAX);
     }
   }
-  cv::dnn::LayerParams p;
-  p.set("pool", "max");
-  p.set("kernel_size", k);
-  p.set("stride", stride);
-  p.set("pad", 0);
-  p.set("ceil_mode", false);
-  return Add("Pooling", p, {in}, x.c, out_h, out_w);
+  Op op;
+  op.kind = OpKind::kMaxPool;
+  op.inputs = {in.id};
+  op.c = x.c;
+  op.h = ValidOut(in.h, k, stride);
+  op.w = ValidOut(in.w, k, stride);
+  op.kernel_h = op.kernel_w = k;
+  op.stride = stride;
+  return Add(std::move(op));
 }
 
 Node GraphBuilder::AvgPool(const Node& x, int k, int stride) {
   if (!status_.ok()) return x;
-  cv::dnn::LayerParams p;
-  p.set("pool", "ave");
-  p.set("kernel_size", k);
-  p.set("stride", stride);
-  p.set("pad", 0);
-  p.set("ceil_mode", false);
-  return Add("Pooling", p, {x}, x.c, ValidOut(x.h, k, stride), ValidOut(x.w, k, stride));
+  Op op;
+  op.kind = OpKind::kAvgPool;
+  op.inputs = {x.id};
+  op.c = x.c;
+  op.h = ValidOut(x.h, k, stride);
+  op.w = ValidOut(x.w, k, stride);
+  op.kernel_h = op.kernel_w = k;
+  op.stride = stride;
+  return Add(std::move(op));
 }
 
 Node GraphBuilder::GlobalAvgPool(const Node& x) {
   if (!status_.ok()) return x;
-  cv::dnn::LayerParams p;
-  p.set("pool", "ave");
-  p.set("global_pooling", true);
-  return Add("Pooling", p, {x}, x.c, 1, 1);
+  Op op;
+  op.kind = OpKind::kGlobalAvgPool;
+  op.inputs = {x.id};
+  op.c = x.c;
+  op.h = op.w = 1;
+  return Add(std::move(op));
 }
 
 Node GraphBuilder::PadConst(const Node& x, int c_after, int top, int bottom, int left, int right,
                             float value) {
   if (!status_.ok()) return x;
-  cv::dnn::LayerParams p;
-  const int pads[8] = {0, 0, 0, c_after, top, bottom, left, right};
-  p.set("paddings", cv::dnn::DictValue::arrayInt(pads, 8));
-  p.set("value", value);
-  p.set("type", "constant");
-  return Add("Padding", p, {x}, x.c + c_after, x.h + top + bottom, x.w + left + right);
+  Op op;
+  op.kind = OpKind::kPad;
+  op.inputs = {x.id};
+  op.c = x.c + c_after;
+  op.h = x.h + top + bottom;
+  op.w = x.w + left + right;
+  const int pads[5] = {c_after, top, bottom, left, right};
+  std::copy(pads, pads + 5, op.pads);
+  op.value = value;
+  return Add(std::move(op));
 }
 
 Node GraphBuilder::Fc(const Node& x, const std::string& weights, const std::vector<float>& bias) {
   if (!status_.ok()) return x;
-  const int in = x.c * x.h * x.w;
+  if (x.h != 1 || x.w != 1) {
+    Fail(absl::InternalError(
+        absl::StrCat("fully connected '", weights, "' on a ", x.h, "x", x.w, " map")));
+    return x;
+  }
+  const int in = x.c;
   auto t = weights_.Get(weights, {in, -1});
   if (!t.ok()) {
     Fail(t.status());
@@ -243,31 +262,19 @@ Node GraphBuilder::Fc(const Node& x, const std::string& weights, const std::vect
                                                 "' has ", bias.size(), " values, expected ", out)));
     return x;
   }
-  cv::Mat w(out, in, CV_32F);
+  Op op;
+  op.kind = OpKind::kFc;
+  op.inputs = {x.id};
+  op.c = out;
+  op.h = op.w = 1;
+  op.weights.resize(static_cast<size_t>(out) * in);
   for (int o = 0; o < out; ++o) {
-    for (int i = 0; i < in; ++i) w.at<float>(o, i) = (*t)->values[static_cast<size_t>(i) * out + o];
+    for (int i = 0; i < in; ++i) {
+      op.weights[static_cast<size_t>(o) * in + i] = (*t)->values[static_cast<size_t>(i) * out + o];
+    }
   }
-  cv::dnn::LayerParams p;
-  p.set("num_output", out);
-  p.set("bias_term", !bias.empty());
-  p.set("axis", 1);
-  p.blobs.push_back(w);
-  if (!bias.empty())
-    p.blobs.push_back(cv::Mat(1, out, CV_32F, const_cast<float*>(bias.data())).clone());
-  return Add("InnerProduct", p, {x}, out, 1, 1);
-}
-
-absl::StatusOr<std::vector<cv::Mat>> ForwardNet(cv::dnn::Net& net, const cv::Mat& blob,
-                                                const std::vector<std::string>& outputs) {
-  try {
-    net.setInput(blob, "data");
-    std::vector<cv::Mat> outs;
-    net.forward(outs, outputs);
-    for (cv::Mat& m : outs) m = m.clone();  // the net reuses its buffers on the next call
-    return outs;
-  } catch (const cv::Exception& e) {
-    return absl::InternalError(absl::StrCat("OpenCV dnn forward failed: ", e.what()));
-  }
+  op.bias = bias;
+  return Add(std::move(op));
 }
 
 }  // namespace rubi::faces::internal

@@ -1,8 +1,9 @@
-// Native C++ implementations, on OpenCV 4.6's dnn module, of the pretrained networks of the npm
-// package @vladmandic/face-api 1.7.15, built from the package's TensorFlow.js weight manifests
-// (fetched by scripts/fetch-face-models.sh into <model_dir> = ${RUBI_MODELS}/face-api).
-// The package's TypeScript sources served as the specification; outputs agree with the JS library
-// run in Node (see tests/unit/faceapi_agreement_test.cc for the measured tolerances).
+// Native C++ implementations, on XNNPACK or OpenCV 4.6's dnn module (net_backend.h), of the
+// pretrained networks of the npm package @vladmandic/face-api 1.7.15, built from the package's
+// TensorFlow.js weight manifests (fetched by scripts/fetch-face-models.sh into <model_dir> =
+// ${RUBI_MODELS}/face-api). The package's TypeScript sources served as the specification; outputs
+// agree with the JS library run in Node (see tests/unit/faceapi_agreement_test.cc for the measured
+// tolerances).
 //
 // Inputs. Every Run/Detect method takes the *preprocessed* image: a square cv::Mat of type
 // CV_32FC3, RGB channel order, values in [0, 255], HWC (interleaved) - exactly the package's
@@ -12,14 +13,17 @@
 // zero-pad to a square (centred for the face nets, bottom/right for the detectors) and resize
 // with tf.image.resizeBilinear semantics.
 //
-// Threads. Each instance owns one cv::dnn::Net and serialises calls with a mutex; use one
-// instance per worker thread for parallelism. The number of threads one forward pass uses is
-// OpenCV's global setting (cv::setNumThreads), which this library never changes: call
-// cv::setNumThreads(1) in the process for one thread per invocation.
+// Backends. Every Create takes a NetBackend (default kXnnpack, the faster; see net_backend.h).
+//
+// Threads. Each instance owns one compiled network and serialises calls with a mutex; use one
+// instance per worker thread for parallelism. A kXnnpack forward pass runs on the calling thread;
+// a kOpenCv one uses OpenCV's global setting (cv::setNumThreads), which this library never
+// changes: call cv::setNumThreads(1) in the process for one thread per invocation.
 //
 // Errors: Create fails with NotFound (missing manifest/shard), DataLoss (shard size mismatch) or
 // InvalidArgument (a tensor's shape is not what the architecture needs), naming file and tensor.
-// Run/Detect fail with InvalidArgument for a wrong input size/type and Internal if OpenCV throws.
+// Run/Detect fail with InvalidArgument for a wrong input size/type and Internal if the backend
+// fails.
 #ifndef RUBI_MODELS_FACES_FACEAPI_NETS_H_
 #define RUBI_MODELS_FACES_FACEAPI_NETS_H_
 
@@ -28,11 +32,11 @@
 #include <memory>
 #include <mutex>
 #include <opencv2/core.hpp>
-#include <opencv2/dnn.hpp>
 #include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "models/faces/net_backend.h"
 
 namespace rubi::faces {
 
@@ -50,14 +54,13 @@ class FaceExpressionNet {
 
   // Reads <model_dir>/face_expression_model-weights_manifest.json.
   static absl::StatusOr<std::unique_ptr<FaceExpressionNet>> Create(
-      const std::filesystem::path& model_dir);
+      const std::filesystem::path& model_dir, NetBackend backend = NetBackend::kXnnpack);
   absl::StatusOr<Probabilities> Run(const cv::Mat& rgb112);
   absl::StatusOr<Probabilities> RunBgr(const cv::Mat& face_crop);
 
  private:
   FaceExpressionNet() = default;
-  cv::dnn::Net net_;
-  std::string output_;
+  std::unique_ptr<internal::CompiledNet> net_;
   std::mutex mu_;
 };
 
@@ -69,7 +72,8 @@ class FaceLandmark68Net {
   using Points = std::array<cv::Point2f, 68>;
 
   static absl::StatusOr<std::unique_ptr<FaceLandmark68Net>> Create(
-      const std::filesystem::path& model_dir, bool tiny = false);
+      const std::filesystem::path& model_dir, bool tiny = false,
+      NetBackend backend = NetBackend::kXnnpack);
   // Raw output: 68 points relative to the square input, x and y in [0, 1] (typically).
   absl::StatusOr<Points> Run(const cv::Mat& rgb112);
   // Points in pixels of `face_crop` (the package's postProcess: undo the centred padding).
@@ -77,8 +81,7 @@ class FaceLandmark68Net {
 
  private:
   FaceLandmark68Net() = default;
-  cv::dnn::Net net_;
-  std::string output_;
+  std::unique_ptr<internal::CompiledNet> net_;
   std::mutex mu_;
 };
 
@@ -90,14 +93,13 @@ class FaceRecognitionNet {
   using Descriptor = std::array<float, 128>;
 
   static absl::StatusOr<std::unique_ptr<FaceRecognitionNet>> Create(
-      const std::filesystem::path& model_dir);
+      const std::filesystem::path& model_dir, NetBackend backend = NetBackend::kXnnpack);
   absl::StatusOr<Descriptor> Run(const cv::Mat& rgb150);
   absl::StatusOr<Descriptor> RunBgr(const cv::Mat& face_crop);
 
  private:
   FaceRecognitionNet() = default;
-  cv::dnn::Net net_;
-  std::string output_;
+  std::unique_ptr<internal::CompiledNet> net_;
   std::mutex mu_;
 };
 
@@ -117,6 +119,7 @@ class TinyFaceDetector {
     int input_size = 416;          // multiple of 32 in [128, 608]
     float score_threshold = 0.5f;  // package default
     float iou_threshold = 0.4f;    // package constant
+    NetBackend backend = NetBackend::kXnnpack;
   };
   static constexpr std::array<float, 10> kAnchors = {1.603231f, 2.094468f, 6.041143f, 7.080126f,
                                                      2.882459f, 3.518061f, 4.266906f, 5.178857f,
@@ -143,8 +146,7 @@ class TinyFaceDetector {
   std::vector<FaceDetection> Decode(const cv::Mat& grid, float correction_x,
                                     float correction_y) const;
   Options options_;
-  cv::dnn::Net net_;
-  std::string output_;
+  std::unique_ptr<internal::CompiledNet> net_;
   std::mutex mu_;
 };
 
@@ -159,6 +161,7 @@ class SsdMobilenetV1 {
     float min_confidence = 0.5f;  // package default
     int max_results = 100;        // package default
     float iou_threshold = 0.5f;   // package constant
+    NetBackend backend = NetBackend::kXnnpack;
   };
   struct RawOutput {
     std::vector<std::array<float, 4>> boxes;  // kNumAnchors x [ymin, xmin, ymax, xmax]
@@ -183,9 +186,8 @@ class SsdMobilenetV1 {
   SsdMobilenetV1() = default;
   std::vector<FaceDetection> Select(const RawOutput& raw, float scale_x, float scale_y) const;
   Options options_;
-  cv::dnn::Net net_;
-  std::vector<std::string> outputs_;  // 6 x (box encoding, class prediction)
-  std::vector<float> anchors_;        // Output/extra_dim, kNumAnchors x 4
+  std::unique_ptr<internal::CompiledNet> net_;  // outputs: 6 x (box encoding, class prediction)
+  std::vector<float> anchors_;                  // Output/extra_dim, kNumAnchors x 4
   std::mutex mu_;
 };
 

@@ -1,6 +1,7 @@
 // FaceExpressionNet and FaceLandmark68Net: both are the package's "face feature extractor"
 // (dense blocks of depthwise-separable convs, 112x112 input) followed by one fully connected
 // layer (7 logits + softmax, or 136 landmark coordinates).
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 
@@ -39,53 +40,30 @@ Node DenseBlock(GraphBuilder& g, const Node& x, const std::string& prefix, int c
   return in;
 }
 
-// Builds extractor + fc into `net`; returns the output layer name.
-absl::StatusOr<std::string> BuildFeatureNet(const std::filesystem::path& manifest, bool tiny,
-                                            int fc_out, bool softmax, cv::dnn::Net& net) {
+// Builds and compiles extractor + fc (logits or coordinates; softmax is left to the caller).
+absl::StatusOr<std::unique_ptr<internal::CompiledNet>> BuildFeatureNet(
+    const std::filesystem::path& manifest, bool tiny, int fc_out, NetBackend backend) {
   auto weights = TfjsWeights::Load(manifest);
   if (!weights.ok()) return weights.status();
-  GraphBuilder g(*weights, net, 3, 112, 112);
+  GraphBuilder g(*weights, 3, 112, 112);
   Node x = g.input();
   const int blocks = tiny ? 3 : 4;
   const int convs = tiny ? 3 : 4;
   for (int b = 0; b < blocks; ++b) x = DenseBlock(g, x, absl::StrCat("dense", b), convs, b == 0);
   x = tiny ? g.AvgPool(x, 14, 2) : g.AvgPool(x, 7, 2);
   x = g.Fc(x, "fc/weights", g.Vec("fc/bias", fc_out));
-  if (softmax) {
-    cv::dnn::LayerParams p;
-    p.name = "softmax";
-    p.type = "Softmax";
-    p.set("axis", 1);
-    const int id = net.addLayer(p.name, p.type, p);
-    net.connect(x.id, 0, id, 0);
-    x.name = p.name;
-  }
   if (!g.status().ok()) return g.status();
   if (x.c != fc_out || x.h != 1 || x.w != 1) {
     return absl::InvalidArgumentError(absl::StrCat(manifest.string(), ": network ends in ", x.c,
                                                    "x", x.h, "x", x.w, ", expected ", fc_out));
   }
-  net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
-  net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
-  return x.name;
+  return internal::CompileNet(g.Take(), {x}, backend);
 }
 
-absl::Status CheckInput(const cv::Mat& rgb, int size) {
-  if (rgb.type() != CV_32FC3 || rgb.rows != size || rgb.cols != size) {
-    return absl::InvalidArgumentError(absl::StrCat("input must be ", size, "x", size,
-                                                   " CV_32FC3 RGB; got ", rgb.cols, "x", rgb.rows,
-                                                   " of OpenCV type ", rgb.type()));
-  }
-  return absl::OkStatus();
-}
-
-absl::StatusOr<cv::Mat> RunFeatureNet(cv::dnn::Net& net, std::mutex& mu, const std::string& output,
+absl::StatusOr<cv::Mat> RunFeatureNet(internal::CompiledNet& net, std::mutex& mu,
                                       const cv::Mat& rgb, int expected) {
-  absl::Status s = CheckInput(rgb, 112);
-  if (!s.ok()) return s;
-  const cv::Mat blob = ToNchwBlob(rgb, kFaceMeanRgb, 255.0f);
   std::lock_guard<std::mutex> lock(mu);
-  auto outs = internal::ForwardNet(net, blob, {output});
+  auto outs = net.Run(rgb, {kFaceMeanRgb, 255.0f});
   if (!outs.ok()) return outs.status();
   cv::Mat out = (*outs)[0];
   if (static_cast<int>(out.total()) != expected) {
@@ -98,20 +76,28 @@ absl::StatusOr<cv::Mat> RunFeatureNet(cv::dnn::Net& net, std::mutex& mu, const s
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<FaceExpressionNet>> FaceExpressionNet::Create(
-    const std::filesystem::path& model_dir) {
+    const std::filesystem::path& model_dir, NetBackend backend) {
   std::unique_ptr<FaceExpressionNet> n(new FaceExpressionNet());
-  auto out = BuildFeatureNet(model_dir / "face_expression_model-weights_manifest.json", false, 7,
-                             true, n->net_);
-  if (!out.ok()) return out.status();
-  n->output_ = *out;
+  auto net =
+      BuildFeatureNet(model_dir / "face_expression_model-weights_manifest.json", false, 7, backend);
+  if (!net.ok()) return net.status();
+  n->net_ = std::move(*net);
   return n;
 }
 
 absl::StatusOr<FaceExpressionNet::Probabilities> FaceExpressionNet::Run(const cv::Mat& rgb112) {
-  auto out = RunFeatureNet(net_, mu_, output_, rgb112, 7);
+  auto out = RunFeatureNet(*net_, mu_, rgb112, 7);
   if (!out.ok()) return out.status();
+  // Softmax in double, shifted by the largest logit (the package's tf.softmax is float; the
+  // difference is far below the agreement tolerance).
+  const float* logits = out->ptr<float>();
+  const float top = *std::max_element(logits, logits + 7);
+  double sum = 0.0;
+  for (int i = 0; i < 7; ++i) sum += std::exp(static_cast<double>(logits[i]) - top);
   Probabilities p;
-  for (int i = 0; i < 7; ++i) p[i] = out->ptr<float>()[i];
+  for (int i = 0; i < 7; ++i) {
+    p[i] = static_cast<float>(std::exp(static_cast<double>(logits[i]) - top) / sum);
+  }
   return p;
 }
 
@@ -123,18 +109,18 @@ absl::StatusOr<FaceExpressionNet::Probabilities> FaceExpressionNet::RunBgr(
 }
 
 absl::StatusOr<std::unique_ptr<FaceLandmark68Net>> FaceLandmark68Net::Create(
-    const std::filesystem::path& model_dir, bool tiny) {
+    const std::filesystem::path& model_dir, bool tiny, NetBackend backend) {
   std::unique_ptr<FaceLandmark68Net> n(new FaceLandmark68Net());
   const char* manifest = tiny ? "face_landmark_68_tiny_model-weights_manifest.json"
                               : "face_landmark_68_model-weights_manifest.json";
-  auto out = BuildFeatureNet(model_dir / manifest, tiny, 136, false, n->net_);
-  if (!out.ok()) return out.status();
-  n->output_ = *out;
+  auto net = BuildFeatureNet(model_dir / manifest, tiny, 136, backend);
+  if (!net.ok()) return net.status();
+  n->net_ = std::move(*net);
   return n;
 }
 
 absl::StatusOr<FaceLandmark68Net::Points> FaceLandmark68Net::Run(const cv::Mat& rgb112) {
-  auto out = RunFeatureNet(net_, mu_, output_, rgb112, 136);
+  auto out = RunFeatureNet(*net_, mu_, rgb112, 136);
   if (!out.ok()) return out.status();
   Points pts;
   const float* v = out->ptr<float>();

@@ -61,16 +61,19 @@ class PipelineImpl : public FacePipeline {
       auto det = MakeFaceDetector(config_.detector);
       if (!det.ok()) return det.status();
       w->detector = std::move(*det);
-      auto lm = FaceLandmark68Net::Create(config_.detector.faceapi_dir);
+      auto lm = FaceLandmark68Net::Create(config_.detector.faceapi_dir, false,
+                                          config_.detector.net_backend);
       if (!lm.ok()) return lm.status();
       w->landmarks = std::move(*lm);
       if (config_.identity == IdentityPipeline::kDeep) {
-        auto rec = FaceRecognitionNet::Create(config_.detector.faceapi_dir);
+        auto rec =
+            FaceRecognitionNet::Create(config_.detector.faceapi_dir, config_.detector.net_backend);
         if (!rec.ok()) return rec.status();
         w->recognition = std::move(*rec);
       }
       if (config_.expressions) {
-        auto ex = FaceExpressionNet::Create(config_.detector.faceapi_dir);
+        auto ex =
+            FaceExpressionNet::Create(config_.detector.faceapi_dir, config_.detector.net_backend);
         if (!ex.ok()) return ex.status();
         w->expression = std::move(*ex);
       }

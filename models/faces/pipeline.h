@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "models/faces/net_backend.h"
 
 namespace rubi::faces {
 
@@ -41,6 +42,8 @@ struct DetectorConfig {
   // face-api weights (scripts/fetch-face-models.sh), for kTiny / kSsd and the
   // landmark, recognition and expression nets.
   std::filesystem::path faceapi_dir;
+  // Inference library for all face-api nets (net_backend.h).
+  NetBackend net_backend = NetBackend::kXnnpack;
   // Haar cascade XML (default: opencv-data's haarcascade_frontalface_alt2).
   std::filesystem::path haar_cascade;
   // YuNet ONNX file (face_detection_yunet_2022mar.onnx works with OpenCV 4.6).

@@ -1,7 +1,9 @@
 #include "models/faces/preprocess.h"
 
+#include <algorithm>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
@@ -74,12 +76,71 @@ cv::Mat ResizeBilinearTf(const cv::Mat& rgb, int size) {
   return out;
 }
 
+namespace {
+
+// Source coordinate pair and weight of one output coordinate of ResizeBilinearTf.
+struct Tap {
+  int i0, i1;
+  float d;
+};
+
+std::vector<Tap> Taps(int in, int out) {
+  std::vector<Tap> taps(out);
+  const float scale = static_cast<float>(in) / static_cast<float>(out);
+  for (int i = 0; i < out; ++i) {
+    const float f = static_cast<float>(i) * scale;
+    const int i0 = static_cast<int>(std::floor(f));
+    taps[i] = {i0, std::min(i0 + 1, in - 1), f - static_cast<float>(i0)};
+  }
+  return taps;
+}
+
+}  // namespace
+
 absl::StatusOr<cv::Mat> PrepareSquareInput(const cv::Mat& image, int size, bool center) {
-  auto rgb = ToRgbFloat(image);
-  if (!rgb.ok()) return rgb.status();
-  cv::Mat square = PadToSquare(*rgb, center);
-  if (square.rows == size && square.cols == size) return square;
-  return ResizeBilinearTf(square, size);
+  const int h = image.rows, w = image.cols, side = std::max(h, w);
+  if (image.empty() || side == size) {
+    auto rgb = ToRgbFloat(image);
+    if (!rgb.ok()) return rgb.status();
+    return PadToSquare(*rgb, center);
+  }
+  const int channels = image.channels();
+  if (image.depth() != CV_8U || (channels != 1 && channels != 3 && channels != 4)) {
+    return ToRgbFloat(image).status();  // its message names the type
+  }
+  // The same arithmetic as ToRgbFloat + PadToSquare + ResizeBilinearTf (bit for bit: every
+  // operand is the same float), reading the 8-bit image in place instead of materialising a
+  // float copy and a padded square - for a 640x480 frame that is ~9 MB of memory traffic saved.
+  const int diff = std::abs(h - w);
+  const int before = diff - (center ? static_cast<int>(std::floor(diff * 0.5 + 0.5)) : diff);
+  const int top = h < w ? before : 0, left = w < h ? before : 0;
+  const std::vector<Tap> taps = Taps(side, size);
+  // RGB offsets into a source pixel (grey: all three read the one channel).
+  const int ch[3] = {channels >= 3 ? 2 : 0, channels >= 3 ? 1 : 0, 0};
+  cv::Mat out(size, size, CV_32FC3);
+  for (int y = 0; y < size; ++y) {
+    const int sy0 = taps[y].i0 - top, sy1 = taps[y].i1 - top;
+    const uchar* r0 = sy0 >= 0 && sy0 < h ? image.ptr<uchar>(sy0) : nullptr;
+    const uchar* r1 = sy1 >= 0 && sy1 < h ? image.ptr<uchar>(sy1) : nullptr;
+    const float dy = taps[y].d;
+    float* o = out.ptr<float>(y);
+    for (int x = 0; x < size; ++x) {
+      const int sx0 = taps[x].i0 - left, sx1 = taps[x].i1 - left;
+      const bool in0 = sx0 >= 0 && sx0 < w, in1 = sx1 >= 0 && sx1 < w;
+      const float dx = taps[x].d;
+      for (int c = 0; c < 3; ++c) {
+        auto at = [&](const uchar* row, bool in, int sx) {
+          return row != nullptr && in ? static_cast<float>(row[sx * channels + ch[c]]) : 0.0f;
+        };
+        const float a = at(r0, in0, sx0), b = at(r0, in1, sx1);
+        const float e = at(r1, in0, sx0), f = at(r1, in1, sx1);
+        const float upper = a + (b - a) * dx;
+        const float lower = e + (f - e) * dx;
+        o[x * 3 + c] = upper + (lower - upper) * dy;
+      }
+    }
+  }
+  return out;
 }
 
 cv::Mat ToNchwBlob(const cv::Mat& rgb, const std::array<float, 3>& mean, float divisor) {

@@ -48,12 +48,12 @@ Node ResidualDown(GraphBuilder& g, const Node& x, const std::string& prefix) {
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<FaceRecognitionNet>> FaceRecognitionNet::Create(
-    const std::filesystem::path& model_dir) {
+    const std::filesystem::path& model_dir, NetBackend backend) {
   const std::filesystem::path manifest = model_dir / "face_recognition_model-weights_manifest.json";
   auto weights = TfjsWeights::Load(manifest);
   if (!weights.ok()) return weights.status();
   std::unique_ptr<FaceRecognitionNet> n(new FaceRecognitionNet());
-  GraphBuilder g(*weights, n->net_, 3, kInputSize, kInputSize);
+  GraphBuilder g(*weights, 3, kInputSize, kInputSize);
   Node x = ConvScaled(g, g.input(), "conv32_down", 2, Pad::kValid, true);
   x = g.MaxPool(x, 3, 2, Pad::kValid);
   for (const char* p : {"conv32_1", "conv32_2", "conv32_3"}) x = Residual(g, x, p);
@@ -71,21 +71,15 @@ absl::StatusOr<std::unique_ptr<FaceRecognitionNet>> FaceRecognitionNet::Create(
     return absl::InvalidArgumentError(
         absl::StrCat(manifest.string(), ": descriptor has ", x.c, " values, expected 128"));
   }
-  n->net_.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
-  n->net_.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
-  n->output_ = x.name;
+  auto net = internal::CompileNet(g.Take(), {x}, backend);
+  if (!net.ok()) return net.status();
+  n->net_ = std::move(*net);
   return n;
 }
 
 absl::StatusOr<FaceRecognitionNet::Descriptor> FaceRecognitionNet::Run(const cv::Mat& rgb150) {
-  if (rgb150.type() != CV_32FC3 || rgb150.rows != kInputSize || rgb150.cols != kInputSize) {
-    return absl::InvalidArgumentError(absl::StrCat("input must be 150x150 CV_32FC3 RGB; got ",
-                                                   rgb150.cols, "x", rgb150.rows,
-                                                   " of OpenCV type ", rgb150.type()));
-  }
-  const cv::Mat blob = ToNchwBlob(rgb150, kFaceMeanRgb, 255.0f);
   std::lock_guard<std::mutex> lock(mu_);
-  auto outs = internal::ForwardNet(net_, blob, {output_});
+  auto outs = net_->Run(rgb150, {kFaceMeanRgb, 255.0f});
   if (!outs.ok()) return outs.status();
   const cv::Mat& out = (*outs)[0];
   if (out.total() != 128) {

@@ -76,7 +76,7 @@ absl::StatusOr<std::unique_ptr<SsdMobilenetV1>> SsdMobilenetV1::Create(
   std::unique_ptr<SsdMobilenetV1> n(new SsdMobilenetV1());
   n->options_ = options;
   n->anchors_ = (*anchors)->values;
-  GraphBuilder g(*weights, n->net_, 3, kInputSize, kInputSize);
+  GraphBuilder g(*weights, 3, kInputSize, kInputSize);
   Node x = Pointwise(g, g.input(), "MobilenetV1/Conv2d_0_pointwise", 2);
   Node conv11;
   for (int i = 1; i <= 13; ++i) {
@@ -92,6 +92,7 @@ absl::StatusOr<std::unique_ptr<SsdMobilenetV1>> SsdMobilenetV1::Create(
     prev = extra[i];
   }
   const Node features[6] = {conv11, x, extra[1], extra[3], extra[5], extra[7]};
+  std::vector<Node> outputs;
   int total = 0;
   for (int i = 0; i < 6; ++i) {
     const std::string p = absl::StrCat("Prediction/BoxPredictor_", i);
@@ -105,30 +106,25 @@ absl::StatusOr<std::unique_ptr<SsdMobilenetV1>> SsdMobilenetV1::Create(
                                                      " box and ", cls.c, " class channels"));
     }
     total += box.h * box.w * (box.c / 4);
-    n->outputs_.push_back(box.name);
-    n->outputs_.push_back(cls.name);
+    outputs.push_back(box);
+    outputs.push_back(cls);
   }
   if (total != kNumAnchors) {
     return absl::InvalidArgumentError(absl::StrCat(manifest.string(), ": predictors give ", total,
                                                    " anchors, Output/extra_dim has ", kNumAnchors));
   }
-  n->net_.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
-  n->net_.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
+  auto net = internal::CompileNet(g.Take(), outputs, options.backend);
+  if (!net.ok()) return net.status();
+  n->net_ = std::move(*net);
   return n;
 }
 
 absl::StatusOr<SsdMobilenetV1::RawOutput> SsdMobilenetV1::Forward(const cv::Mat& rgb512) {
-  if (rgb512.type() != CV_32FC3 || rgb512.rows != kInputSize || rgb512.cols != kInputSize) {
-    return absl::InvalidArgumentError(absl::StrCat("input must be 512x512 CV_32FC3 RGB; got ",
-                                                   rgb512.cols, "x", rgb512.rows,
-                                                   " of OpenCV type ", rgb512.type()));
-  }
-  cv::Mat blob = ToNchwBlob(rgb512, {0.0f, 0.0f, 0.0f}, 127.5f);
-  blob -= 1.0f;
   std::vector<cv::Mat> outs;
   {
     std::lock_guard<std::mutex> lock(mu_);
-    auto r = internal::ForwardNet(net_, blob, outputs_);
+    // x / 127.5 - 1, as (x - 127.5) / 127.5.
+    auto r = net_->Run(rgb512, {{127.5f, 127.5f, 127.5f}, 127.5f});
     if (!r.ok()) return r.status();
     outs = std::move(*r);
   }

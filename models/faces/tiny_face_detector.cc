@@ -51,7 +51,7 @@ absl::StatusOr<std::unique_ptr<TinyFaceDetector>> TinyFaceDetector::Create(
   if (!weights.ok()) return weights.status();
   std::unique_ptr<TinyFaceDetector> n(new TinyFaceDetector());
   n->options_ = options;
-  GraphBuilder g(*weights, n->net_, 3, options.input_size, options.input_size);
+  GraphBuilder g(*weights, 3, options.input_size, options.input_size);
   Node x = g.Leaky(g.Conv(g.input(), "conv0/filters", g.Vec("conv0/bias", -1), 1, Pad::kValid),
                    kLeakySlope);
   for (int i = 1; i <= 5; ++i) {
@@ -68,22 +68,15 @@ absl::StatusOr<std::unique_ptr<TinyFaceDetector>> TinyFaceDetector::Create(
     return absl::InvalidArgumentError(
         absl::StrCat(manifest.string(), ": output has ", x.c, " channels, expected 25"));
   }
-  n->net_.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
-  n->net_.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
-  n->output_ = x.name;
+  auto net = internal::CompileNet(g.Take(), {x}, options.backend);
+  if (!net.ok()) return net.status();
+  n->net_ = std::move(*net);
   return n;
 }
 
 absl::StatusOr<cv::Mat> TinyFaceDetector::Forward(const cv::Mat& rgb) {
-  const int size = options_.input_size;
-  if (rgb.type() != CV_32FC3 || rgb.rows != size || rgb.cols != size) {
-    return absl::InvalidArgumentError(absl::StrCat("input must be ", size, "x", size,
-                                                   " CV_32FC3 RGB; got ", rgb.cols, "x", rgb.rows,
-                                                   " of OpenCV type ", rgb.type()));
-  }
-  const cv::Mat blob = ToNchwBlob(rgb, kTinyMeanRgb, 255.0f);
   std::lock_guard<std::mutex> lock(mu_);
-  auto outs = internal::ForwardNet(net_, blob, {output_});
+  auto outs = net_->Run(rgb, {kTinyMeanRgb, 255.0f});
   if (!outs.ok()) return outs.status();
   return (*outs)[0];
 }

@@ -272,9 +272,12 @@ void CompareFlat(const std::string& net, double scale, double tol, RunFn run) {
   EXPECT_LE(max_diff, tol);
 }
 
-TEST(FaceApiAgreement, ExpressionProbabilities) {
+// Every test runs once per inference library (net_backend.h): both must match the reference.
+class FaceApiAgreement : public ::testing::TestWithParam<NetBackend> {};
+
+TEST_P(FaceApiAgreement, ExpressionProbabilities) {
   REQUIRE_SUITE();
-  auto net = FaceExpressionNet::Create(suite.model_dir);
+  auto net = FaceExpressionNet::Create(suite.model_dir, GetParam());
   ASSERT_TRUE(net.ok()) << net.status();
   int same_top = 0, n = 0;
   CompareFlat("expression", 1.0, kProbabilityTol, [&](const cv::Mat& in) {
@@ -293,9 +296,9 @@ TEST(FaceApiAgreement, ExpressionProbabilities) {
   EXPECT_EQ(same_top, n);
 }
 
-void CompareLandmarks(const std::string& net_name, bool tiny) {
+void CompareLandmarks(const std::string& net_name, bool tiny, NetBackend backend) {
   REQUIRE_SUITE();
-  auto net = FaceLandmark68Net::Create(suite.model_dir, tiny);
+  auto net = FaceLandmark68Net::Create(suite.model_dir, tiny, backend);
   ASSERT_TRUE(net.ok()) << net.status();
   CompareFlat(net_name, 112.0, kLandmarkTolPx, [&](const cv::Mat& in) {
     auto pts = (*net)->Run(in);
@@ -309,12 +312,12 @@ void CompareLandmarks(const std::string& net_name, bool tiny) {
   });
 }
 
-TEST(FaceApiAgreement, Landmarks68) { CompareLandmarks("landmark68", false); }
-TEST(FaceApiAgreement, Landmarks68Tiny) { CompareLandmarks("landmark68tiny", true); }
+TEST_P(FaceApiAgreement, Landmarks68) { CompareLandmarks("landmark68", false, GetParam()); }
+TEST_P(FaceApiAgreement, Landmarks68Tiny) { CompareLandmarks("landmark68tiny", true, GetParam()); }
 
-TEST(FaceApiAgreement, RecognitionDescriptor) {
+TEST_P(FaceApiAgreement, RecognitionDescriptor) {
   REQUIRE_SUITE();
-  auto net = FaceRecognitionNet::Create(suite.model_dir);
+  auto net = FaceRecognitionNet::Create(suite.model_dir, GetParam());
   ASSERT_TRUE(net.ok()) << net.status();
   CompareFlat("recognition", 1.0, kDescriptorTol, [&](const cv::Mat& in) {
     auto d = (*net)->Run(in);
@@ -323,9 +326,21 @@ TEST(FaceApiAgreement, RecognitionDescriptor) {
   });
 }
 
-TEST(FaceApiAgreement, TinyFaceDetector) {
+TinyFaceDetector::Options TinyOptions(NetBackend backend) {
+  TinyFaceDetector::Options o;
+  o.backend = backend;
+  return o;
+}
+
+SsdMobilenetV1::Options SsdOptions(NetBackend backend) {
+  SsdMobilenetV1::Options o;
+  o.backend = backend;
+  return o;
+}
+
+TEST_P(FaceApiAgreement, TinyFaceDetector) {
   REQUIRE_SUITE();
-  auto net = TinyFaceDetector::Create(suite.model_dir);
+  auto net = TinyFaceDetector::Create(suite.model_dir, TinyOptions(GetParam()));
   ASSERT_TRUE(net.ok()) << net.status();
   // Reference grid is NHWC [1, S, S, 25]; ours NCHW [1, 25, S, S].
   CompareFlat("tiny", 1.0, kGridTol, [&](const cv::Mat& in) {
@@ -352,9 +367,9 @@ TEST(FaceApiAgreement, TinyFaceDetector) {
               max_score_diff);
 }
 
-TEST(FaceApiAgreement, SsdMobilenetV1) {
+TEST_P(FaceApiAgreement, SsdMobilenetV1) {
   REQUIRE_SUITE();
-  auto net = SsdMobilenetV1::Create(suite.model_dir);
+  auto net = SsdMobilenetV1::Create(suite.model_dir, SsdOptions(GetParam()));
   ASSERT_TRUE(net.ok()) << net.status();
   double max_box = 0.0;
   CompareFlat("ssd", 1.0, kSsdScoreTol, [&](const cv::Mat& in) {
@@ -391,12 +406,12 @@ TEST(FaceApiAgreement, SsdMobilenetV1) {
 // Whole images through the BGR conveniences: our padding + tf-style resize + box rescaling
 // against the package's own toBatchTensor and result mapping. Boxes compared relative to the
 // image, as the package's relativeBox.
-TEST(FaceApiAgreement, DetectorsOnWholeImages) {
+TEST_P(FaceApiAgreement, DetectorsOnWholeImages) {
   REQUIRE_SUITE();
   REQUIRE_REFERENCE("tiny");
   REQUIRE_REFERENCE("ssd");
-  auto tiny = TinyFaceDetector::Create(suite.model_dir);
-  auto ssd = SsdMobilenetV1::Create(suite.model_dir);
+  auto tiny = TinyFaceDetector::Create(suite.model_dir, TinyOptions(GetParam()));
+  auto ssd = SsdMobilenetV1::Create(suite.model_dir, SsdOptions(GetParam()));
   ASSERT_TRUE(tiny.ok() && ssd.ok());
   double max_score_diff = 0.0, max_grid = 0.0;
   int faces = 0, images = 0;
@@ -436,6 +451,12 @@ TEST(FaceApiAgreement, DetectorsOnWholeImages) {
       images, faces, max_score_diff, max_grid);
   EXPECT_LE(max_grid, kGridTol);
 }
+
+INSTANTIATE_TEST_SUITE_P(Backends, FaceApiAgreement,
+                         ::testing::Values(NetBackend::kXnnpack, NetBackend::kOpenCv),
+                         [](const ::testing::TestParamInfo<NetBackend>& info) {
+                           return std::string(NetBackendName(info.param));
+                         });
 
 }  // namespace
 }  // namespace rubi::faces

@@ -167,6 +167,39 @@ TEST(Preprocess, ResizeBilinearHasNoHalfPixelOffset) {
   EXPECT_FLOAT_EQ(r.at<cv::Vec3f>(3, 3)[0], 30.0f);
 }
 
+// PrepareSquareInput reads the 8-bit image in place; it must equal the three-step definition
+// bit for bit for every layout it accepts.
+TEST(Preprocess, PrepareSquareInputEqualsPadThenResize) {
+  cv::RNG rng(7);
+  int checked = 0;
+  for (int type : {CV_8UC3, CV_8UC1, CV_8UC4}) {
+    for (cv::Size sz : {cv::Size(64, 48), cv::Size(37, 71), cv::Size(90, 90), cv::Size(23, 20)}) {
+      cv::Mat img(sz, type);
+      rng.fill(img, cv::RNG::UNIFORM, 0, 256);
+      for (bool center : {false, true}) {
+        for (int size : {32, 50, 112}) {
+          auto rgb = ToRgbFloat(img);
+          ASSERT_TRUE(rgb.ok());
+          const cv::Mat square = PadToSquare(*rgb, center);
+          const cv::Mat want = square.rows == size ? square : ResizeBilinearTf(square, size);
+          auto got = PrepareSquareInput(img, size, center);
+          ASSERT_TRUE(got.ok()) << got.status();
+          ASSERT_EQ(got->type(), CV_32FC3);
+          ASSERT_EQ(got->size(), want.size());
+          EXPECT_EQ(cv::norm(*got, want, cv::NORM_INF), 0.0)
+              << "type " << type << " " << sz << " center " << center << " size " << size;
+          ++checked;
+        }
+      }
+    }
+  }
+  EXPECT_EQ(checked, 3 * 4 * 2 * 3);
+  EXPECT_EQ(PrepareSquareInput(cv::Mat(4, 4, CV_16UC1), 8, true).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(PrepareSquareInput(cv::Mat(), 8, true).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
 TEST(Preprocess, BgrBecomesRgbAndBlobIsNchwNormalised) {
   cv::Mat bgr(1, 2, CV_8UC3);
   bgr.at<cv::Vec3b>(0, 0) = {10, 20, 30};  // B, G, R

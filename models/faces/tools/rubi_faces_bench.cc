@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
 #include "models/faces/pipeline.h"
 #include "models/faces/tools/bench_frames.h"
 #include "models/faces/tools/results_file.h"
@@ -44,7 +45,7 @@ double Median(std::vector<double> v) {
 int main(int argc, char** argv) {
   CLI::App app("Per-stage latency and frames/s of the in-process face pipeline");
   std::string shared = "../shared", faceapi = "var/models/face-api", out, detector = "tiny";
-  std::string identity = "deep";
+  std::string identity = "deep", backends_arg = "xnnpack,opencv";
   int iterations = 30, threads = 1, tiny_size = 0;
   app.add_option("--shared", shared, "shared folder (data/faces/yale/png)");
   app.add_option("--faceapi", faceapi, "face-api weights directory");
@@ -55,6 +56,8 @@ int main(int argc, char** argv) {
   app.add_option("--iterations", iterations, "timed frames per face count")
       ->check(CLI::Range(1, 100000));
   app.add_option("--threads", threads, "cv::setNumThreads")->check(CLI::Range(1, 64));
+  app.add_option("--backends", backends_arg,
+                 "comma-separated network backends to compare, frame by frame (xnnpack, opencv)");
   CLI11_PARSE(app, argc, argv);
   cv::setNumThreads(threads);
   std::string command = "rubi-faces-bench";
@@ -66,6 +69,16 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "%s\n", (!kind.ok() ? kind.status() : id.status()).ToString().c_str());
     return 2;
   }
+  std::vector<NetBackend> backends;
+  for (absl::string_view name : absl::StrSplit(backends_arg, ',')) {
+    auto b = ParseNetBackend(std::string_view(name.data(), name.size()));
+    if (!b.ok()) {
+      std::fprintf(stderr, "%s\n", b.status().ToString().c_str());
+      return 2;
+    }
+    backends.push_back(*b);
+  }
+  const fs::path yale = fs::path(shared) / "data/faces/yale/png";
   PipelineConfig c;
   c.detector.faceapi_dir = faceapi;
   c.detector.kind = *kind;
@@ -73,22 +86,28 @@ int main(int argc, char** argv) {
   if (tiny_size) c.detector.tiny_input_size = tiny_size;
   c.identity = *id;
   c.workers = 1;
-  auto p = FacePipeline::Create(c);
-  if (!p.ok()) {
-    std::fprintf(stderr, "%s\n", p.status().ToString().c_str());
-    return 1;
+  // One pipeline per backend, each with a classifier over three enrolled people (its own
+  // features) so that the identity stage includes the decision.
+  std::vector<std::unique_ptr<FacePipeline>> pipelines;
+  std::vector<std::shared_ptr<const IdentityClassifier>> classifiers;
+  for (NetBackend b : backends) {
+    c.detector.net_backend = b;
+    auto p = FacePipeline::Create(c);
+    if (!p.ok()) {
+      std::fprintf(stderr, "%s\n", p.status().ToString().c_str());
+      return 1;
+    }
+    std::vector<LabelledFeature> enrolled;
+    for (const char* who : {"subject02", "subject05", "subject09"}) {
+      cv::Mat g = cv::imread((yale / (std::string(who) + ".noglasses.png")).string());
+      auto f = g.empty() ? absl::StatusOr<std::vector<float>>(absl::NotFoundError(who))
+                         : (*p)->EnrollmentFeature(g, false);
+      if (f.ok()) enrolled.push_back({who, *f});
+    }
+    auto clf = TrainIdentityClassifier(*id, enrolled);
+    classifiers.push_back(clf.ok() ? std::move(*clf) : nullptr);
+    pipelines.push_back(std::move(*p));
   }
-  const fs::path yale = fs::path(shared) / "data/faces/yale/png";
-  // A classifier over three enrolled people so that the identity stage includes the decision.
-  std::vector<LabelledFeature> enrolled;
-  for (const char* who : {"subject02", "subject05", "subject09"}) {
-    cv::Mat g = cv::imread((yale / (std::string(who) + ".noglasses.png")).string());
-    auto f = g.empty() ? absl::StatusOr<std::vector<float>>(absl::NotFoundError(who))
-                       : (*p)->EnrollmentFeature(g, false);
-    if (f.ok()) enrolled.push_back({who, *f});
-  }
-  auto clf = TrainIdentityClassifier(*id, enrolled);
-  const IdentityClassifier* classifier = clf.ok() ? clf->get() : nullptr;
 
   std::ostringstream md;
   md << "## Speed (rubi-faces-bench)\n\nCommand:\n\n```\n"
@@ -99,42 +118,54 @@ int main(int argc, char** argv) {
              ? absl::StrFormat(" (input %d)", c.detector.tiny_input_size)
              : std::string())
      << ", " << IdentityPipelineName(c.identity) << " identity with a 3-person classifier, "
-     << "expressions on; " << threads << " OpenCV thread(s), one Analyze call at a time; "
-     << "median of " << iterations << " frames after 3 warm-up frames. Identity = crop + "
-     << "descriptor + classifier.\n\n"
-     << "| faces | found | detect ms | landmarks ms | identity ms | expression ms | total ms | "
-        "min total ms | frames/s |\n|---|---|---|---|---|---|---|---|---|\n";
+     << "expressions on; one thread (" << threads << " OpenCV thread(s) for the opencv backend), "
+     << "one Analyze call at a time; the backends take turns frame by frame; median of "
+     << iterations << " frames after 3 warm-up frames. Identity = crop + descriptor + "
+     << "classifier.\n\n"
+     << "| backend | faces | found | detect ms | landmarks ms | identity ms | expression ms | "
+        "total ms | min total ms | frames/s |\n|---|---|---|---|---|---|---|---|---|---|\n";
   for (int n = 1; n <= 3; ++n) {
     const cv::Mat frame = tools::BenchFrame(yale, n);
     if (frame.empty()) {
       std::fprintf(stderr, "Yale images not found under %s\n", yale.string().c_str());
       return 1;
     }
-    std::vector<double> det, lm, idt, ex, total;
-    size_t found = 0;
+    struct Series {
+      std::vector<double> det, lm, idt, ex, total;
+      size_t found = 0;
+    };
+    std::vector<Series> series(backends.size());
     for (int i = 0; i < iterations + 3; ++i) {
-      const auto t0 = std::chrono::steady_clock::now();
-      auto r = (*p)->Analyze(frame, classifier);
-      const double ms =
-          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-      if (!r.ok()) {
-        std::fprintf(stderr, "%s\n", r.status().ToString().c_str());
-        return 1;
+      for (size_t b = 0; b < backends.size(); ++b) {
+        const auto t0 = std::chrono::steady_clock::now();
+        auto r = pipelines[b]->Analyze(frame, classifiers[b].get());
+        const double ms =
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
+                .count();
+        if (!r.ok()) {
+          std::fprintf(stderr, "%s\n", r.status().ToString().c_str());
+          return 1;
+        }
+        if (i < 3) continue;
+        Series& s = series[b];
+        s.found = r->faces.size();
+        s.det.push_back(r->times.detect_ms), s.lm.push_back(r->times.landmarks_ms);
+        s.idt.push_back(r->times.identity_ms), s.ex.push_back(r->times.expression_ms);
+        s.total.push_back(ms);
       }
-      if (i < 3) continue;
-      found = r->faces.size();
-      det.push_back(r->times.detect_ms), lm.push_back(r->times.landmarks_ms);
-      idt.push_back(r->times.identity_ms), ex.push_back(r->times.expression_ms);
-      total.push_back(ms);
     }
-    const double mean = std::accumulate(total.begin(), total.end(), 0.0) / total.size();
-    const std::string row =
-        absl::StrFormat("| %d | %zu | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f |\n", n, found,
-                        Median(det), Median(lm), Median(idt), Median(ex), Median(total),
-                        *std::min_element(total.begin(), total.end()), 1000.0 / mean);
-    md << row;
-    std::printf("%s", row.c_str());
-    std::fflush(stdout);
+    for (size_t b = 0; b < backends.size(); ++b) {
+      Series& s = series[b];
+      const double mean = std::accumulate(s.total.begin(), s.total.end(), 0.0) / s.total.size();
+      const std::string row =
+          absl::StrFormat("| %s | %d | %zu | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f |\n",
+                          NetBackendName(backends[b]), n, s.found, Median(s.det), Median(s.lm),
+                          Median(s.idt), Median(s.ex), Median(s.total),
+                          *std::min_element(s.total.begin(), s.total.end()), 1000.0 / mean);
+      md << row;
+      std::printf("%s", row.c_str());
+      std::fflush(stdout);
+    }
   }
   md << "\nframes/s = 1000 / mean total ms of one thread (in-process, no decoding). Stage "
         "columns are medians; `min total` is the fastest frame, the best estimate of an "
