@@ -8,15 +8,25 @@
 #     classifier, DQL and BTS + LSTM (i1..i3), and `rubictl run-images` drives
 #     episodes with the test tracks' IMAGES (the daemon classifies each one):
 #     random vs infogain vs lstm-i3 vs dql (docs/aor-learning.md, "Demo").
-#   - Without it: the SIMULATED toy world (rubi-sim) with belief tracks and
-#     the random, sequential and infogain policies, and the output says so.
+#   - Without it (a fresh machine): still a REALLY TRAINED model, on
+#     PROCEDURAL objects: `rubi-train make-procedural` renders 16 toy objects
+#     into a GERMS-like image dataset (smaller than COIL's so that training
+#     stays around a minute: 24 frames per track, LSTM 2 epochs, no
+#     validation split; the output says so), then the same train +
+#     run-images steps as above.
+#   - Only if that training fails (or DEMO_SIMULATED=1): the SIMULATED toy
+#     world (rubi-sim) with belief tracks and the random, sequential and
+#     infogain policies, and the output says so.
 #
 #   RUBI_BUILD=build scripts/demo.sh      (run from the repository root)
 #
 # Env: RUBI_BUILD (build dir, default "build"), DEMO_EPISODES (default 300),
-# DEMO_SEED (default 1), DEMO_DIR (default var/demo), DEMO_COIL (COIL-20
-# directory), DEMO_SIMULATED=1 (force the simulated world), DEMO_REUSE=1 (keep
-# an already trained DEMO_DIR/coil-train/model instead of retraining).
+# DEMO_SEED (default 1), DEMO_DIR (default var/demo), RUBI_SHARED (the shared
+# data directory, default ../shared next to the repo; point it at a missing
+# directory to see what a fresh machine does), DEMO_COIL (COIL-20 directory,
+# default $RUBI_SHARED/data/objects/coil20), DEMO_SIMULATED=1 (force the
+# simulated world), DEMO_REUSE=1 (keep an already trained model instead of
+# retraining).
 set -euo pipefail
 
 build="${RUBI_BUILD:-build}"
@@ -24,7 +34,8 @@ episodes="${DEMO_EPISODES:-300}"
 seed="${DEMO_SEED:-1}"
 dir="${DEMO_DIR:-var/demo}"
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-coil="${DEMO_COIL:-$repo/../shared/data/objects/coil20}"
+shared="${RUBI_SHARED:-$repo/../shared}"
+coil="${DEMO_COIL:-$shared/data/objects/coil20}"
 
 rubi_sim="$build/models/rubi-sim"
 rubi_train="$build/models/aor_learn/rubi-train"
@@ -38,11 +49,13 @@ for bin in "$rubi_sim" "$rubid" "$rubictl"; do
 done
 
 mode=simulated
-if [[ "${DEMO_SIMULATED:-0}" != 1 && -d "$coil" ]]; then
-  if [[ -x "$rubi_train" ]]; then
+if [[ "${DEMO_SIMULATED:-0}" != 1 ]]; then
+  if [[ ! -x "$rubi_train" ]]; then
+    echo "demo: $rubi_train is missing; using the simulated world"
+  elif [[ -d "$coil" ]]; then
     mode=coil
   else
-    echo "demo: COIL-20 found at $coil but $rubi_train is missing; using the simulated world"
+    mode=procedural
   fi
 fi
 
@@ -61,15 +74,40 @@ if [[ $mode == coil ]]; then
     "$rubi_train" train --data "$dir/coil-data" --out "$dir/coil-train" --seed "$seed"
   fi
   echo "== trained in $((SECONDS - start_s)) s"
-else
+elif [[ $mode == procedural ]]; then
+  model_dir="$dir/procedural-train/model"
+  model_name=procedural-aor-i3
+  echo "== PROCEDURAL OBJECTS: no COIL-20 at $coil, so a really trained model on toy objects" \
+       "rendered here (seed $seed)"
+  if [[ "${DEMO_REUSE:-0}" == 1 && -f "$model_dir/observation_classifier.json" ]]; then
+    echo "== DEMO_REUSE=1: keeping the model already trained in $model_dir"
+  else
+    echo "== rubi-train make-procedural: 16 objects (8 look-alike pairs), 3 training + 2 test" \
+         "grasps per arm, 24 frames per track (the full benchmark uses 36) into $dir/procedural-data"
+    rm -rf "$dir/procedural-data"
+    if "$rubi_train" make-procedural --out "$dir/procedural-data" --objects 16 --frames 24 \
+         --seed "$seed" &&
+       echo "== rubi-train train: observation model, DQL, BTS + LSTM, i2, i3 (demo size:" \
+            "LSTM 2 epochs, no validation split; about a minute on an idle 2-core machine)" &&
+       "$rubi_train" train --data "$dir/procedural-data" --out "$dir/procedural-train" \
+         --seed "$seed" --name procedural-aor --lstm-epochs 2 --no-validate; then
+      :
+    else
+      echo "== training on procedural objects FAILED (above); falling back to the simulated world"
+      mode=simulated
+    fi
+  fi
+  [[ $mode == procedural ]] && echo "== trained in $((SECONDS - start_s)) s"
+fi
+if [[ $mode == simulated ]]; then
   model_dir="$dir/model"
   model_name=sim-toys
   if [[ "${DEMO_SIMULATED:-0}" == 1 ]]; then
     echo "== SIMULATED WORLD (DEMO_SIMULATED=1)"
   else
-    echo "== SIMULATED WORLD: no COIL-20 at $coil (../shared absent)"
+    echo "== SIMULATED WORLD: no trained model (rubi-train missing or its training failed)"
   fi
-  echo "   this demo uses rubi-sim's procedural toy model and belief tracks, not a trained model"
+  echo "   this demo uses rubi-sim's simulated toy model and belief tracks, not a trained model"
   echo "== generating the simulated world into $dir (seed $seed)"
   "$rubi_sim" --out-model "$model_dir" --out-tracks "$dir/test_tracks.csv" --seed "$seed" \
     --name sim-toys
@@ -125,10 +163,12 @@ fi
 echo "== rubid serving on $target"
 "$rubictl" --target "$target" models --model "$model_name"
 
-if [[ $mode == coil ]]; then
+if [[ $mode == coil || $mode == procedural ]]; then
+  data_dir="$dir/coil-data"
+  [[ $mode == procedural ]] && data_dir="$dir/procedural-data"
   echo "== $episodes image episodes per policy, 5 views each (4 actions), from the test tracks"
   "$rubictl" --target "$target" --timeout 10 run-images --model "$model_name" \
-    --tracks "$dir/coil-data" --policy random,infogain,lstm-i3,dql \
+    --tracks "$data_dir" --policy random,infogain,lstm-i3,dql \
     --episodes "$episodes" --max-steps 5 --seed "$seed" --csv "$dir/accuracy.csv"
 else
   echo "== $episodes episodes per policy, 6 views each (5 actions) [simulated world]"

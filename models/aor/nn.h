@@ -22,8 +22,7 @@ struct LstmState {
 LstmState LstmInitialState(const LstmWeights& net);
 // One time step; returns the read-out (softmax probabilities over actions
 // when the read-out's activation is kSoftmax).
-Eigen::VectorXf LstmStep(const LstmWeights& net, std::span<const float> features,
-                         LstmState* state);
+Eigen::VectorXf LstmStep(const LstmWeights& net, std::span<const float> features, LstmState* state);
 
 }  // namespace rubi::aor
 

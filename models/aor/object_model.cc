@@ -204,7 +204,11 @@ absl::Status ObjectModel::Validate() const {
       return absl::InvalidArgumentError(
           absl::StrCat(where, ": input dirichlet_state needs the model's dirichlet parameters"));
     }
-    const int64_t in = input == PolicyInput::kPosterior ? C : int64_t{C} * (A + 1) + C;
+    const int64_t in =
+        input == PolicyInput::kPosterior ? C
+        : input == PolicyInput::kPosteriorContext || input == PolicyInput::kRankedContext
+            ? int64_t{C} + 1 + A
+            : int64_t{C} * (A + 1) + C;
     if (policy.kind == LearnedPolicy::Kind::kQNetwork) {
       if (!policy.qnet || policy.qnet->layers.empty()) {
         return absl::InvalidArgumentError(absl::StrCat(where, ": Q-network has no layers"));

@@ -80,8 +80,8 @@ struct ObservationModel {
 // (eq. 5.5). Slot 0 is the first view of an episode (no action taken yet);
 // slot a + 1 is the view reached by action a. alpha > 0 everywhere.
 struct DirichletParams {
-  int num_slots = 0;   // actions + 1
-  int num_labels = 0;  // C: objects, and also the belief length
+  int num_slots = 0;             // actions + 1
+  int num_labels = 0;            // C: objects, and also the belief length
   std::vector<double> alpha;     // [slot][object][label]
   std::vector<double> log_norm;  // [slot][object]: lgamma(sum alpha) - sum lgamma(alpha)
 
@@ -104,6 +104,14 @@ struct DenseLayer {
 enum class PolicyInput {
   kPosterior,       // the fused posterior over labels (C)
   kDirichletState,  // eq. 5.9: posterior over (object, slot) pairs, then the latest view belief
+  // The posterior on a log scale, the wrist angle and the allowed-action mask
+  // (C + 1 + A; PosteriorContextFeatures in policy.h): a policy over absolute
+  // positions must know where the wrist is and what is left to see.
+  kPosteriorContext,
+  // The same with the log posterior sorted in decreasing order: the belief's
+  // shape (how sure, how many rivals) without which labels, so that what the
+  // policy learns carries over to views and objects it was not trained on.
+  kRankedContext,
 };
 
 // Q-network (chapter 4): features -> dense layers -> one value per action.

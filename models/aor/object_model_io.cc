@@ -155,8 +155,13 @@ DenseLayer ReadDense(ManifestReader& r, const json& j, const std::string& path,
 PolicyInput ReadInput(ManifestReader& r, const json& j, const std::string& path) {
   const std::string in = r.String(j, "input", path, false, "posterior");
   if (in == "dirichlet_state") return PolicyInput::kDirichletState;
+  if (in == "posterior_context") return PolicyInput::kPosteriorContext;
+  if (in == "ranked_context") return PolicyInput::kRankedContext;
   if (in != "posterior" && r.ok()) {
-    r.Fail(path + ".input", absl::StrCat("= '", in, "' must be posterior or dirichlet_state"));
+    r.Fail(path + ".input",
+           absl::StrCat("= '", in,
+                        "' must be posterior, posterior_context, ranked_context or "
+                        "dirichlet_state"));
   }
   return PolicyInput::kPosterior;
 }
@@ -331,7 +336,17 @@ json PutDense(const fs::path& dir, const std::string& prefix, const DenseLayer& 
 }
 
 const char* InputName(PolicyInput in) {
-  return in == PolicyInput::kPosterior ? "posterior" : "dirichlet_state";
+  switch (in) {
+    case PolicyInput::kPosterior:
+      return "posterior";
+    case PolicyInput::kPosteriorContext:
+      return "posterior_context";
+    case PolicyInput::kRankedContext:
+      return "ranked_context";
+    case PolicyInput::kDirichletState:
+      break;
+  }
+  return "dirichlet_state";
 }
 
 absl::Status WriteModelFiles(const ObjectModel& model, const fs::path& dir,

@@ -110,18 +110,29 @@ class InfoGainPolicy : public Policy {
   size_t MemoryBytes() const override { return sizeof(*this); }
 };
 
+std::span<const float> Features(const PolicyContext& ctx, PolicyInput input,
+                                std::vector<float>* scratch) {
+  if (input != PolicyInput::kPosteriorContext && input != PolicyInput::kRankedContext)
+    return ctx.belief->PolicyFeatures(input);
+  PosteriorContextFeatures(ctx, input == PolicyInput::kRankedContext, scratch);
+  return *scratch;
+}
+
 class QNetworkPolicy : public Policy {
  public:
   explicit QNetworkPolicy(std::shared_ptr<const QNetworkWeights> net) : net_(std::move(net)) {}
   int SelectAction(const PolicyContext& ctx) override {
-    const Eigen::VectorXf q = QNetworkForward(*net_, ctx.belief->PolicyFeatures(net_->input));
+    const Eigen::VectorXf q = QNetworkForward(*net_, Features(ctx, net_->input, &features_));
     return ArgmaxAllowed(q, ctx.allowed);
   }
   bool ActsOnPrior() const override { return false; }
-  size_t MemoryBytes() const override { return sizeof(*this); }
+  size_t MemoryBytes() const override {
+    return sizeof(*this) + features_.capacity() * sizeof(float);
+  }
 
  private:
   std::shared_ptr<const QNetworkWeights> net_;
+  std::vector<float> features_;
 };
 
 class LstmPolicy : public Policy {
@@ -129,13 +140,14 @@ class LstmPolicy : public Policy {
   explicit LstmPolicy(std::shared_ptr<const LstmWeights> net)
       : net_(std::move(net)), state_(LstmInitialState(*net_)) {}
   int SelectAction(const PolicyContext& ctx) override {
-    const Eigen::VectorXf p = LstmStep(*net_, ctx.belief->PolicyFeatures(net_->input), &state_);
+    const Eigen::VectorXf p = LstmStep(*net_, Features(ctx, net_->input, &features_), &state_);
     return ArgmaxAllowed(p, ctx.allowed);
   }
   bool ActsOnPrior() const override { return false; }
   size_t MemoryBytes() const override {
-    size_t bytes =
-        sizeof(*this) + (state_.h.capacity() + state_.c.capacity()) * sizeof(Eigen::VectorXf);
+    size_t bytes = sizeof(*this) +
+                   (state_.h.capacity() + state_.c.capacity()) * sizeof(Eigen::VectorXf) +
+                   features_.capacity() * sizeof(float);
     for (const auto& v : state_.h) bytes += v.size() * sizeof(float);
     for (const auto& v : state_.c) bytes += v.size() * sizeof(float);
     return bytes;
@@ -144,6 +156,7 @@ class LstmPolicy : public Policy {
  private:
   std::shared_ptr<const LstmWeights> net_;
   LstmState state_;
+  std::vector<float> features_;
 };
 
 }  // namespace
@@ -164,6 +177,21 @@ uint64_t SplitMix64::Below(uint64_t n) {
     x = Next();
   } while (x >= limit);
   return x % n;
+}
+
+void PosteriorContextFeatures(const PolicyContext& ctx, bool ranked, std::vector<float>* out) {
+  constexpr double kLogFloor = 1e-4;
+  const double scale = -std::log(kLogFloor);
+  out->clear();
+  for (double p : ctx.posterior) {
+    out->push_back(static_cast<float>(1.0 + std::log(std::max(p, kLogFloor)) / scale));
+  }
+  if (ranked) std::sort(out->begin(), out->end(), std::greater<float>());
+  const AngleRange& range = ctx.model->arm_range[static_cast<int>(ctx.arm)];
+  const double width = range.max_angle - range.min_angle;
+  out->push_back(static_cast<float>(
+      width > 0 ? (range.Clamp(ctx.current_angle) - range.min_angle) / width : 0.0));
+  for (bool a : ctx.allowed) out->push_back(a ? 1.0f : 0.0f);
 }
 
 double Entropy(std::span<const double> p) {

@@ -52,6 +52,15 @@ class Policy {
 absl::StatusOr<std::unique_ptr<Policy>> MakePolicy(const ObjectModel& model, Arm arm,
                                                    std::string_view name, uint64_t seed);
 
+// Features for PolicyInput::kPosteriorContext, C + 1 + A floats: per label
+// 1 + log(max(p, 1e-4)) / log(1e4) (1e-4 -> 0, 1 -> 1: a peaked posterior
+// still shows its runner-up labels, which the raw posterior rounds to 0), the
+// wrist angle scaled to [0, 1] over the arm's range, and 1 / 0 per allowed /
+// masked action. `ranked`: the log-scaled posterior sorted in decreasing
+// order (PolicyInput::kRankedContext). The trainer (models/aor_learn) calls
+// this same function.
+void PosteriorContextFeatures(const PolicyContext& ctx, bool ranked, std::vector<float>* out);
+
 // Shannon entropy in nats.
 double Entropy(std::span<const double> p);
 // Expected information gain of each action (for tests and diagnostics).

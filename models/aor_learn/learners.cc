@@ -5,10 +5,12 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <random>
 
 #include "absl/strings/str_format.h"
 #include "models/aor/belief.h"
+#include "models/aor/policy.h"
 #include "models/aor_learn/nets.h"
 
 namespace rubi::aor::learn {
@@ -73,6 +75,22 @@ std::vector<bool> AllowedActions(const ObjectModel& m, const SimState& s) {
     }
   }
   return ok;
+}
+
+std::vector<float> StateFeatures(const ObjectModel& m, const SimState& s, PolicyInput input) {
+  if (input == PolicyInput::kPosterior) return {s.posterior.begin(), s.posterior.end()};
+  const std::vector<bool> allowed = AllowedActions(m, s);
+  std::unique_ptr<bool[]> mask(new bool[allowed.size()]);
+  for (size_t a = 0; a < allowed.size(); ++a) mask[a] = allowed[a];
+  PolicyContext ctx;
+  ctx.model = &m;
+  ctx.arm = s.track->arm;
+  ctx.current_angle = s.track->frames[s.frame].angle;
+  ctx.posterior = s.posterior;
+  ctx.allowed = std::span<const bool>(mask.get(), allowed.size());
+  std::vector<float> out;
+  PosteriorContextFeatures(ctx, input == PolicyInput::kRankedContext, &out);
+  return out;
 }
 
 size_t ActionFrame(const ObjectModel& m, const SimState& s, int a) {
@@ -355,6 +373,7 @@ BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train, co
       SimState s;
       s.Start(&train[imgs[r].track], imgs[r].frame);
       Rollout ro;
+      ro.root_track = imgs[r].track;
       std::vector<double> q = root_q;
       for (int level = 0; level < res.height; ++level) {
         const std::vector<double> p = Softmax(q, o.softmax_temperature);
@@ -367,14 +386,15 @@ BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train, co
           if (u <= acc) break;
         }
         if (a < 0) break;
-        ro.inputs.emplace_back(s.posterior.begin(), s.posterior.end());
+        ro.inputs.push_back(StateFeatures(m, s, o.input));
         ro.actions.push_back(a);
         {
           // When every allowed action has the same value the step teaches nothing.
           double lo = INFINITY, hi = -INFINITY;
           for (double x : q)
             if (!std::isnan(x)) lo = std::min(lo, x), hi = std::max(hi, x);
-          ro.targets.push_back(hi - lo > 1e-9 ? a : -1);
+          ro.targets.push_back(hi - lo > 1e-9 ? std::vector<float>(p.begin(), p.end())
+                                              : std::vector<float>());
         }
         const std::vector<double> prev = s.posterior;
         const size_t f = ActionFrame(m, s, a);
@@ -417,43 +437,6 @@ BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train, co
     }
   }
   return res;
-}
-
-LstmWeights TrainLstmPolicy(const std::vector<Rollout>& rollouts, int C, int A,
-                            const LstmOptions& o, const Progress& progress) {
-  Lstm net(C, o.hidden, o.layers, A, o.seed);
-  std::mt19937_64 rng(o.seed + 7);
-  std::vector<size_t> order(rollouts.size());
-  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-  int T = 0;
-  for (const auto& r : rollouts) T = std::max(T, static_cast<int>(r.actions.size()));
-  const auto start = std::chrono::steady_clock::now();
-  const size_t batches = (rollouts.size() + o.batch - 1) / o.batch;
-  std::vector<Eigen::MatrixXf> grads;
-  for (int e = 0; e < o.epochs; ++e) {
-    std::shuffle(order.begin(), order.end(), rng);
-    double loss_sum = 0;
-    for (size_t bi = 0; bi < batches; ++bi) {
-      const size_t lo = bi * o.batch, hi = std::min(rollouts.size(), lo + o.batch);
-      const int B = static_cast<int>(hi - lo);
-      std::vector<Eigen::MatrixXf> x(T, Eigen::MatrixXf::Zero(C, B));
-      std::vector<std::vector<int>> y(T, std::vector<int>(B, -1));
-      for (int b = 0; b < B; ++b) {
-        const Rollout& r = rollouts[order[lo + b]];
-        for (size_t t = 0; t < r.actions.size(); ++t) {
-          x[t].col(b) = Eigen::Map<const Eigen::VectorXf>(r.inputs[t].data(), C);
-          y[t][b] = r.targets[t];
-        }
-      }
-      loss_sum += net.Loss(x, y, &grads);
-      net.params().AdamStep(grads, static_cast<float>(o.lr * (e + 1 == o.epochs ? 0.3 : 1.0)));
-    }
-    if (progress) {
-      progress(absl::StrFormat("lstm: epoch %d/%d, loss %.4f, %s", e + 1, o.epochs,
-                               loss_sum / batches, Eta(start, (e + 1.0) / o.epochs)));
-    }
-  }
-  return net.ToWeights(PolicyInput::kPosterior);
 }
 
 }  // namespace rubi::aor::learn

@@ -66,7 +66,8 @@ struct BtsOptions {
   // one track (which frames will be right), which no policy can learn.
   int pool_nearest = 1;
   int rollouts_per_root = 2;
-  double softmax_temperature = 0.3;  // pi(b, a) ~ exp(Q / temperature)
+  double softmax_temperature = 0.3;                 // pi(b, a) ~ exp(Q / temperature)
+  PolicyInput input = PolicyInput::kRankedContext;  // what the rollouts record
   uint64_t seed = 1;
 };
 // Theorem 1: delta = eps (1 - gamma)^2 / (2 R), h = ceil(log_gamma((1 - gamma) eps / (2 R))).
@@ -74,9 +75,15 @@ double BtsDelta(const BtsOptions& o);
 int BtsHeight(const BtsOptions& o);
 
 struct Rollout {
-  std::vector<std::vector<float>> inputs;  // fused posterior after each observation
-  std::vector<int> actions;                // action chosen after that observation
-  std::vector<int> targets;                // the action, or -1 where all values tie
+  size_t root_track = 0;  // index of the root's training track
+  // rubi::aor::PosteriorContextFeatures after each observation (what the
+  // core's LstmPolicy feeds for PolicyInput::kPosteriorContext).
+  std::vector<std::vector<float>> inputs;
+  std::vector<int> actions;  // action chosen after that observation
+  // The distribution the action was drawn from, softmax(Q / T) over allowed
+  // actions: the expected one-hot target, so near-equal values share the
+  // label. Empty where every allowed action has the same value.
+  std::vector<std::vector<float>> targets;
 };
 
 struct BtsResult {
@@ -105,11 +112,24 @@ struct LstmOptions {
   int layers = 3;
   int epochs = 3;
   int batch = 64;
-  double lr = 2e-3;
+  double lr = 2e-3;  // Adam; x0.3 over the last quarter of the epochs
   uint64_t seed = 1;
 };
+struct LstmTrainStats {
+  std::vector<double> epoch_loss;  // mean soft cross entropy per epoch
+  double imitation = 0;            // ImitationAccuracy on the training rollouts
+};
+// Input = the rollouts' PosteriorContextFeatures (C + 1 + A).
 LstmWeights TrainLstmPolicy(const std::vector<Rollout>& rollouts, int num_labels, int num_actions,
-                            const LstmOptions& o, const Progress& progress = {});
+                            PolicyInput input, const LstmOptions& o, const Progress& progress = {},
+                            LstmTrainStats* stats = nullptr);
+// Fraction of labelled rollout steps at which the network's argmax over the
+// allowed actions (the mask is the tail of the features) is one of the
+// target's best actions (ties count).
+double ImitationAccuracy(const LstmWeights& w, const std::vector<Rollout>& rollouts);
+
+// The features PolicyInput `input` gives the core's learned policies in state s.
+std::vector<float> StateFeatures(const ObjectModel& m, const SimState& s, PolicyInput input);
 
 }  // namespace rubi::aor::learn
 

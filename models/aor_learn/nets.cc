@@ -109,7 +109,20 @@ Lstm::Lstm(int input, int hidden, int layers, int outputs, uint64_t seed)
 }
 
 double Lstm::Loss(const std::vector<Eigen::MatrixXf>& x,
-                  const std::vector<std::vector<int>>& targets,
+                  const std::vector<std::vector<int>>& labels,
+                  std::vector<Eigen::MatrixXf>* grads) {
+  std::vector<Eigen::MatrixXf> y;
+  for (const auto& step : labels) {
+    Eigen::MatrixXf m = Eigen::MatrixXf::Zero(out_, static_cast<int>(step.size()));
+    for (size_t b = 0; b < step.size(); ++b)
+      if (step[b] >= 0) m(step[b], static_cast<int>(b)) = 1.0f;
+    y.push_back(std::move(m));
+  }
+  return Loss(x, y, grads);
+}
+
+double Lstm::Loss(const std::vector<Eigen::MatrixXf>& x,
+                  const std::vector<Eigen::MatrixXf>& targets,
                   std::vector<Eigen::MatrixXf>* grads) {
   const int T = static_cast<int>(x.size());
   const int B = static_cast<int>(x[0].cols());
@@ -141,11 +154,12 @@ double Lstm::Loss(const std::vector<Eigen::MatrixXf>& x,
       logits.col(b).array() -= logits.col(b).maxCoeff();
       logits.col(b) = logits.col(b).array().exp();
       logits.col(b) /= logits.col(b).sum();
-      const int y = targets[t][b];
-      if (y >= 0) {
-        loss -= std::log(std::max(logits(y, b), 1e-30f));
-        ++count;
+      if (targets[t].col(b).sum() <= 0) continue;
+      for (int a = 0; a < out_; ++a) {
+        const float y = targets[t](a, b);
+        if (y > 0) loss -= y * std::log(std::max(logits(a, b), 1e-30f));
       }
+      ++count;
     }
     probs[t] = std::move(logits);
   }
@@ -164,9 +178,10 @@ double Lstm::Loss(const std::vector<Eigen::MatrixXf>& x,
   for (int t = T - 1; t >= 0; --t) {
     Eigen::MatrixXf dlog = probs[t];
     for (int b = 0; b < B; ++b) {
-      const int y = targets[t][b];
-      if (y >= 0) {
-        dlog(y, b) -= 1.0f;
+      // d/dlogits of -sum_a y_a log p_a = p * sum(y) - y.
+      const float total = targets[t].col(b).sum();
+      if (total > 0) {
+        dlog.col(b) = dlog.col(b) * total - targets[t].col(b);
       } else {
         dlog.col(b).setZero();
       }

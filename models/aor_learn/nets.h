@@ -43,10 +43,14 @@ class Mlp {
 class Lstm {
  public:
   Lstm(int input, int hidden, int layers, int outputs, uint64_t seed);
-  // x[t]: [input, B]; targets[t][b] in 0..outputs-1 or -1 (no loss). Returns
-  // the mean cross entropy over labelled steps and fills gradients (Params
+  // x[t]: [input, B]; targets[t]: [outputs, B], one target distribution per
+  // column (an all-zero column: no loss at that step). Returns the mean cross
+  // entropy -sum_a y_a log p_a over labelled steps and fills gradients (Params
   // order) when grads != nullptr.
-  double Loss(const std::vector<Eigen::MatrixXf>& x, const std::vector<std::vector<int>>& targets,
+  double Loss(const std::vector<Eigen::MatrixXf>& x, const std::vector<Eigen::MatrixXf>& targets,
+              std::vector<Eigen::MatrixXf>* grads);
+  // Hard labels: labels[t][b] in 0..outputs-1 (one-hot target) or -1 (no loss).
+  double Loss(const std::vector<Eigen::MatrixXf>& x, const std::vector<std::vector<int>>& labels,
               std::vector<Eigen::MatrixXf>* grads);
   Params& params() { return params_; }
   LstmWeights ToWeights(PolicyInput input) const;

@@ -3,7 +3,9 @@
 //   rubi-train coil  --coil DIR --out DATASET [--seed S]
 //   rubi-train train --data DATASET --out OUT [--seed S]
 //   rubi-train eval  --data DATASET --out OUT [--seeds 5] [--docs DIR]
-//   rubi-train all   --coil DIR --out OUT [--seed S]     (coil + train + eval)
+//   rubi-train all   --coil DIR | --data DATASET --out OUT [--seed S]  (coil + train + eval)
+//   rubi-train make-procedural --out DATASET [--objects N] [--seed S]   (procedural.h)
+//   rubi-train germs --germs DIR --out DATASET                         (germs.h)
 #include <chrono>
 #include <fstream>
 #include <random>
@@ -13,7 +15,10 @@
 #include "absl/strings/str_format.h"
 #include "models/aor_learn/coil.h"
 #include "models/aor_learn/eval.h"
+#include "models/aor_learn/germs.h"
 #include "models/aor_learn/pipeline.h"
+#include "models/aor_learn/procedural.h"
+#include "models/aor_learn/validation.h"
 #include "nlohmann/json.hpp"
 #include "spdlog/spdlog.h"
 
@@ -28,7 +33,14 @@ struct Args {
   uint64_t seed = 1;
   int seeds = 5;
   int lstm_hidden = 128, lstm_epochs = 3, dql_iterations = 4000, max_actions = 5;
+  int lstm_batch = 64, rollouts_per_root = 2;
+  double lstm_lr = 2e-3;
+  bool validate = true;
+  std::string lstm_input = "ranked_context";
   fs::path docs;
+  std::string name = "coil20-aor";  // model name prefix: NAME-i1, NAME-i2, NAME-i3
+  ProceduralOptions procedural;
+  GermsImportOptions germs;
 };
 
 void Log(const std::string& s) { spdlog::info("{}", s); }
@@ -58,6 +70,33 @@ absl::Status RunCoil(const Args& a, const fs::path& out) {
   return absl::OkStatus();
 }
 
+absl::Status RunProcedural(const Args& a) {
+  ProceduralOptions o = a.procedural;
+  o.out_dir = a.out;
+  o.seed = a.seed;
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto photos = ProceduralPhotos(o);
+  Log(absl::StrCat("procedural: ", o.num_objects, " objects x ", o.train_grasps, "+", o.test_grasps,
+                   " grasps per arm x ", o.frames, " frames; ", photos.size(), " clutter photos",
+                   photos.empty() ? " (none found: procedural noise)" : ""));
+  absl::StatusOr<TrackDataset> ds = BuildProceduralDataset(o, Log);
+  if (!ds.ok()) return ds.status();
+  Log(absl::StrFormat("procedural: %d tracks written to %s in %.1fs", ds->tracks.size(),
+                      a.out.string(), Since(t0)));
+  return absl::OkStatus();
+}
+
+absl::Status RunGerms(const Args& a) {
+  GermsImportOptions o = a.germs;
+  o.out_dir = a.out;
+  const auto t0 = std::chrono::steady_clock::now();
+  absl::StatusOr<TrackDataset> ds = ImportGerms(o, Log);
+  if (!ds.ok()) return ds.status();
+  Log(absl::StrFormat("germs: %d tracks, %d labels written to %s in %.1fs", ds->tracks.size(),
+                      ds->labels.size(), a.out.string(), Since(t0)));
+  return absl::OkStatus();
+}
+
 std::vector<bool> NovelMask(int C, uint64_t seed) {
   // 60/40 object split: true = novel (held out from policy training).
   std::vector<int> idx(C);
@@ -83,7 +122,13 @@ absl::Status RunTrain(const Args& a) {
   ModelBuildOptions mo;
   BtsOptions bo;
   bo.seed = a.seed;
+  bo.rollouts_per_root = a.rollouts_per_root;
+  bo.input = a.lstm_input == "posterior"           ? PolicyInput::kPosterior
+             : a.lstm_input == "posterior_context" ? PolicyInput::kPosteriorContext
+                                                   : PolicyInput::kRankedContext;
   LstmOptions lo;
+  lo.batch = a.lstm_batch;
+  lo.lr = a.lstm_lr;
   lo.seed = a.seed;
   lo.hidden = a.lstm_hidden;
   lo.epochs = a.lstm_epochs;
@@ -104,7 +149,7 @@ absl::Status RunTrain(const Args& a) {
         iter, fit.oof_accuracy, fit.test_accuracy, fit.temperature, fit.oof_nll_t1, fit.oof_nll_t,
         Since(ti)));
     ObjectModel model = BuildObjectModel(*ds, fit.train, mo);
-    model.name = absl::StrCat("coil20-aor-i", iter);
+    model.name = absl::StrCat(a.name, "-i", iter);
     if (iter == 1) {
       ti = std::chrono::steady_clock::now();
       LearnedPolicy dql;
@@ -126,10 +171,39 @@ absl::Status RunTrain(const Args& a) {
     LearnedPolicy lp;
     lp.kind = LearnedPolicy::Kind::kLstm;
     lp.description = absl::StrCat("LSTM 3x", lo.hidden, " on BTS rollouts, iteration ", iter);
-    lp.lstm = std::make_shared<LstmWeights>(
-        TrainLstmPolicy(bts.rollouts, C, static_cast<int>(model.actions.size()), lo, Log));
+    LstmTrainStats ls;
+    lp.lstm = std::make_shared<LstmWeights>(TrainLstmPolicy(
+        bts.rollouts, C, static_cast<int>(model.actions.size()), bo.input, lo, Log, &ls));
     policies[pname] = lp;
-    Log(absl::StrFormat("%s trained (%.1fs)", pname, Since(ti)));
+    Log(absl::StrFormat("%s trained: imitation of BTS's best actions %.3f (%.1fs)", pname,
+                        ls.imitation, Since(ti)));
+    report[absl::StrCat("i", iter, "_lstm")] = {{"epoch_loss", ls.epoch_loss},
+                                                {"imitation_train", ls.imitation}};
+    if (iter == 1 && a.validate) {
+      // Policy choices are made here, on held-out training tracks (never on test).
+      nlohmann::json vj;
+      for (auto [kind, kname] : {std::pair{ValidationKind::kGrasps, "grasps"},
+                                 std::pair{ValidationKind::kObjects, "objects"}}) {
+        ti = std::chrono::steady_clock::now();
+        absl::StatusOr<ValidationReport> v = ValidateLstm(model, fit.train, bts.rollouts, bo.input,
+                                                          lo, kind, a.max_actions, a.seeds);
+        if (!v.ok()) return v.status();
+        for (int arm = 0; arm < kNumArms; ++arm) {
+          Log(absl::StrFormat(
+              "validation (held-out %s, %s arm): lstm - random after 1 / 2 actions %+.1f / %+.1f",
+              kname, ArmName(static_cast<Arm>(arm)), 100 * (v->lstm[arm][1] - v->random[arm][1]),
+              100 * (v->lstm[arm][2] - v->random[arm][2])));
+        }
+        Log(absl::StrFormat("validation (held-out %s): imitation train %.3f, held out %.3f (%.1fs)",
+                            kname, v->imitation_train, v->imitation_val, Since(ti)));
+        vj[kname] = {{"lstm", v->lstm},
+                     {"random", v->random},
+                     {"imitation_train", v->imitation_train},
+                     {"imitation_val", v->imitation_val},
+                     {"epoch_loss", v->epoch_loss}};
+      }
+      report["validation"] = vj;
+    }
     if (iter == 1) {
       // Novel objects: the policy learns from 60% of the objects only.
       const std::vector<bool> novel = NovelMask(C, a.seed);
@@ -140,7 +214,7 @@ absl::Status RunTrain(const Args& a) {
       LearnedPolicy np = lp;
       np.description = "LSTM on BTS rollouts of 60% of the objects (novel-object experiment)";
       np.lstm = std::make_shared<LstmWeights>(
-          TrainLstmPolicy(nb.rollouts, C, static_cast<int>(model.actions.size()), lo, {}));
+          TrainLstmPolicy(nb.rollouts, C, static_cast<int>(model.actions.size()), bo.input, lo));
       policies["lstm-novel60"] = np;
       nlohmann::json nj = nlohmann::json::array();
       for (int c = 0; c < C; ++c)
@@ -318,8 +392,10 @@ int main(int argc, char** argv) {
   eval->add_option("--seeds", a.seeds, "evaluation seeds for random policies (>= 5)");
   eval->add_option("--seed", a.seed, "the training seed (fixes the novel-object split)");
   eval->add_option("--docs", a.docs, "where to write the PNG plots (default: --out)");
-  auto* all = app.add_subcommand("all", "coil + train + eval");
-  all->add_option("--coil", a.coil, "COIL-20 directory")->required();
+  auto* all = app.add_subcommand("all", "coil (or an existing --data) + train + eval");
+  auto* all_coil = all->add_option("--coil", a.coil, "COIL-20 directory");
+  auto* all_data = all->add_option("--data", a.data, "an existing dataset instead of --coil");
+  all_coil->excludes(all_data);
   all->add_option("--out", a.out, "output directory")->required();
   all->add_option("--seed", a.seed, "seed");
   all->add_option("--seeds", a.seeds, "evaluation seeds");
@@ -328,7 +404,43 @@ int main(int argc, char** argv) {
     sc->add_option("--lstm-hidden", a.lstm_hidden, "LSTM units per layer (3 layers)");
     sc->add_option("--lstm-epochs", a.lstm_epochs, "LSTM epochs per iteration");
     sc->add_option("--dql-iterations", a.dql_iterations, "DQL game plays");
+    sc->add_option("--name", a.name, "model name prefix (NAME-i1, NAME-i2, NAME-i3)")
+        ->capture_default_str();
+    sc->add_option("--lstm-batch", a.lstm_batch, "LSTM minibatch (rollouts)");
+    sc->add_option("--lstm-lr", a.lstm_lr, "LSTM Adam learning rate");
+    sc->add_option("--rollouts-per-root", a.rollouts_per_root, "BTS rollouts per training frame");
+    sc->add_option("--lstm-input", a.lstm_input,
+                   "LSTM input: ranked_context, posterior_context or posterior");
+    sc->add_flag("!--no-validate", a.validate,
+                 "skip the validation-split LSTM (held-out training grasps)");
   }
+  auto* proc = app.add_subcommand(
+      "make-procedural", "render procedural toy objects into a GERMS-like image track dataset");
+  ProceduralOptions& po = a.procedural;
+  proc->add_option("--out", a.out, "dataset directory to write")->required();
+  proc->add_option("--seed", a.seed, "seed of the objects and every nuisance draw");
+  proc->add_option("--objects", po.num_objects, "number of objects")->capture_default_str();
+  proc->add_option("--family-size", po.family_size, "objects per look-alike family")
+      ->capture_default_str();
+  proc->add_option("--frames", po.frames, "frames per track")->capture_default_str();
+  proc->add_option("--train-grasps", po.train_grasps, "training tracks per object and arm")
+      ->capture_default_str();
+  proc->add_option("--test-grasps", po.test_grasps, "test tracks per object and arm")
+      ->capture_default_str();
+  proc->add_option("--noise", po.noise_sigma, "sensor noise sigma (grey levels)")
+      ->capture_default_str();
+  proc->add_option("--photos", po.photo_dir, "clutter photo directory (default: opencv-doc's)");
+  auto* germs = app.add_subcommand("germs", "import a GERMS-layout recording directory");
+  germs->add_option("--germs", a.germs.germs_dir, "GERMS directory (train.txt, test.txt, tracks)")
+      ->required();
+  germs->add_option("--out", a.out, "dataset directory to write (tracks.json)")->required();
+  germs->add_option("--frame-step", a.germs.frame_step, "keep every n-th annotated frame")
+      ->capture_default_str();
+  germs
+      ->add_option("--max-side", a.germs.max_side,
+                   "> 0: write PNG copies scaled to this longest side (boxes scaled too); "
+                   "0: reference the original images")
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   const auto t0 = std::chrono::steady_clock::now();
   absl::Status st;
@@ -338,9 +450,15 @@ int main(int argc, char** argv) {
     st = RunTrain(a);
   } else if (*eval) {
     st = RunEval(a);
+  } else if (*proc) {
+    st = RunProcedural(a);
+  } else if (*germs) {
+    st = RunGerms(a);
   } else {
-    a.data = a.out / "dataset";
-    st = RunCoil(a, a.data);
+    if (all_data->count() == 0) {
+      a.data = a.out / "dataset";
+      st = RunCoil(a, a.data);
+    }
     if (st.ok()) st = RunTrain(a);
     if (st.ok()) st = RunEval(a);
     if (st.ok()) Log(absl::StrFormat("all: total %.1fs", Since(t0)));

@@ -74,5 +74,24 @@ TEST(ConfigTest, FlagsOverrideAndValidate) {
   EXPECT_THAT(BuildConfig(flags).status().message(), HasSubstr("no object models configured"));
 }
 
+TEST(ConfigTest, FaceNetBackendIsReadAndChecked) {
+  auto c = ParseConfigYaml("models: [/m]\nfaces: {net_backend: opencv}\n", "f.yaml");
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->face_net_backend, "opencv");
+  EXPECT_TRUE(ValidateConfig(*c).ok());
+  EXPECT_EQ(Config{}.face_net_backend, "xnnpack");
+
+  Flags flags;
+  flags.model_dirs = {"/m"};
+  flags.face_net_backend = "cuda";
+  EXPECT_THAT(BuildConfig(flags).status().message(),
+              HasSubstr("faces.net_backend (--face-net-backend) \"cuda\" is not one of xnnpack, "
+                        "opencv"));
+  flags.face_net_backend = "xnnpack";
+  auto built = BuildConfig(flags);
+  ASSERT_TRUE(built.ok()) << built.status();
+  EXPECT_EQ(built->face_net_backend, "xnnpack");
+}
+
 }  // namespace
 }  // namespace rubi::server
