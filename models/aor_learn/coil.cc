@@ -95,7 +95,6 @@ absl::StatusOr<TrackDataset> BuildCoilDataset(const CoilOptions& o) {
   ds.dir = o.out_dir;
   for (int obj = 0; obj < o.num_objects; ++obj) ds.labels.push_back(absl::StrCat("obj", obj + 1));
   const int S = o.image_size;
-  const std::vector<int> png_params = {cv::IMWRITE_PNG_COMPRESSION, 1};
   int track_index = 0;
   for (int obj = 0; obj < o.num_objects; ++obj) {
     for (int arm = 0; arm < kNumArms; ++arm) {
@@ -158,21 +157,11 @@ absl::StatusOr<TrackDataset> BuildCoilDataset(const CoilOptions& o) {
                             cv::Rect(box.x + box.width / 3, 0, box.width / 6, box.y + bar / 2),
                             metal, -1);
             }
-            cv::Mat noise(S, S, CV_16SC3);
-            rng.fill(noise, cv::RNG::NORMAL, 0, o.noise_sigma);
-            cv::Mat f16;
-            frame.convertTo(f16, CV_16SC3);
-            f16 += noise;
-            f16.convertTo(frame, CV_8UC3);
-            ImageFrame fr;
-            fr.image = absl::StrCat("img/", tr.id, "_", k, ".png");
-            fr.angle = angle;
-            fr.bbox = box;
-            if (!cv::imwrite((o.out_dir / fr.image).string(), frame, png_params)) {
-              return absl::InternalError(
-                  absl::StrCat((o.out_dir / fr.image).string(), ": cannot write image"));
+            if (absl::Status st =
+                    AppendNoisyFrame(frame, o.noise_sigma, rng, o.out_dir, k, angle, box, tr);
+                !st.ok()) {
+              return st;
             }
-            tr.frames.push_back(std::move(fr));
           }
           ds.tracks.push_back(std::move(tr));
         }

@@ -217,4 +217,25 @@ absl::Status WriteTrackDataset(const TrackDataset& ds) {
   return absl::OkStatus();
 }
 
+absl::Status AppendNoisyFrame(cv::Mat frame, double noise_sigma, cv::RNG& rng,
+                              const std::filesystem::path& dir, int k, double angle,
+                              const cv::Rect& box, ImageTrack& track) {
+  cv::Mat noise(frame.size(), CV_16SC3);
+  rng.fill(noise, cv::RNG::NORMAL, 0, noise_sigma);
+  cv::Mat f16;
+  frame.convertTo(f16, CV_16SC3);
+  f16 += noise;
+  f16.convertTo(frame, CV_8UC3);
+  ImageFrame fr;
+  fr.image = absl::StrCat("img/", track.id, "_", k, ".png");
+  fr.angle = angle;
+  fr.bbox = box;
+  static const std::vector<int> kPngParams = {cv::IMWRITE_PNG_COMPRESSION, 1};
+  if (!cv::imwrite((dir / fr.image).string(), frame, kPngParams)) {
+    return absl::InternalError(absl::StrCat((dir / fr.image).string(), ": cannot write image"));
+  }
+  track.frames.push_back(std::move(fr));
+  return absl::OkStatus();
+}
+
 }  // namespace rubi::aor::learn

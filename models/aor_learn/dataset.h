@@ -64,6 +64,14 @@ absl::StatusOr<TrackDataset> ReadTrackDataset(const std::filesystem::path& dir,
 // Writes tracks.json into dataset.dir (images must already be there).
 absl::Status WriteTrackDataset(const TrackDataset& dataset);
 
+// For the synthetic datasets (COIL adapter, procedural objects): adds Gaussian sensor noise of
+// `noise_sigma` grey levels drawn from `rng` to `frame`, writes it losslessly as
+// <dir>/img/<track.id>_<k>.png and appends it to `track` with its angle and box.
+// Internal (naming the file) when the image cannot be written.
+absl::Status AppendNoisyFrame(cv::Mat frame, double noise_sigma, cv::RNG& rng,
+                              const std::filesystem::path& dir, int k, double angle,
+                              const cv::Rect& box, ImageTrack& track);
+
 // Loads a frame's image as 8-bit BGR; DataLoss / NotFound naming the file.
 absl::StatusOr<cv::Mat> LoadFrameImage(const TrackDataset& dataset, const ImageFrame& frame);
 

@@ -128,7 +128,6 @@ absl::StatusOr<TrackDataset> BuildProceduralDataset(
   ds.dir = o.out_dir;
   for (int i = 0; i < o.num_objects; ++i) ds.labels.push_back(absl::StrFormat("toy%02d", i + 1));
   const int S = o.image_size;
-  const std::vector<int> png_params = {cv::IMWRITE_PNG_COMPRESSION, 1};
   const auto start = std::chrono::steady_clock::now();
   int track_index = 0;
   for (int obj = 0; obj < o.num_objects; ++obj) {
@@ -207,20 +206,11 @@ absl::StatusOr<TrackDataset> BuildProceduralDataset(
               cv::rectangle(frame, cv::Rect(x0, y0, std::max(1, S - x0), h), metal, -1);
               cv::rectangle(frame, cv::Rect(x0, box.y, jaw, box.height), edge, -1);
             }
-            cv::Mat noise(S, S, CV_16SC3), f16;
-            rng.fill(noise, cv::RNG::NORMAL, 0, o.noise_sigma);
-            frame.convertTo(f16, CV_16SC3);
-            f16 += noise;
-            f16.convertTo(frame, CV_8UC3);
-            ImageFrame fr;
-            fr.image = absl::StrCat("img/", tr.id, "_", k, ".png");
-            fr.angle = angle;
-            fr.bbox = box;
-            if (!cv::imwrite((o.out_dir / fr.image).string(), frame, png_params)) {
-              return absl::InternalError(
-                  absl::StrCat((o.out_dir / fr.image).string(), ": cannot write image"));
+            if (absl::Status st =
+                    AppendNoisyFrame(frame, o.noise_sigma, rng, o.out_dir, k, angle, box, tr);
+                !st.ok()) {
+              return st;
             }
-            tr.frames.push_back(std::move(fr));
           }
           ds.tracks.push_back(std::move(tr));
         }
