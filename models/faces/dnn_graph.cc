@@ -21,6 +21,19 @@ SamePad TfSame(int in, int k, int s) {
 
 int ValidOut(int in, int k, int s) { return (in - k) / s + 1; }
 
+// A k x k pooling of `x` without padding.
+Op ValidPool(OpKind kind, const Node& x, int k, int stride) {
+  Op op;
+  op.kind = kind;
+  op.inputs = {x.id};
+  op.c = x.c;
+  op.h = ValidOut(x.h, k, stride);
+  op.w = ValidOut(x.w, k, stride);
+  op.kernel_h = op.kernel_w = k;
+  op.stride = stride;
+  return op;
+}
+
 }  // namespace
 
 GraphBuilder::GraphBuilder(const TfjsWeights& weights, int channels, int height, int width)
@@ -193,28 +206,12 @@ Node GraphBuilder::MaxPool(const Node& x, int k, int stride, Pad pad) {
       in = PadConst(x, 0, ph.before, ph.after, pw.before, pw.after, -FLT_MAX);
     }
   }
-  Op op;
-  op.kind = OpKind::kMaxPool;
-  op.inputs = {in.id};
-  op.c = x.c;
-  op.h = ValidOut(in.h, k, stride);
-  op.w = ValidOut(in.w, k, stride);
-  op.kernel_h = op.kernel_w = k;
-  op.stride = stride;
-  return Add(std::move(op));
+  return Add(ValidPool(OpKind::kMaxPool, in, k, stride));
 }
 
 Node GraphBuilder::AvgPool(const Node& x, int k, int stride) {
   if (!status_.ok()) return x;
-  Op op;
-  op.kind = OpKind::kAvgPool;
-  op.inputs = {x.id};
-  op.c = x.c;
-  op.h = ValidOut(x.h, k, stride);
-  op.w = ValidOut(x.w, k, stride);
-  op.kernel_h = op.kernel_w = k;
-  op.stride = stride;
-  return Add(std::move(op));
+  return Add(ValidPool(OpKind::kAvgPool, x, k, stride));
 }
 
 Node GraphBuilder::GlobalAvgPool(const Node& x) {
