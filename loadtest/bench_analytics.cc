@@ -6,10 +6,13 @@
 //     through FaceStore::AddSightings (the code rubid's Perception uses) in
 //     large batches, activities with the same INSERT the Classroom service
 //     runs.
-// (2) Sustained durable ingest through FaceStore::AddSightings on a fresh
-//     file store (WAL, synchronous=FULL): one sighting per call (what one
-//     single-face frame costs) and --batch sightings per call; goal >= 5,000
-//     sightings/s.
+// (2) Sustained durable ingest through FaceStore::AddSightings (the group
+//     commit rubid's Perception uses) on a fresh file store (WAL,
+//     synchronous=FULL), each call returning once its rows committed: one
+//     writer with one sighting per call (one single-face stream), --writers
+//     (8 and 16) concurrent writers with one sighting per call (several robots; they
+//     share transactions), and one writer with --batch sightings per call;
+//     goal >= 5,000 sightings/s.
 // Prints one line per figure; the store lives in --work-dir (default a temp
 // folder, removed at the end unless --keep).
 #include <fcntl.h>
@@ -19,6 +22,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -28,6 +32,7 @@
 #include <vector>
 
 #include "CLI/CLI.hpp"
+#include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "grpcpp/grpcpp.h"
@@ -35,6 +40,7 @@
 #include "models/aor/sim.h"
 #include "rubi/v1/analytics.grpc.pb.h"
 #include "server/face_store.h"
+#include "server/presence_query.h"
 #include "server/sql_util.h"
 
 namespace {
@@ -76,6 +82,7 @@ int main(int argc, char** argv) {
   std::string rubid, work_dir;
   int64_t sightings = 1000000, activities = 10000;
   int people = 28, batch = 500, queries = 10;
+  std::vector<int> writers = {8, 16};
   double ingest_seconds = 5.0;
   bool keep = false;
   app.add_option("--rubid", rubid, "rubid binary (default: ../server/rubid next to this binary)");
@@ -85,6 +92,10 @@ int main(int argc, char** argv) {
   app.add_option("--people", people)->capture_default_str();
   app.add_option("--queries", queries, "GetRubiGram calls timed")->capture_default_str();
   app.add_option("--batch", batch, "Sightings per AddSightings call (batched ingest)")
+      ->capture_default_str();
+  app.add_option("--writers", writers,
+                 "Concurrent writers (robots' streams) of the group-commit runs, e.g. 8,16")
+      ->delimiter(',')
       ->capture_default_str();
   app.add_option("--ingest-seconds", ingest_seconds, "Duration of each ingest run")
       ->capture_default_str();
@@ -100,9 +111,21 @@ int main(int argc, char** argv) {
   fs::create_directories(work_dir);
   std::mt19937 rng(1);
 
-  // ---- (2) durable ingest, first: a fresh store, no big tables yet.
-  for (int per_call : {1, batch}) {
-    const std::string path = work_dir + "/ingest-" + std::to_string(per_call) + ".db";
+  // ---- (2) durable ingest, first: a fresh store, no big tables yet. Each
+  // writer thread stands for one robot's stream: it sends a frame (1 or
+  // --batch sightings) and waits until the store acknowledged it, i.e. until
+  // the transaction holding it committed. Concurrent writers share
+  // transactions (group commit); one writer cannot, since a stream has one
+  // frame in flight.
+  struct IngestRun {
+    int writers, per_call;
+  };
+  std::vector<IngestRun> runs = {{1, 1}};
+  for (int w : writers) runs.push_back({std::max(1, w), 1});
+  runs.push_back({1, batch});
+  for (IngestRun run : runs) {
+    const std::string path =
+        absl::StrCat(work_dir, "/ingest-", run.writers, "x", run.per_call, ".db");
     auto store = rubi::server::FaceStore::Open(path);
     if (!store.ok()) return Fail(store.status());
     std::vector<int64_t> ids;
@@ -112,19 +135,40 @@ int main(int argc, char** argv) {
       if (!rec.ok()) return Fail(rec.status());
       ids.push_back(rec->id);
     }
-    int64_t n = 0;
+    const int64_t batches_before = (*store)->sighting_batches();
+    std::atomic<int64_t> total{0};
+    std::atomic<bool> failed{false};
     const auto t0 = Clock::now();
-    while (Seconds(t0, Clock::now()) < ingest_seconds) {
-      std::vector<rubi::server::SightingRecord> rows;
-      for (int k = 0; k < per_call; ++k, ++n) {
-        rows.push_back(Sighting(ids[n % people], "", kT0 * 1000000 + n * 1000, rng));
-      }
-      auto added = (*store)->AddSightings(rows);
-      if (!added.ok()) return Fail(added.status());
+    std::vector<std::thread> threads;
+    for (int w = 0; w < run.writers; ++w) {
+      threads.emplace_back([&, w] {
+        std::mt19937 wrng(100 + w);
+        int64_t n = 0;
+        while (!failed && Seconds(t0, Clock::now()) < ingest_seconds) {
+          std::vector<rubi::server::SightingRecord> rows;
+          for (int k = 0; k < run.per_call; ++k, ++n) {
+            rows.push_back(Sighting(ids[(n + w) % people], "",
+                                    kT0 * 1000000 + (n * run.writers + w) * 1000, wrng));
+            rows.back().robot = absl::StrCat("r", w);
+          }
+          auto added = (*store)->AddSightings(rows);
+          if (!added.ok()) {
+            std::fprintf(stderr, "ingest: %s\n", added.status().ToString().c_str());
+            failed = true;
+          }
+        }
+        total += n;
+      });
     }
+    for (auto& t : threads) t.join();
+    if (failed) return 1;
     const double secs = Seconds(t0, Clock::now());
-    std::printf("ingest: %d sighting(s) per transaction: %lld sightings in %.2f s = %.0f /s\n",
-                per_call, static_cast<long long>(n), secs, n / secs);
+    const int64_t txns = (*store)->sighting_batches() - batches_before;
+    std::printf(
+        "ingest: %d writer(s) x %d sighting(s) per call: %lld sightings in %.2f s = %.0f /s "
+        "(%lld transactions, %.1f sightings each)\n",
+        run.writers, run.per_call, static_cast<long long>(total.load()), secs, total / secs,
+        static_cast<long long>(txns), txns > 0 ? static_cast<double>(total) / txns : 0.0);
   }
 
   // ---- (1) fill the big store.
@@ -225,37 +269,88 @@ int main(int argc, char** argv) {
   } else {
     auto stub = rubi::v1::Analytics::NewStub(grpc::CreateChannel(
         "127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
-    std::vector<double> ms;
-    for (int q = 0; q < queries + 1; ++q) {
-      rubi::v1::GetRubiGramRequest req;
-      req.set_classroom_id("bench");
-      rubi::v1::RubiGram gram;
-      grpc::ClientContext ctx;
-      ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
-      const auto t0 = Clock::now();
-      grpc::Status s = stub->GetRubiGram(&ctx, req, &gram);
-      const double t = Seconds(t0, Clock::now()) * 1000;
-      if (!s.ok()) {
-        std::fprintf(stderr, "GetRubiGram: %s\n", s.error_message().c_str());
-        rc = 1;
-        break;
+    // The whole store, then from the middle of an activity halfway through
+    // (the range clips one activity: its presence is decided from the raw
+    // sightings at the bound).
+    const int64_t mid = (kT0 + (activities / 2) * 70 + 30) * 1000000;
+    for (bool clipped : {false, true}) {
+      std::vector<double> ms;
+      const char* what =
+          clipped ? "GetRubiGram over the second half" : "GetRubiGram over the store";
+      for (int q = 0; q < queries + 1 && rc == 0; ++q) {
+        rubi::v1::GetRubiGramRequest req;
+        req.set_classroom_id("bench");
+        if (clipped) {
+          req.mutable_range()->mutable_start_time()->set_seconds(mid / 1000000);
+          req.set_weighting(rubi::v1::RUBIGRAM_WEIGHTING_SECONDS);
+        }
+        rubi::v1::RubiGram gram;
+        grpc::ClientContext ctx;
+        ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
+        const auto t0 = Clock::now();
+        grpc::Status s = stub->GetRubiGram(&ctx, req, &gram);
+        const double t = Seconds(t0, Clock::now()) * 1000;
+        if (!s.ok()) {
+          std::fprintf(stderr, "GetRubiGram: %s\n", s.error_message().c_str());
+          rc = 1;
+          break;
+        }
+        if (q == 0) {
+          std::printf("%s: %u intervals, %d nodes, %d edges; first call %.1f ms\n", what,
+                      gram.total_intervals(), gram.nodes_size(), gram.edges_size(), t);
+        } else {
+          ms.push_back(t);
+        }
       }
-      if (q == 0) {
-        std::printf("GetRubiGram: %u intervals, %d nodes, %d edges; first call %.1f ms\n",
-                    gram.total_intervals(), gram.nodes_size(), gram.edges_size(), t);
-      } else {
-        ms.push_back(t);
+      if (!ms.empty()) {
+        std::sort(ms.begin(), ms.end());
+        std::printf("%s: median %.1f ms, max %.1f ms (%zu calls)\n", what, ms[ms.size() / 2],
+                    ms.back(), ms.size());
       }
-    }
-    if (!ms.empty()) {
-      std::sort(ms.begin(), ms.end());
-      std::printf("GetRubiGram over the store: median %.1f ms, max %.1f ms (%zu calls)\n",
-                  ms[ms.size() / 2], ms.back(), ms.size());
     }
   }
   if (pid > 0) {
     kill(pid, SIGTERM);
     waitpid(pid, nullptr, 0);
+  }
+  // The presence step alone, in-process on the same file: the v3 aggregate
+  // (what GetRubiGram now reads) against the GROUP BY over the raw sightings
+  // (what it read before), in one run so the ratio is fair.
+  if (rc == 0) {
+    auto store = rubi::server::FaceStore::Open(path);
+    if (!store.ok()) return Fail(store.status());
+    absl::flat_hash_map<std::string, size_t> rows;
+    absl::flat_hash_map<int64_t, size_t> people_index;
+    std::vector<std::string> names;
+    for (int p = 0; p < people; ++p) {
+      people_index[p + 1] = names.size();
+      names.push_back(rubi::server::PersonIdString(p + 1));
+    }
+    for (const auto source :
+         {rubi::server::PresenceSource::kAggregate, rubi::server::PresenceSource::kSightings}) {
+      std::vector<double> ms;
+      for (int q = 0; q < 5; ++q) {
+        auto table = rubi::analytics::PresenceTable::Create(names);
+        if (!table.ok()) return Fail(table.status());
+        rows.clear();
+        for (int64_t a = 0; a < activities; ++a) {
+          rows[absl::StrCat("a_", a + 1)] = *table->AddInterval(60);
+        }
+        const auto t0 = Clock::now();
+        absl::Status st = (*store)->WithDatabase([&](sqlite3* db) {
+          return rubi::server::MarkPresence(db, "bench", -(int64_t{1} << 62), int64_t{1} << 62,
+                                            rows, people_index, &*table, source);
+        });
+        if (!st.ok()) return Fail(st);
+        ms.push_back(Seconds(t0, Clock::now()) * 1000);
+      }
+      std::sort(ms.begin(), ms.end());
+      std::printf("presence step in-process, %s: median %.1f ms (5 calls)\n",
+                  source == rubi::server::PresenceSource::kAggregate
+                      ? "sighting_presence aggregate"
+                      : "GROUP BY over the sightings (before)",
+                  ms[2]);
+    }
   }
   if (!keep) fs::remove_all(work_dir);
   return rc;

@@ -10,6 +10,9 @@ add_library(rubi_server STATIC
   episode_stream.cc
   face_engine.cc
   face_store.cc
+  face_store_sightings.cc
+  sighting_writer.cc
+  presence_query.cc
   image_decode.cc
   perception_service.cc
   perception_stream.cc

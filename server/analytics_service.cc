@@ -3,11 +3,13 @@
 #include <algorithm>
 #include <map>
 
+#include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 #include "models/analytics/preferences.h"
 #include "models/analytics/rubigram.h"
 #include "models/analytics/timeline.h"
 #include "server/classroom_service.h"
+#include "server/presence_query.h"
 #include "server/sql_util.h"
 #include "server/status.h"
 
@@ -103,41 +105,28 @@ grpc::Status AnalyticsService::GetRubiGram(grpc::ServerContext*, const v1::GetRu
     auto trials = Trials(db, req->classroom_id(), *range);
     if (!trials.ok()) return trials.status();
     std::vector<std::string> ids;
-    std::map<std::string, size_t> person_index;
+    absl::flat_hash_map<int64_t, size_t> person_index;
     {
       sql::Stmt q(db, "SELECT id, name FROM people WHERE classroom = ?1 ORDER BY id");
       q.Text(1, req->classroom_id());
       while (q.Step() == SQLITE_ROW) {
         std::string id = PersonIdString(q.ColInt(0));
         names[id] = q.ColText(1);
-        person_index[id] = ids.size();
+        person_index[q.ColInt(0)] = ids.size();
         ids.push_back(id);
       }
     }
     table = an::PresenceTable::Create(ids);
     if (!table.ok()) return table.status();
-    std::map<std::string, size_t> row;
+    absl::flat_hash_map<std::string, size_t> row;
+    row.reserve(trials->size());
     for (const auto& a : *trials) {
       auto r = table->AddInterval(an::ClippedSeconds(a, *range));
       if (!r.ok()) return r.status();
       row[a.id] = *r;
     }
-    sql::Stmt q(db,
-                "SELECT activity_id, person_id FROM sightings WHERE classroom = ?1 AND "
-                "activity_id != '' AND person_id IS NOT NULL AND capture_time >= ?2 AND "
-                "capture_time < ?3 GROUP BY activity_id, person_id");
-    q.Text(1, req->classroom_id());
-    q.Int(2, Lo(*range));
-    q.Int(3, Hi(*range));
-    int rc;
-    while ((rc = q.Step()) == SQLITE_ROW) {
-      auto r = row.find(q.ColText(0));
-      auto p = person_index.find(PersonIdString(q.ColInt(1)));
-      if (r == row.end() || p == person_index.end()) continue;
-      if (auto s = table->MarkSeen(r->second, p->second); !s.ok()) return s;
-    }
-    if (rc != SQLITE_DONE) return q.Error("reading who was seen in each activity");
-    return absl::OkStatus();
+    return MarkPresence(db, req->classroom_id(), Lo(*range), Hi(*range), row, person_index,
+                        &*table);
   });
   if (!st.ok()) return ToGrpcStatus(st);
   an::RubiGramOptions options;

@@ -6,6 +6,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "absl/strings/str_format.h"
+#include "absl/synchronization/notification.h"
 #include "server/image_decode.h"
 #include "spdlog/spdlog.h"
 
@@ -104,19 +105,53 @@ void FaceEngine::UpdatePeopleGauge() {
   if (n.ok()) metrics_->SetPeopleEnrolled(*n);
 }
 
-absl::Status FaceEngine::AnalyzeFrame(const v1::Frame& frame, v1::FrameAnalysis* out) {
+void FaceEngine::AnalyzeFrameAsync(const v1::Frame& frame, v1::FrameAnalysis* out, FrameDone done) {
   const auto start = std::chrono::steady_clock::now();
   out->set_sequence(frame.sequence());
   out->set_camera_id(frame.camera_id());
-  absl::Status s = DoAnalyze(frame, out);
-  const double total_ms = MsSince(start);
-  out->mutable_timings()->set_total_ms(total_ms);
-  metrics_->FrameDone(FrameOutcomeOf(s.code()));
-  if (s.ok()) metrics_->Stage(FrameStage::kTotal, total_ms / 1000.0);
-  return s;
+  Metrics* metrics = metrics_;
+  auto finish = [metrics, start, out](absl::Status s) {
+    const double total_ms = MsSince(start);
+    out->mutable_timings()->set_total_ms(total_ms);
+    metrics->FrameDone(FrameOutcomeOf(s.code()));
+    if (s.ok()) metrics->Stage(FrameStage::kTotal, total_ms / 1000.0);
+    return s;
+  };
+  std::vector<SightingRecord> sightings;
+  if (absl::Status s = DoAnalyze(frame, out, &sightings); !s.ok()) {
+    std::move(done)(finish(std::move(s)));
+    return;
+  }
+  const auto stored = std::chrono::steady_clock::now();
+  store_->AddSightingsAsync(
+      std::move(sightings), [metrics, out, stored, finish, done = std::move(done)](
+                                absl::StatusOr<std::vector<int64_t>> ids) mutable {
+        if (!ids.ok()) {
+          std::move(done)(finish(ids.status()));
+          return;
+        }
+        metrics->Stage(FrameStage::kStore, MsSince(stored) / 1000.0);
+        for (size_t i = 0; i < ids->size(); ++i) {
+          out->mutable_faces(static_cast<int>(i))->set_sighting_id(SightingIdString((*ids)[i]));
+        }
+        metrics->Faces(out->faces_size());
+        std::move(done)(finish(absl::OkStatus()));
+      });
 }
 
-absl::Status FaceEngine::DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* out) {
+absl::Status FaceEngine::AnalyzeFrame(const v1::Frame& frame, v1::FrameAnalysis* out) {
+  absl::Status result;
+  absl::Notification finished;
+  AnalyzeFrameAsync(frame, out, [&](absl::Status s) {
+    result = std::move(s);
+    finished.Notify();
+  });
+  finished.WaitForNotification();
+  return result;
+}
+
+absl::Status FaceEngine::DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* out,
+                                   std::vector<SightingRecord>* sightings_out) {
   if (absl::Status s = Available(); !s.ok()) return s;
   if (absl::Status s = CheckId(frame.classroom_id(), "frame.classroom_id", true); !s.ok()) return s;
   for (auto [value, field] : {std::pair{&frame.camera_id(), "frame.camera_id"},
@@ -221,14 +256,7 @@ absl::Status FaceEngine::DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* ou
     if (options_.store_thumbnails) rec.thumbnail = Thumbnail(*bgr, b);
     sightings.push_back(std::move(rec));
   }
-  t = std::chrono::steady_clock::now();
-  auto ids = store_->AddSightings(sightings);
-  if (!ids.ok()) return ids.status();
-  metrics_->Stage(FrameStage::kStore, MsSince(t) / 1000.0);
-  for (size_t i = 0; i < ids->size(); ++i) {
-    out->mutable_faces(static_cast<int>(i))->set_sighting_id(SightingIdString((*ids)[i]));
-  }
-  metrics_->Faces(static_cast<int>(result->faces.size()));
+  *sightings_out = std::move(sightings);
   return absl::OkStatus();
 }
 

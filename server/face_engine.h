@@ -4,7 +4,12 @@
 //
 //   AnalyzeFrame: validate ids and capture time -> DecodeImage (header limits
 //     first) -> the classroom's IdentityClassifier snapshot -> FacePipeline::
-//     Analyze -> one transaction of sightings (durable before the answer).
+//     Analyze -> the frame's sightings to the store's group commit
+//     (FaceStore::AddSightingsAsync); the answer is produced only after the
+//     transaction holding them committed, so it is durable. The pool thread
+//     does not wait for the fsync: it returns to analyse the next frame, and
+//     frames finishing meanwhile (other streams, AnalyzeFrame calls) share
+//     the next transaction.
 //   EnrollPerson / AddImages: decode + EnrollmentFeature for every image
 //     first, then one transaction (all or nothing), then the classroom's
 //     classifier is rebuilt from the store.
@@ -24,9 +29,11 @@
 
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/container/flat_hash_map.h"
+#include "absl/functional/any_invocable.h"
 #include "absl/status/status.h"
 #include "absl/synchronization/mutex.h"
 #include "models/faces/pipeline.h"
@@ -54,6 +61,13 @@ class FaceEngine {
   // OK, or FAILED_PRECONDITION with the reason.
   absl::Status Available() const;
 
+  // Analyses `frame` on the calling thread, then calls `done` once its
+  // sightings are committed (on the store's committer thread; at once, on
+  // this thread, when the frame fails or has no face). `out` must stay alive
+  // until then; `frame` only during the call. On error `out` may be partial.
+  using FrameDone = absl::AnyInvocable<void(absl::Status) &&>;
+  void AnalyzeFrameAsync(const v1::Frame& frame, v1::FrameAnalysis* out, FrameDone done);
+  // The same, waiting for the commit (tests, tools).
   absl::Status AnalyzeFrame(const v1::Frame& frame, v1::FrameAnalysis* out);
 
   absl::Status EnrollPerson(const v1::EnrollPersonRequest& request, v1::Person* out);
@@ -66,7 +80,9 @@ class FaceEngine {
   std::shared_ptr<const faces::IdentityClassifier> Classifier(const std::string& classroom);
 
  private:
-  absl::Status DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* out);
+  // Everything up to the store: fills `out` and the sightings to write.
+  absl::Status DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* out,
+                         std::vector<SightingRecord>* sightings);
   absl::StatusOr<std::vector<std::vector<float>>> EnrollmentFeatures(
       const google::protobuf::RepeatedPtrField<v1::EnrollmentImage>& images);
   // Reloads the classroom's features and retrains its classifier.

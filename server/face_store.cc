@@ -7,9 +7,16 @@
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_format.h"
+#include "server/face_store_internal.h"
 
 namespace rubi::server {
 namespace {
+
+using store_internal::Bound;
+using store_internal::ColFloats;
+using store_internal::ColText;
+using store_internal::FaceStoreTxn;
+using store_internal::Micros;
 
 // Append-only: migration i brings the schema to version i + 1.
 constexpr const char* kMigrations[] = {
@@ -62,6 +69,70 @@ CREATE INDEX activities_by_robot ON activities(robot, start_time);
 CREATE INDEX activities_by_classroom ON activities(classroom, start_time);
 CREATE INDEX sightings_by_activity ON sightings(classroom, activity_id, person_id, capture_time);
 )sql",
+    // v3: who was seen in which activity, kept exact by triggers, so the
+    // RUBIGram reads ~people-per-activity rows instead of grouping every
+    // sighting (docs/analytics.md). Only known people in an activity count.
+    // first/last_time let a time range that clips an activity be decided
+    // without the raw rows except at the boundary (server/presence_query.cc).
+    // Removing a row recomputes first/last from sightings_by_activity (an
+    // index seek each), so deletions and relabels keep them tight.
+    R"sql(
+CREATE TABLE sighting_presence (
+  classroom TEXT NOT NULL,
+  activity_id TEXT NOT NULL,
+  person_id INTEGER NOT NULL,
+  sightings INTEGER NOT NULL,
+  first_time INTEGER NOT NULL,
+  last_time INTEGER NOT NULL,
+  PRIMARY KEY (classroom, activity_id, person_id)) WITHOUT ROWID;
+INSERT INTO sighting_presence
+  SELECT classroom, activity_id, person_id, COUNT(*), MIN(capture_time), MAX(capture_time)
+  FROM sightings WHERE person_id IS NOT NULL AND activity_id != ''
+  GROUP BY classroom, activity_id, person_id;
+CREATE TRIGGER sighting_presence_insert AFTER INSERT ON sightings
+WHEN new.person_id IS NOT NULL AND new.activity_id != ''
+BEGIN
+  INSERT INTO sighting_presence VALUES
+    (new.classroom, new.activity_id, new.person_id, 1, new.capture_time, new.capture_time)
+  ON CONFLICT (classroom, activity_id, person_id) DO UPDATE SET
+    sightings = sightings + 1, first_time = MIN(first_time, excluded.first_time),
+    last_time = MAX(last_time, excluded.last_time);
+END;
+CREATE TRIGGER sighting_presence_delete AFTER DELETE ON sightings
+WHEN old.person_id IS NOT NULL AND old.activity_id != ''
+BEGIN
+  UPDATE sighting_presence SET sightings = sightings - 1,
+    first_time = COALESCE((SELECT MIN(capture_time) FROM sightings WHERE
+      classroom = old.classroom AND activity_id = old.activity_id AND person_id = old.person_id),
+      first_time),
+    last_time = COALESCE((SELECT MAX(capture_time) FROM sightings WHERE
+      classroom = old.classroom AND activity_id = old.activity_id AND person_id = old.person_id),
+      last_time)
+  WHERE classroom = old.classroom AND activity_id = old.activity_id AND person_id = old.person_id;
+  DELETE FROM sighting_presence WHERE classroom = old.classroom AND
+    activity_id = old.activity_id AND person_id = old.person_id AND sightings <= 0;
+END;
+CREATE TRIGGER sighting_presence_update
+AFTER UPDATE OF person_id, classroom, activity_id, capture_time ON sightings
+BEGIN
+  UPDATE sighting_presence SET sightings = sightings - 1,
+    first_time = COALESCE((SELECT MIN(capture_time) FROM sightings WHERE
+      classroom = old.classroom AND activity_id = old.activity_id AND person_id = old.person_id),
+      first_time),
+    last_time = COALESCE((SELECT MAX(capture_time) FROM sightings WHERE
+      classroom = old.classroom AND activity_id = old.activity_id AND person_id = old.person_id),
+      last_time)
+  WHERE classroom = old.classroom AND activity_id = old.activity_id AND person_id = old.person_id;
+  DELETE FROM sighting_presence WHERE classroom = old.classroom AND
+    activity_id = old.activity_id AND person_id = old.person_id AND sightings <= 0;
+  INSERT INTO sighting_presence
+    SELECT new.classroom, new.activity_id, new.person_id, 1, new.capture_time, new.capture_time
+    WHERE new.person_id IS NOT NULL AND new.activity_id != ''
+  ON CONFLICT (classroom, activity_id, person_id) DO UPDATE SET
+    sightings = sightings + 1, first_time = MIN(first_time, excluded.first_time),
+    last_time = MAX(last_time, excluded.last_time);
+END;
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
@@ -103,61 +174,14 @@ const std::map<std::string, const char*>& Statements() {
        "neutral, pipeline, feature, thumbnail FROM sightings WHERE id = ?1"},
       {"count_sightings", "SELECT COUNT(*) FROM sightings"},
       {"relabel", "UPDATE sightings SET person_id = ?2 WHERE id = ?1"},
+      {"savepoint", "SAVEPOINT frame"},
+      {"release", "RELEASE frame"},
+      {"rollback_to", "ROLLBACK TO frame"},
       {"begin", "BEGIN IMMEDIATE"},
       {"commit", "COMMIT"},
       {"rollback", "ROLLBACK"},
   };
   return *stmts;
-}
-
-int64_t Micros(absl::Time t) { return absl::ToUnixMicros(t); }
-
-// Resets the statement (and its bindings) when the scope ends.
-class Bound {
- public:
-  explicit Bound(sqlite3_stmt* s) : s_(s) {}
-  ~Bound() {
-    sqlite3_reset(s_);
-    sqlite3_clear_bindings(s_);
-  }
-  sqlite3_stmt* get() const { return s_; }
-  void Text(int i, const std::string& v) {
-    sqlite3_bind_text(s_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
-  }
-  void Int(int i, int64_t v) { sqlite3_bind_int64(s_, i, v); }
-  void Real(int i, double v) { sqlite3_bind_double(s_, i, v); }
-  void Floats(int i, const std::vector<float>& v) {
-    if (v.empty()) {
-      sqlite3_bind_null(s_, i);
-    } else {
-      sqlite3_bind_blob(s_, i, v.data(), static_cast<int>(v.size() * sizeof(float)),
-                        SQLITE_TRANSIENT);
-    }
-  }
-  void Blob(int i, const std::string& v) {
-    if (v.empty()) {
-      sqlite3_bind_null(s_, i);
-    } else {
-      sqlite3_bind_blob(s_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
-    }
-  }
-  int Step() { return sqlite3_step(s_); }
-
- private:
-  sqlite3_stmt* s_;
-};
-
-std::string ColText(sqlite3_stmt* s, int i) {
-  const auto* p = sqlite3_column_text(s, i);
-  return p ? std::string(reinterpret_cast<const char*>(p), sqlite3_column_bytes(s, i)) : "";
-}
-
-std::vector<float> ColFloats(sqlite3_stmt* s, int i) {
-  const void* p = sqlite3_column_blob(s, i);
-  const int n = sqlite3_column_bytes(s, i);
-  std::vector<float> v(static_cast<size_t>(n) / sizeof(float));
-  if (p && !v.empty()) std::memcpy(v.data(), p, v.size() * sizeof(float));
-  return v;
 }
 
 PersonRecord ReadPerson(sqlite3_stmt* s) {
@@ -196,29 +220,6 @@ absl::StatusOr<int64_t> ParseSightingId(std::string_view s, std::string_view fie
   return ParseId(s, "s_", field, "sighting");
 }
 
-// Rolls back unless Commit() succeeded.
-class FaceStoreTxn {
- public:
-  FaceStoreTxn(sqlite3_stmt* begin, sqlite3_stmt* commit, sqlite3_stmt* rollback)
-      : commit_(commit), rollback_(rollback) {
-    ok_ = Bound(begin).Step() == SQLITE_DONE;
-  }
-  ~FaceStoreTxn() {
-    if (ok_ && !done_) Bound(rollback_).Step();
-  }
-  bool begun() const { return ok_; }
-  bool Commit() {
-    done_ = Bound(commit_).Step() == SQLITE_DONE;
-    return done_;
-  }
-
- private:
-  sqlite3_stmt* commit_;
-  sqlite3_stmt* rollback_;
-  bool ok_ = false;
-  bool done_ = false;
-};
-
 absl::StatusOr<std::unique_ptr<FaceStore>> FaceStore::Open(const std::string& path) {
   if (path != ":memory:") {
     // A first run from a fresh checkout has no var/ yet.
@@ -256,10 +257,16 @@ absl::StatusOr<std::unique_ptr<FaceStore>> FaceStore::Open(const std::string& pa
   }
   if (absl::Status s = store->Migrate(); !s.ok()) return s;
   if (absl::Status s = store->Prepare(); !s.ok()) return s;
+  FaceStore* raw = store.get();
+  store->writer_ = std::make_unique<SightingWriter>(
+      [raw](std::span<const std::vector<SightingRecord>* const> batch) {
+        return raw->WriteSightingBatch(batch);
+      });
   return store;
 }
 
 FaceStore::~FaceStore() {
+  writer_.reset();
   absl::MutexLock lock(&mu_);
   for (auto& [name, stmt] : stmts_) sqlite3_finalize(stmt);
   stmts_.clear();
@@ -467,137 +474,6 @@ absl::StatusOr<std::vector<StoredFeature>> FaceStore::ClassroomFeatures(
     out.push_back({sqlite3_column_int64(q.get(), 0), ColFloats(q.get(), 1)});
   }
   if (rc != SQLITE_DONE) return Error("reading features");
-  return out;
-}
-
-// A frame without an activity id belongs to its robot's activity whose
-// [start, end) (open: to the future) contains the capture time, if any.
-std::string FaceStore::OpenActivityAt(const SightingRecord& r) {
-  if (r.robot.empty()) return "";
-  Bound q(Stmt("activity_at"));
-  q.Text(1, r.robot);
-  q.Text(2, r.classroom);
-  q.Int(3, Micros(r.capture_time));
-  if (q.Step() != SQLITE_ROW) return "";
-  return "a_" + std::to_string(sqlite3_column_int64(q.get(), 0));
-}
-
-absl::Status FaceStore::WithDatabase(absl::FunctionRef<absl::Status(sqlite3*)> fn) {
-  absl::MutexLock lock(&mu_);
-  return fn(db_);
-}
-
-absl::StatusOr<std::vector<int64_t>> FaceStore::AddSightings(
-    const std::vector<SightingRecord>& sightings) {
-  std::vector<int64_t> ids;
-  if (sightings.empty()) return ids;
-  absl::MutexLock lock(&mu_);
-  FaceStoreTxn txn(Stmt("begin"), Stmt("commit"), Stmt("rollback"));
-  if (!txn.begun()) return Error("beginning a transaction");
-  for (const SightingRecord& r : sightings) {
-    Bound q(Stmt("insert_sighting"));
-    if (r.person_id) q.Int(1, *r.person_id);
-    q.Text(2, r.classroom);
-    q.Text(3, r.robot);
-    q.Text(4, r.camera);
-    q.Int(5, Micros(r.capture_time));
-    q.Text(6, r.activity_id.empty() ? OpenActivityAt(r) : r.activity_id);
-    for (int i = 0; i < 4; ++i) q.Real(7 + i, r.box[i]);
-    q.Real(11, r.identity_confidence);
-    for (int i = 0; i < 7; ++i) q.Real(12 + i, r.expressions[i]);
-    q.Text(19, r.pipeline);
-    q.Floats(20, r.feature);
-    q.Blob(21, r.thumbnail);
-    if (q.Step() != SQLITE_DONE) return Error("inserting a sighting");
-    ids.push_back(sqlite3_last_insert_rowid(db_));
-  }
-  if (!txn.Commit()) return Error("committing sightings");
-  return ids;
-}
-
-namespace {
-
-absl::Status SightingNotFound(int64_t sighting_id) {
-  return absl::NotFoundError(
-      absl::StrFormat("sighting %s does not exist (or was deleted with its person)",
-                      SightingIdString(sighting_id)));
-}
-
-}  // namespace
-
-absl::StatusOr<SightingRecord> FaceStore::GetSighting(int64_t sighting_id) {
-  absl::MutexLock lock(&mu_);
-  Bound q(Stmt("get_sighting"));
-  q.Int(1, sighting_id);
-  int rc = q.Step();
-  if (rc == SQLITE_DONE) {
-    return SightingNotFound(sighting_id);
-  }
-  if (rc != SQLITE_ROW) return Error("reading a sighting");
-  sqlite3_stmt* s = q.get();
-  SightingRecord r;
-  if (sqlite3_column_type(s, 0) != SQLITE_NULL) r.person_id = sqlite3_column_int64(s, 0);
-  r.classroom = ColText(s, 1);
-  r.robot = ColText(s, 2);
-  r.camera = ColText(s, 3);
-  r.capture_time = absl::FromUnixMicros(sqlite3_column_int64(s, 4));
-  r.activity_id = ColText(s, 5);
-  for (int i = 0; i < 4; ++i) r.box[i] = static_cast<float>(sqlite3_column_double(s, 6 + i));
-  r.identity_confidence = static_cast<float>(sqlite3_column_double(s, 10));
-  for (int i = 0; i < 7; ++i) {
-    r.expressions[i] = static_cast<float>(sqlite3_column_double(s, 11 + i));
-  }
-  r.pipeline = ColText(s, 18);
-  r.feature = ColFloats(s, 19);
-  if (const void* p = sqlite3_column_blob(s, 20)) {
-    r.thumbnail.assign(static_cast<const char*>(p), sqlite3_column_bytes(s, 20));
-  }
-  return r;
-}
-
-absl::StatusOr<int64_t> FaceStore::CountSightings() {
-  absl::MutexLock lock(&mu_);
-  Bound q(Stmt("count_sightings"));
-  if (q.Step() != SQLITE_ROW) return Error("counting sightings");
-  return sqlite3_column_int64(q.get(), 0);
-}
-
-absl::StatusOr<RelabelOutcome> FaceStore::Relabel(int64_t sighting_id,
-                                                  std::optional<int64_t> person_id) {
-  absl::MutexLock lock(&mu_);
-  FaceStoreTxn txn(Stmt("begin"), Stmt("commit"), Stmt("rollback"));
-  if (!txn.begun()) return Error("beginning a transaction");
-  RelabelOutcome out;
-  {
-    Bound q(Stmt("get_sighting"));
-    q.Int(1, sighting_id);
-    int rc = q.Step();
-    if (rc == SQLITE_DONE) {
-      return SightingNotFound(sighting_id);
-    }
-    if (rc != SQLITE_ROW) return Error("reading a sighting");
-    if (sqlite3_column_type(q.get(), 0) != SQLITE_NULL) {
-      out.previous = sqlite3_column_int64(q.get(), 0);
-    }
-    out.classroom = ColText(q.get(), 1);
-  }
-  if (person_id) {
-    auto person = GetPersonLocked(*person_id);
-    if (!person.ok()) return person.status();
-    if (person->classroom != out.classroom) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "person %s is enrolled in classroom \"%s\" but sighting %s is from classroom \"%s\"",
-          PersonIdString(*person_id), person->classroom, SightingIdString(sighting_id),
-          out.classroom));
-    }
-  }
-  {
-    Bound q(Stmt("relabel"));
-    q.Int(1, sighting_id);
-    if (person_id) q.Int(2, *person_id);
-    if (q.Step() != SQLITE_DONE) return Error("relabelling a sighting");
-  }
-  if (!txn.Commit()) return Error("committing a relabel");
   return out;
 }
 

@@ -13,6 +13,18 @@
 //     transaction, and refuses (FAILED_PRECONDITION) a database written by a
 //     newer rubid. A missing parent directory is created. Later issues append migrations
 //     (activities, sighting columns) to the list in face_store.cc; never edit an applied one.
+//   - Sightings are group-committed (server/sighting_writer.h): AddSightings
+//     and AddSightingsAsync hand their rows to the store's committer thread,
+//     which writes every frame queued meanwhile in one transaction, each frame
+//     in its own savepoint. A frame is answered only after that transaction
+//     committed; a frame whose rows fail (e.g. its person was just deleted) is
+//     rolled back alone; a failed COMMIT fails every frame of the batch.
+//   - Migration v3 keeps table sighting_presence = per (classroom, activity,
+//     known person) the count and first/last capture time of the sightings,
+//     maintained by triggers on sightings (insert, delete, relabel and any
+//     other UPDATE), so it is exact after relabels and deletions whichever
+//     code path changes sightings. The RUBIGram reads it instead of grouping
+//     the raw sightings (server/presence_query.h).
 //   - Ids on the wire are "p_<n>" (people) and "s_<n>" (sightings); n is the
 //     table's AUTOINCREMENT key, never reused after deletion.
 //   - Names are personal data: this class never logs.
@@ -27,6 +39,7 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -36,6 +49,7 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "server/sighting_writer.h"
 
 struct sqlite3;
 struct sqlite3_stmt;
@@ -116,8 +130,14 @@ class FaceStore {
   absl::StatusOr<std::vector<StoredFeature>> ClassroomFeatures(const std::string& classroom,
                                                                const std::string& pipeline);
 
-  // Inserts all sightings in one transaction; returns their ids in order.
+  // Inserts all sightings atomically (sharing the transaction with other
+  // frames' sightings); returns their ids in order once committed.
   absl::StatusOr<std::vector<int64_t>> AddSightings(const std::vector<SightingRecord>& sightings);
+  // The same without blocking: `done` runs on the committer thread once the
+  // rows are committed (see SightingWriter for what it may do).
+  void AddSightingsAsync(std::vector<SightingRecord> sightings, SightingWriter::Done done);
+  // Transactions the sighting writer has run (tests, benchmarks).
+  int64_t sighting_batches() const { return writer_->batches(); }
   absl::StatusOr<SightingRecord> GetSighting(int64_t sighting_id);
   absl::StatusOr<int64_t> CountSightings();
   // `person_id` nullopt marks the sighting unknown. The person must be in the
@@ -133,6 +153,11 @@ class FaceStore {
  private:
   std::string OpenActivityAt(const SightingRecord& r) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   explicit FaceStore(sqlite3* db) : db_(db) {}
+  // The committer's body: one transaction for the whole batch.
+  std::vector<SightingWriter::Ids> WriteSightingBatch(
+      std::span<const std::vector<SightingRecord>* const> batch) ABSL_LOCKS_EXCLUDED(mu_);
+  absl::StatusOr<std::vector<int64_t>> InsertSightingsLocked(
+      const std::vector<SightingRecord>& rows) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::Status Migrate();
   absl::Status Prepare();
   absl::Status Exec(const char* sql) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
@@ -148,6 +173,9 @@ class FaceStore {
   sqlite3* db_;
   int schema_version_ = 0;
   std::map<std::string, sqlite3_stmt*> stmts_ ABSL_GUARDED_BY(mu_);
+  // Created at the end of Open, stopped first in the destructor (it commits
+  // what is queued while the connection is still open).
+  std::unique_ptr<SightingWriter> writer_;
 };
 
 }  // namespace rubi::server

@@ -28,12 +28,22 @@ grpc::ServerUnaryReactor* OffloadUnary(grpc::CallbackServerContext* context, Wor
 grpc::ServerUnaryReactor* PerceptionService::AnalyzeFrame(grpc::CallbackServerContext* context,
                                                           const v1::Frame* request,
                                                           v1::FrameAnalysis* response) {
+  // Analysed on the pool; answered from the store's committer once the
+  // sightings are durable, so the pool thread never waits for the fsync.
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  const absl::Time started = absl::Now();
   FaceEngine* engine = engine_;
-  return OffloadUnary(context, pool_, metrics_, Method::kAnalyzeFrame, [engine, request, response] {
-    absl::Status s = engine->AnalyzeFrame(*request, response);
-    if (!s.ok()) response->Clear();
-    return s;
+  Metrics* metrics = metrics_;
+  pool_->Submit([engine, metrics, reactor, started, request, response] {
+    engine->AnalyzeFrameAsync(
+        *request, response, [metrics, reactor, started, response](absl::Status s) {
+          if (!s.ok()) response->Clear();
+          grpc::Status status = ToGrpcStatus(s);
+          metrics->RecordRpc(Method::kAnalyzeFrame, status.error_code(), absl::Now() - started);
+          reactor->Finish(status);
+        });
   });
+  return reactor;
 }
 
 grpc::ServerBidiReactor<v1::Frame, v1::FrameAnalysis>* PerceptionService::StreamFrames(

@@ -76,16 +76,21 @@ void FrameStreamReactor::Dispatch(std::unique_ptr<v1::Frame> frame, uint32_t dro
 
 void FrameStreamReactor::Analyze(std::unique_ptr<v1::Frame> frame, uint32_t dropped_before) {
   outgoing_.Clear();
-  absl::Status s = engine_->AnalyzeFrame(*frame, &outgoing_);
-  if (!s.ok()) {
-    outgoing_.Clear();
-    outgoing_.set_sequence(frame->sequence());
-    outgoing_.set_camera_id(frame->camera_id());
-    outgoing_.mutable_error()->set_code(static_cast<int32_t>(s.code()));
-    outgoing_.mutable_error()->set_message(std::string(s.message()));
-  }
-  outgoing_.set_dropped_before(dropped_before);
-  StartWrite(&outgoing_);
+  const v1::Frame& f = *frame;
+  // The answer is written from the completion, i.e. once the frame's
+  // sightings are committed; the reactor stays busy_ (so alive) until then.
+  engine_->AnalyzeFrameAsync(
+      f, &outgoing_, [this, frame = std::move(frame), dropped_before](absl::Status s) {
+        if (!s.ok()) {
+          outgoing_.Clear();
+          outgoing_.set_sequence(frame->sequence());
+          outgoing_.set_camera_id(frame->camera_id());
+          outgoing_.mutable_error()->set_code(static_cast<int32_t>(s.code()));
+          outgoing_.mutable_error()->set_message(std::string(s.message()));
+        }
+        outgoing_.set_dropped_before(dropped_before);
+        StartWrite(&outgoing_);
+      });
 }
 
 void FrameStreamReactor::OnWriteDone(bool ok) {

@@ -13,7 +13,14 @@
 // on. After the client half-closes, the analysing and waiting frames are
 // still answered, then the stream finishes OK.
 //
-// Threads: reads/writes complete on gRPC threads, analyses run on the pool;
+// Sightings: the answer is written once the frame's sightings are committed
+// (FaceEngine::AnalyzeFrameAsync; the store group-commits frames of all
+// streams and AnalyzeFrame calls). One stream keeps one frame in analysis at
+// a time - its frames are answered in order and its commit is short next to
+// its analysis - so the sharing is across streams (docs/analytics.md).
+//
+// Threads: reads/writes complete on gRPC threads, analyses run on the pool
+// and answers are written from the pool or the store's committer thread;
 // the shared state is under mu_, and gRPC operations are started outside it.
 // Finish is only called when no analysis is outstanding, so OnDone (which
 // deletes the reactor) never races a pool task.

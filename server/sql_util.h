@@ -11,6 +11,7 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/string_view.h"
 #include "absl/time/time.h"
 
 namespace rubi::server::sql {
@@ -30,12 +31,23 @@ class Stmt {
     sqlite3_bind_text(s_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
   }
   int Step() { return sqlite3_step(s_); }
+  // Makes the statement reusable with new bindings (a prepared probe).
+  void Reset() {
+    sqlite3_reset(s_);
+    sqlite3_clear_bindings(s_);
+  }
   int64_t ColInt(int c) const { return sqlite3_column_int64(s_, c); }
   double ColReal(int c) const { return sqlite3_column_double(s_, c); }
   bool ColNull(int c) const { return sqlite3_column_type(s_, c) == SQLITE_NULL; }
   std::string ColText(int c) const {
     const auto* p = sqlite3_column_text(s_, c);
     return p ? std::string(reinterpret_cast<const char*>(p), sqlite3_column_bytes(s_, c)) : "";
+  }
+  // Valid until the next Step or Reset; no copy for lookups.
+  absl::string_view ColView(int c) const {
+    const auto* p = sqlite3_column_text(s_, c);
+    return p ? absl::string_view(reinterpret_cast<const char*>(p), sqlite3_column_bytes(s_, c))
+             : absl::string_view();
   }
   absl::Status Error(const char* what) const {
     return absl::InternalError(absl::StrCat("store: ", what, ": ", sqlite3_errmsg(db_)));

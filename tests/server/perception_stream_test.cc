@@ -2,7 +2,9 @@
 // back in order; WAIT analyses every frame; DROP_OLDEST under a sender that
 // writes 20 frames before reading drops frames and counts every one of them
 // in dropped_before; a bad frame is answered with `error` and the stream
-// goes on.
+// goes on. Concurrent streams and AnalyzeFrame calls share the store's
+// group commit and each answer names its own, committed sightings.
+#include <set>
 #include <thread>
 
 #include "gmock/gmock.h"
@@ -139,6 +141,54 @@ TEST_F(StreamTest, ClientCancelMidStreamLeavesTheDaemonServing) {
   }
   std::vector<v1::FrameAnalysis> got = Run(2, v1::DROP_POLICY_WAIT, true);
   EXPECT_EQ(got.size(), 2u);
+}
+
+TEST_F(StreamTest, ConcurrentStreamsAndCallsEachGetTheirOwnCommittedSightings) {
+  constexpr int kStreams = 3, kFrames = 4, kUnary = 3;
+  std::vector<std::vector<v1::FrameAnalysis>> streams(kStreams);
+  std::vector<v1::FrameAnalysis> unary(kUnary);
+  std::vector<std::thread> threads;
+  for (int s = 0; s < kStreams; ++s) {
+    threads.emplace_back([&, s] {
+      streams[s] = Run(kFrames, v1::DROP_POLICY_WAIT, true, [&, s](int i) {
+        v1::Frame f = PhotoFrame(i, v1::DROP_POLICY_WAIT);
+        f.set_camera_id("cam-s" + std::to_string(s));
+        return f;
+      });
+    });
+  }
+  threads.emplace_back([&] {
+    for (int i = 0; i < kUnary; ++i) {
+      v1::Frame f = PhotoFrame(i + 1, v1::DROP_POLICY_UNSPECIFIED);
+      f.set_camera_id("cam-u");
+      grpc::ClientContext ctx;
+      SetDeadline(&ctx, 120);
+      grpc::Status st = stub_->AnalyzeFrame(&ctx, f, &unary[i]);
+      EXPECT_TRUE(st.ok()) << st.error_message();
+    }
+  });
+  for (auto& t : threads) t.join();
+  std::set<std::string> ids;
+  auto check = [&](const v1::FrameAnalysis& a, const std::string& camera) {
+    EXPECT_FALSE(a.has_error()) << a.error().message();
+    EXPECT_EQ(a.camera_id(), camera);
+    ASSERT_GE(a.faces_size(), 1);
+    for (const auto& face : a.faces()) {
+      EXPECT_TRUE(ids.insert(face.sighting_id()).second) << face.sighting_id();
+      auto id = server::ParseSightingId(face.sighting_id(), "sighting_id");
+      ASSERT_TRUE(id.ok()) << id.status();
+      // Answered only after the commit: the sighting is in the store.
+      auto stored = server_->face_store().GetSighting(*id);
+      ASSERT_TRUE(stored.ok()) << stored.status();
+      EXPECT_EQ(stored->camera, camera);
+      EXPECT_EQ(stored->classroom, "stream-room");
+    }
+  };
+  for (int s = 0; s < kStreams; ++s) {
+    ASSERT_EQ(streams[s].size(), size_t{kFrames});
+    for (const auto& a : streams[s]) check(a, "cam-s" + std::to_string(s));
+  }
+  for (const auto& a : unary) check(a, "cam-u");
 }
 
 }  // namespace

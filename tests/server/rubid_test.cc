@@ -101,8 +101,8 @@ TEST_F(RubidTest, ServesHealthMetricsAndEpisodesThenExitsCleanlyOnSigterm) {
 
 TEST_F(RubidTest, MissingModelDirectoryIsAStartupError) {
   RubidProcess rubid;
-  rubid.Spawn({"--listen", "127.0.0.1:0", "--metrics-listen", "", "--store", ":memory:",
-               "--model-dir", (models_ / "does_not_exist").string()});
+  rubid.Spawn({"--listen", "127.0.0.1:0", "--metrics-listen", "", "--store",
+               ":memory:", "--model-dir", (models_ / "does_not_exist").string()});
   auto status = rubid.WaitExit(std::chrono::seconds(10));
   ASSERT_TRUE(status.has_value());
   ASSERT_TRUE(WIFEXITED(*status));

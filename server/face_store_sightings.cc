@@ -1,0 +1,214 @@
+// FaceStore's sightings: group-committed inserts, reads and relabels.
+#include <sqlite3.h>
+
+#include "absl/strings/str_format.h"
+#include "server/face_store.h"
+#include "server/face_store_internal.h"
+
+namespace rubi::server {
+
+using store_internal::Bound;
+using store_internal::ColFloats;
+using store_internal::ColText;
+using store_internal::FaceStoreTxn;
+using store_internal::Micros;
+
+// A frame without an activity id belongs to its robot's activity whose
+// [start, end) (open: to the future) contains the capture time, if any.
+std::string FaceStore::OpenActivityAt(const SightingRecord& r) {
+  if (r.robot.empty()) return "";
+  Bound q(Stmt("activity_at"));
+  q.Text(1, r.robot);
+  q.Text(2, r.classroom);
+  q.Int(3, Micros(r.capture_time));
+  if (q.Step() != SQLITE_ROW) return "";
+  return "a_" + std::to_string(sqlite3_column_int64(q.get(), 0));
+}
+
+absl::Status FaceStore::WithDatabase(absl::FunctionRef<absl::Status(sqlite3*)> fn) {
+  absl::MutexLock lock(&mu_);
+  return fn(db_);
+}
+
+absl::StatusOr<std::vector<int64_t>> FaceStore::AddSightings(
+    const std::vector<SightingRecord>& sightings) {
+  return writer_->Write(sightings);
+}
+
+void FaceStore::AddSightingsAsync(std::vector<SightingRecord> sightings,
+                                  SightingWriter::Done done) {
+  writer_->Submit(std::move(sightings), std::move(done));
+}
+
+absl::StatusOr<std::vector<int64_t>> FaceStore::InsertSightingsLocked(
+    const std::vector<SightingRecord>& rows) {
+  std::vector<int64_t> ids;
+  ids.reserve(rows.size());
+  // The faces of one frame share robot, classroom and time: one lookup.
+  const SightingRecord* looked_up = nullptr;
+  std::string open_activity;
+  for (const SightingRecord& r : rows) {
+    if (r.activity_id.empty() &&
+        (looked_up == nullptr || looked_up->robot != r.robot ||
+         looked_up->classroom != r.classroom || looked_up->capture_time != r.capture_time)) {
+      open_activity = OpenActivityAt(r);
+      looked_up = &r;
+    }
+    Bound q(Stmt("insert_sighting"));
+    if (r.person_id) q.Int(1, *r.person_id);
+    q.Text(2, r.classroom);
+    q.Text(3, r.robot);
+    q.Text(4, r.camera);
+    q.Int(5, Micros(r.capture_time));
+    q.Text(6, r.activity_id.empty() ? open_activity : r.activity_id);
+    for (int i = 0; i < 4; ++i) q.Real(7 + i, r.box[i]);
+    q.Real(11, r.identity_confidence);
+    for (int i = 0; i < 7; ++i) q.Real(12 + i, r.expressions[i]);
+    q.Text(19, r.pipeline);
+    q.Floats(20, r.feature);
+    q.Blob(21, r.thumbnail);
+    const int rc = q.Step();
+    if (rc == SQLITE_CONSTRAINT && r.person_id) {
+      // The only constraint a sighting can break: its person was deleted
+      // after the frame was classified.
+      return absl::FailedPreconditionError(absl::StrFormat(
+          "person %s was deleted while the frame was analysed; the frame's sightings were not "
+          "stored (send the frame again)",
+          PersonIdString(*r.person_id)));
+    }
+    if (rc != SQLITE_DONE) return Error("inserting a sighting");
+    ids.push_back(sqlite3_last_insert_rowid(db_));
+  }
+  return ids;
+}
+
+std::vector<SightingWriter::Ids> FaceStore::WriteSightingBatch(
+    std::span<const std::vector<SightingRecord>* const> batch) {
+  std::vector<SightingWriter::Ids> results;
+  results.reserve(batch.size());
+  size_t rows = 0;
+  for (const auto* b : batch) rows += b->size();
+  auto fail_all = [&](const absl::Status& s) {
+    results.assign(batch.size(), s);
+    return results;
+  };
+  absl::MutexLock lock(&mu_);
+  FaceStoreTxn txn(Stmt("begin"), Stmt("commit"), Stmt("rollback"));
+  if (!txn.begun()) return fail_all(Error("beginning a transaction for sightings"));
+  bool any_ok = false;
+  for (const auto* frame : batch) {
+    // A savepoint per frame: one frame's failure must not cost the others.
+    if (Bound(Stmt("savepoint")).Step() != SQLITE_DONE) {
+      return fail_all(Error("opening a savepoint for a frame's sightings"));
+    }
+    auto ids = InsertSightingsLocked(*frame);
+    if (!ids.ok()) {
+      if (Bound(Stmt("rollback_to")).Step() != SQLITE_DONE) {
+        return fail_all(Error("rolling back a frame's sightings"));
+      }
+    } else {
+      any_ok = true;
+    }
+    if (Bound(Stmt("release")).Step() != SQLITE_DONE) {
+      return fail_all(Error("releasing a frame's savepoint"));
+    }
+    results.push_back(std::move(ids));
+  }
+  if (!any_ok) return results;  // the transaction rolls back: nothing to keep
+  if (!txn.Commit()) {
+    const absl::Status s = absl::InternalError(absl::StrFormat(
+        "store: committing %d sighting(s) of %d frame(s) failed, none was stored: %s", rows,
+        batch.size(), sqlite3_errmsg(db_)));
+    for (auto& r : results) {
+      if (r.ok()) r = s;
+    }
+  }
+  return results;
+}
+
+namespace {
+
+absl::Status SightingNotFound(int64_t sighting_id) {
+  return absl::NotFoundError(
+      absl::StrFormat("sighting %s does not exist (or was deleted with its person)",
+                      SightingIdString(sighting_id)));
+}
+
+}  // namespace
+
+absl::StatusOr<SightingRecord> FaceStore::GetSighting(int64_t sighting_id) {
+  absl::MutexLock lock(&mu_);
+  Bound q(Stmt("get_sighting"));
+  q.Int(1, sighting_id);
+  int rc = q.Step();
+  if (rc == SQLITE_DONE) {
+    return SightingNotFound(sighting_id);
+  }
+  if (rc != SQLITE_ROW) return Error("reading a sighting");
+  sqlite3_stmt* s = q.get();
+  SightingRecord r;
+  if (sqlite3_column_type(s, 0) != SQLITE_NULL) r.person_id = sqlite3_column_int64(s, 0);
+  r.classroom = ColText(s, 1);
+  r.robot = ColText(s, 2);
+  r.camera = ColText(s, 3);
+  r.capture_time = absl::FromUnixMicros(sqlite3_column_int64(s, 4));
+  r.activity_id = ColText(s, 5);
+  for (int i = 0; i < 4; ++i) r.box[i] = static_cast<float>(sqlite3_column_double(s, 6 + i));
+  r.identity_confidence = static_cast<float>(sqlite3_column_double(s, 10));
+  for (int i = 0; i < 7; ++i) {
+    r.expressions[i] = static_cast<float>(sqlite3_column_double(s, 11 + i));
+  }
+  r.pipeline = ColText(s, 18);
+  r.feature = ColFloats(s, 19);
+  if (const void* p = sqlite3_column_blob(s, 20)) {
+    r.thumbnail.assign(static_cast<const char*>(p), sqlite3_column_bytes(s, 20));
+  }
+  return r;
+}
+
+absl::StatusOr<int64_t> FaceStore::CountSightings() {
+  absl::MutexLock lock(&mu_);
+  Bound q(Stmt("count_sightings"));
+  if (q.Step() != SQLITE_ROW) return Error("counting sightings");
+  return sqlite3_column_int64(q.get(), 0);
+}
+
+absl::StatusOr<RelabelOutcome> FaceStore::Relabel(int64_t sighting_id,
+                                                  std::optional<int64_t> person_id) {
+  absl::MutexLock lock(&mu_);
+  FaceStoreTxn txn(Stmt("begin"), Stmt("commit"), Stmt("rollback"));
+  if (!txn.begun()) return Error("beginning a transaction");
+  RelabelOutcome out;
+  {
+    Bound q(Stmt("get_sighting"));
+    q.Int(1, sighting_id);
+    int rc = q.Step();
+    if (rc == SQLITE_DONE) {
+      return SightingNotFound(sighting_id);
+    }
+    if (rc != SQLITE_ROW) return Error("reading a sighting");
+    if (sqlite3_column_type(q.get(), 0) != SQLITE_NULL) {
+      out.previous = sqlite3_column_int64(q.get(), 0);
+    }
+    out.classroom = ColText(q.get(), 1);
+  }
+  if (person_id) {
+    auto person = GetPersonLocked(*person_id);
+    if (!person.ok()) return person.status();
+    if (person->classroom != out.classroom) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "person %s is enrolled in classroom \"%s\" but sighting %s is from classroom \"%s\"",
+          PersonIdString(*person_id), person->classroom, SightingIdString(sighting_id),
+          out.classroom));
+    }
+  }
+  {
+    Bound q(Stmt("relabel"));
+    q.Int(1, sighting_id);
+    if (person_id) q.Int(2, *person_id);
+    if (q.Step() != SQLITE_DONE) return Error("relabelling a sighting");
+  }
+  if (!txn.Commit()) return Error("committing a relabel");
+  return out;
+}
+}  // namespace rubi::server
