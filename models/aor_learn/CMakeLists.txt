@@ -4,7 +4,7 @@
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs objdetect)
 
 file(GLOB RUBI_AOR_LEARN_SRCS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
-list(FILTER RUBI_AOR_LEARN_SRCS EXCLUDE REGEX ".*/train_main\\.cc$")
+list(FILTER RUBI_AOR_LEARN_SRCS EXCLUDE REGEX ".*/train_[a-z]+\\.cc$")
 add_library(rubi_aor_learn STATIC ${RUBI_AOR_LEARN_SRCS})
 target_include_directories(rubi_aor_learn PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(rubi_aor_learn PUBLIC
@@ -15,5 +15,6 @@ target_link_libraries(rubi_aor_learn PUBLIC
   nlohmann_json::nlohmann_json
   spdlog::spdlog)
 
-add_executable(rubi-train ${CMAKE_CURRENT_SOURCE_DIR}/train_main.cc)
+add_executable(rubi-train ${CMAKE_CURRENT_SOURCE_DIR}/train_main.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/train_run.cc)
 target_link_libraries(rubi-train PRIVATE rubi_aor_learn CLI11::CLI11)

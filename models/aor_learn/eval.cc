@@ -7,10 +7,49 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "models/aor/episode.h"
+#include "models/aor_learn/observation.h"
 #include "opencv2/imgcodecs.hpp"
 #include "opencv2/imgproc.hpp"
 
 namespace rubi::aor::learn {
+
+// Test-frame beliefs through the model directory's image classifier.
+absl::StatusOr<std::vector<BeliefTrack>> TestBeliefs(const TrackDataset& ds,
+                                                     const std::filesystem::path& dir) {
+  absl::StatusOr<std::unique_ptr<ObservationModelRuntime>> rt =
+      ObservationModelRuntime::Create(dir);
+  if (!rt.ok()) return rt.status();
+  std::vector<BeliefTrack> out;
+  for (const auto& t : ds.tracks) {
+    if (t.split != Split::kTest) continue;
+    BeliefTrack bt;
+    bt.id = t.id;
+    bt.label = t.label;
+    bt.arm = t.arm;
+    for (const auto& f : t.frames) {
+      absl::StatusOr<cv::Mat> img = LoadFrameImage(ds, f);
+      if (!img.ok()) return img.status();
+      absl::StatusOr<std::vector<float>> b = (*rt)->BeliefFromImage(*img, f.bbox);
+      if (!b.ok()) return b.status();
+      bt.frames.push_back({f.angle, *b});
+    }
+    out.push_back(std::move(bt));
+  }
+  return out;
+}
+
+EvalRow Row(std::string name, std::shared_ptr<const ObjectModel> model,
+            const std::vector<BeliefTrack>* test, std::string policy, BeliefUpdateKind update,
+            bool non_repeated) {
+  EvalRow r;
+  r.name = std::move(name);
+  r.model = std::move(model);
+  r.test = test;
+  r.policy = std::move(policy);
+  r.update = update;
+  r.non_repeated = non_repeated;
+  return r;
+}
 
 absl::StatusOr<EvalResult> Evaluate(const EvalRow& row, Arm arm, int max_actions, int seeds) {
   EvalResult res;
@@ -66,6 +105,74 @@ absl::StatusOr<EvalResult> Evaluate(const EvalRow& row, Arm arm, int max_actions
     res.std[n] = std::sqrt(res.std[n]);
   }
   return res;
+}
+
+absl::StatusOr<EvalResult> EvaluateOnlineBts(const std::string& name, const ObjectModel& m,
+                                             const std::vector<BeliefTrack>& train,
+                                             const std::vector<BeliefTrack>& test, Arm arm,
+                                             int max_actions, const BtsOptions& o) {
+  EvalResult res;
+  res.name = name;
+  res.arm = static_cast<int>(arm);
+  res.seeds = 1;
+  res.mean.assign(max_actions + 1, 0.0);
+  res.std.assign(max_actions + 1, 0.0);
+  for (const BeliefTrack& t : test) {
+    if (t.arm != arm) continue;
+    for (size_t f0 = 0; f0 < t.frames.size(); ++f0) {
+      SimState s;
+      s.Start(&t, f0);
+      res.mean[0] += s.Correct();
+      for (int n = 1; n <= max_actions; ++n) {
+        const std::vector<double> q = OnlineBtsQ(m, train, s, o, max_actions - n + 1);
+        int best = -1;
+        for (size_t a = 0; a < q.size(); ++a)
+          if (!std::isnan(q[a]) && (best < 0 || q[a] > q[best])) best = static_cast<int>(a);
+        if (best >= 0) s.Observe(ActionFrame(m, s, best));
+        res.mean[n] += s.Correct();
+      }
+      ++res.starts;
+    }
+  }
+  if (res.starts == 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("online BTS: no test track on the ", ArmName(arm), " arm"));
+  }
+  for (double& v : res.mean) v /= res.starts;
+  return res;
+}
+
+absl::StatusOr<std::vector<EvalResult>> AggregateOverRuns(
+    const std::vector<std::vector<EvalResult>>& runs) {
+  if (runs.empty()) return absl::InvalidArgumentError("no runs to aggregate");
+  std::vector<EvalResult> out;
+  const int n = static_cast<int>(runs.size());
+  for (const EvalResult& r0 : runs[0]) {
+    EvalResult agg = r0;
+    agg.seeds = n;
+    agg.mean.assign(r0.mean.size(), 0.0);
+    agg.std.assign(r0.mean.size(), 0.0);
+    std::vector<const EvalResult*> same;
+    for (int k = 0; k < n; ++k) {
+      const EvalResult* hit = nullptr;
+      for (const EvalResult& r : runs[k])
+        if (r.name == r0.name && r.arm == r0.arm) hit = &r;
+      if (hit == nullptr || hit->mean.size() != r0.mean.size()) {
+        return absl::InvalidArgumentError(absl::StrCat("run ", k + 1, " has no row '", r0.name,
+                                                       "' (", ArmName(static_cast<Arm>(r0.arm)),
+                                                       " arm) with ", r0.mean.size(), " columns"));
+      }
+      same.push_back(hit);
+    }
+    for (size_t c = 0; c < r0.mean.size(); ++c) {
+      for (const EvalResult* r : same) agg.mean[c] += r->mean[c] / n;
+      for (const EvalResult* r : same)
+        agg.std[c] += (r->mean[c] - agg.mean[c]) * (r->mean[c] - agg.mean[c]) / std::max(1, n - 1);
+      agg.std[c] = std::sqrt(agg.std[c]);
+    }
+    out.push_back(std::move(agg));
+  }
+  return out;
 }
 
 std::string ResultsMarkdown(const std::vector<EvalResult>& results) {

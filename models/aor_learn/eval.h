@@ -14,6 +14,8 @@
 #include "models/aor/belief.h"
 #include "models/aor/object_model.h"
 #include "models/aor/tracks.h"
+#include "models/aor_learn/dataset.h"
+#include "models/aor_learn/learners.h"
 
 namespace rubi::aor::learn {
 
@@ -35,10 +37,33 @@ struct EvalResult {
   int starts = 0;
 };
 
+// Test-track beliefs through the model directory's image classifier
+// (ObservationModelRuntime::BeliefFromImage, as rubid computes them).
+absl::StatusOr<std::vector<BeliefTrack>> TestBeliefs(const TrackDataset& ds,
+                                                     const std::filesystem::path& dir);
+
+EvalRow Row(std::string name, std::shared_ptr<const ObjectModel> model,
+            const std::vector<BeliefTrack>* test, std::string policy,
+            BeliefUpdateKind update = BeliefUpdateKind::kNaiveBayes, bool non_repeated = true);
+
 // `seeds` runs (seed 1..seeds) for policies whose choices depend on the seed
 // (random); one run for the deterministic ones (their std is 0 by
 // construction, reported as such).
 absl::StatusOr<EvalResult> Evaluate(const EvalRow& row, Arm arm, int max_actions, int seeds);
+
+// The pure-BTS reference row: from every test frame of `arm`, act by
+// argmax OnlineBtsQ over the training belief tracks `train` (simulated with
+// SimState, the environment Episode implements, not through Episode itself).
+absl::StatusOr<EvalResult> EvaluateOnlineBts(const std::string& name, const ObjectModel& m,
+                                             const std::vector<BeliefTrack>& train,
+                                             const std::vector<BeliefTrack>& test, Arm arm,
+                                             int max_actions, const BtsOptions& o);
+
+// Rows of several runs (one per training seed; same names, arms and lengths)
+// into one row per (name, arm): mean over runs of each run's mean, std over
+// runs (n - 1), seeds = number of runs. Rows missing from a run are an error.
+absl::StatusOr<std::vector<EvalResult>> AggregateOverRuns(
+    const std::vector<std::vector<EvalResult>>& runs);
 
 std::string ResultsMarkdown(const std::vector<EvalResult>& results);
 absl::Status WriteResultsCsv(const std::vector<EvalResult>& results,

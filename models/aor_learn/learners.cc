@@ -291,6 +291,38 @@ std::vector<double> Softmax(const std::vector<double>& q, double t) {
 
 }  // namespace
 
+std::vector<double> OnlineBtsQ(const ObjectModel& m, const std::vector<BeliefTrack>& train,
+                               const SimState& s, const BtsOptions& o, int remaining) {
+  const int A = static_cast<int>(m.actions.size());
+  const double cur = s.track->frames[s.frame].angle;
+  std::vector<std::pair<double, std::pair<size_t, size_t>>> nb;
+  for (size_t t = 0; t < train.size(); ++t) {
+    const size_t f = train[t].NearestFrame(cur);
+    if (std::abs(train[t].frames[f].angle - cur) > m.angle_tolerance) continue;
+    SimState one;
+    one.Start(&train[t], f);
+    nb.push_back({L1(one.posterior, s.posterior), {t, f}});
+  }
+  const size_t k = std::min(nb.size(), static_cast<size_t>(std::max(1, o.pool_nearest)));
+  std::partial_sort(nb.begin(), nb.begin() + k, nb.end());
+  const int h = std::min({BtsHeight(o), o.max_height, std::max(1, remaining)});
+  Tree tree(m, o, h, BtsDelta(o));
+  std::vector<double> qsum(A, 0.0), qn(A, 0.0);
+  for (size_t i = 0; i < k; ++i) {
+    SimState hyp = s;
+    hyp.track = &train[nb[i].second.first];
+    hyp.frame = nb[i].second.second;
+    const std::vector<double> q = tree.Expand(hyp, 0);
+    for (int a = 0; a < A; ++a)
+      if (!std::isnan(q[a])) qsum[a] += q[a], qn[a] += 1;
+  }
+  const std::vector<bool> allowed = AllowedActions(m, s);
+  std::vector<double> q(A, kNaN);
+  for (int a = 0; a < A; ++a)
+    if (allowed[a] && qn[a] > 0) q[a] = qsum[a] / qn[a];
+  return q;
+}
+
 std::vector<double> BtsRootQ(const ObjectModel& m, const std::vector<BeliefTrack>& train,
                              size_t track, size_t frame, const BtsOptions& o) {
   const int h = std::min(BtsHeight(o), o.max_height);
@@ -331,7 +363,14 @@ BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train, co
   for (size_t r = 0; r < imgs.size(); ++r) {
     // delta(b0): the root and its nearest neighbours within delta.
     std::vector<std::pair<double, size_t>> nb;
-    for (size_t j = 0; j < imgs.size(); ++j) nb.push_back({L1(first[j], first[r]), j});
+    const double root_angle = train[imgs[r].track].frames[imgs[r].frame].angle;
+    for (size_t j = 0; j < imgs.size(); ++j) {
+      if (o.pool_same_angle && j != r &&
+          std::abs(train[imgs[j].track].frames[imgs[j].frame].angle - root_angle) >
+              m.angle_tolerance)
+        continue;
+      nb.push_back({L1(first[j], first[r]), j});
+    }
     std::sort(nb.begin(), nb.end());
     size_t keep = 0;
     while (keep < nb.size() && nb[keep].first <= res.delta) ++keep;

@@ -65,6 +65,10 @@ struct BtsOptions {
   // mostly the root alone, and the tree then plans with the hindsight of that
   // one track (which frames will be right), which no policy can learn.
   int pool_nearest = 1;
+  // Pool only over training beliefs at the root's wrist angle (within the
+  // model's angle_tolerance): an absolute-position action's value depends on
+  // where the wrist is, so beliefs elsewhere answer another question.
+  bool pool_same_angle = false;
   int rollouts_per_root = 2;
   double softmax_temperature = 0.3;                 // pi(b, a) ~ exp(Q / temperature)
   PolicyInput input = PolicyInput::kRankedContext;  // what the rollouts record
@@ -101,6 +105,16 @@ struct BtsResult {
 // root following softmax(Q / T) of the nearest tree node.
 BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train, const BtsOptions& o,
                  const Progress& progress = {});
+
+// Online BTS (the pure-BTS upper reference of the benchmark): Q of a live
+// state s (any track, e.g. a test track) from trees expanded over hypotheses:
+// the o.pool_nearest training frames at s's wrist angle whose single-view
+// posterior is nearest (L1) to s's fused posterior, each continuing from s's
+// posterior and visited angles with that training track's future frames and
+// label. Tree height min(Theorem 1's h, o.max_height, `remaining`). NaN where
+// s may not act.
+std::vector<double> OnlineBtsQ(const ObjectModel& m, const std::vector<BeliefTrack>& train,
+                               const SimState& s, const BtsOptions& o, int remaining);
 
 // Q-values of a hand-made root for tests: expands exactly one image (no
 // neighbours) and returns Q per action (NaN where not allowed).

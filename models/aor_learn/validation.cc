@@ -2,6 +2,7 @@
 #include "models/aor_learn/validation.h"
 
 #include <algorithm>
+#include <cmath>
 #include <map>
 #include <memory>
 #include <random>
@@ -24,6 +25,7 @@ std::vector<bool> ValidationSplit(const std::vector<BeliefTrack>& train, int num
     for (size_t t = 0; t < train.size(); ++t) val[t] = held[train[t].label];
     return val;
   }
+  // kGrasps and kAngleBlock hold out the same tracks.
   std::map<std::pair<int, int>, size_t> last;
   for (size_t t = 0; t < train.size(); ++t) {
     last[{train[t].label, static_cast<int>(train[t].arm)}] = t;
@@ -33,15 +35,42 @@ std::vector<bool> ValidationSplit(const std::vector<BeliefTrack>& train, int num
   return val;
 }
 
+std::vector<BeliefTrack> AngleBlockTracks(const std::vector<BeliefTrack>& train,
+                                          const std::vector<bool>& val, double lo, double hi) {
+  std::vector<BeliefTrack> out;
+  const double third = (hi - lo) / 3;
+  for (size_t t = 0; t < train.size(); ++t) {
+    if (val[t]) continue;
+    const int block = train[t].label % 3;
+    const double b0 = lo + block * third, b1 = block == 2 ? hi + 1 : b0 + third;
+    BeliefTrack bt = train[t];
+    bt.frames.clear();
+    for (const auto& f : train[t].frames)
+      if (f.angle < b0 || f.angle >= b1) bt.frames.push_back(f);
+    if (bt.frames.size() >= 2) out.push_back(std::move(bt));
+  }
+  return out;
+}
+
 absl::StatusOr<ValidationReport> ValidateLstm(const ObjectModel& model,
                                               const std::vector<BeliefTrack>& train,
                                               const std::vector<Rollout>& rollouts,
                                               PolicyInput input, const LstmOptions& o,
                                               ValidationKind kind, int max_actions,
-                                              int random_seeds) {
+                                              int random_seeds, const BtsOptions& bts) {
   const std::vector<bool> val = ValidationSplit(train, model.num_labels(), kind, o.seed);
   std::vector<Rollout> fit, held;
-  for (const Rollout& r : rollouts) (val[r.root_track] ? held : fit).push_back(r);
+  if (kind == ValidationKind::kAngleBlock) {
+    double lo = INFINITY, hi = -INFINITY;
+    for (const auto& t : train)
+      for (const auto& f : t.frames) lo = std::min(lo, f.angle), hi = std::max(hi, f.angle);
+    const std::vector<BeliefTrack> blocked = AngleBlockTracks(train, val, lo, hi);
+    fit = RunBts(model, blocked, bts).rollouts;
+    for (const Rollout& r : rollouts)
+      if (val[r.root_track]) held.push_back(r);
+  } else {
+    for (const Rollout& r : rollouts) (val[r.root_track] ? held : fit).push_back(r);
+  }
   std::vector<BeliefTrack> val_tracks;
   for (size_t t = 0; t < train.size(); ++t)
     if (val[t]) val_tracks.push_back(train[t]);
@@ -59,7 +88,7 @@ absl::StatusOr<ValidationReport> ValidateLstm(const ObjectModel& model,
   m->learned_policies["lstm-val"] = lp;
   std::shared_ptr<const ObjectModel> cm = m;
   for (int arm = 0; arm < kNumArms; ++arm) {
-    for (const char* policy : {"lstm-val", "random"}) {
+    for (const char* policy : {"lstm-val", "random", "sequential", "infogain"}) {
       EvalRow row;
       row.name = policy;
       row.model = cm;
@@ -68,7 +97,12 @@ absl::StatusOr<ValidationReport> ValidateLstm(const ObjectModel& model,
       absl::StatusOr<EvalResult> r =
           Evaluate(row, static_cast<Arm>(arm), max_actions, random_seeds);
       if (!r.ok()) return r.status();
-      (std::string(policy) == "random" ? rep.random : rep.lstm).push_back(r->mean);
+      const std::string p = policy;
+      (p == "random"       ? rep.random
+       : p == "sequential" ? rep.sequential
+       : p == "infogain"   ? rep.infogain
+                           : rep.lstm)
+          .push_back(r->mean);
     }
   }
   return rep;

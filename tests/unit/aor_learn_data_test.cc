@@ -1,5 +1,6 @@
 // Track datasets (reader errors), the COIL-20 adapter's determinism and the
 // image observation runtime's files.
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -7,6 +8,7 @@
 #include "gtest/gtest.h"
 #include "models/aor_learn/coil.h"
 #include "models/aor_learn/dataset.h"
+#include "models/aor_learn/eval.h"
 #include "models/aor_learn/observation.h"
 #include "opencv2/imgcodecs.hpp"
 
@@ -171,6 +173,44 @@ TEST(ObservationRuntimeTest, SavedClassifierReproducesInMemoryBeliefs) {
   EXPECT_THAT(off.status().message(), HasSubstr("80x80"));
   fs::remove_all(dir);
   EXPECT_EQ(ObservationModelRuntime::Create(dir).status().code(), absl::StatusCode::kNotFound);
+}
+
+EvalResult Result(std::string name, int arm, std::vector<double> mean) {
+  EvalResult r;
+  r.name = std::move(name);
+  r.arm = arm;
+  r.mean = mean;
+  r.std.assign(mean.size(), 0.0);
+  r.seeds = 1;
+  r.starts = 10;
+  return r;
+}
+
+TEST(AggregateOverRunsTest, MeanAndSampleStdOverTrainingRuns) {
+  // Run means 0.5 / 0.7 -> mean 0.6, std sqrt(2 * 0.01 / 1) = 0.1414; the
+  // right-arm row is matched by arm, not by position.
+  const std::vector<std::vector<EvalResult>> runs = {
+      {Result("lstm", 0, {0.5, 0.6}), Result("lstm", 1, {0.2, 0.4})},
+      {Result("lstm", 1, {0.4, 0.4}), Result("lstm", 0, {0.7, 0.6})}};
+  absl::StatusOr<std::vector<EvalResult>> agg = AggregateOverRuns(runs);
+  ASSERT_TRUE(agg.ok()) << agg.status();
+  ASSERT_EQ(agg->size(), 2u);
+  EXPECT_EQ((*agg)[0].seeds, 2);
+  EXPECT_NEAR((*agg)[0].mean[0], 0.6, 1e-12);
+  EXPECT_NEAR((*agg)[0].std[0], std::sqrt(0.02), 1e-12);
+  EXPECT_NEAR((*agg)[0].std[1], 0.0, 1e-12);
+  EXPECT_EQ((*agg)[1].arm, 1);
+  EXPECT_NEAR((*agg)[1].mean[0], 0.3, 1e-12);
+  EXPECT_NEAR((*agg)[1].std[0], std::sqrt(0.02), 1e-12);
+}
+
+TEST(AggregateOverRunsTest, ARowMissingFromARunIsAnError) {
+  const std::vector<std::vector<EvalResult>> runs = {{Result("dql", 0, {0.5})},
+                                                     {Result("lstm", 0, {0.5})}};
+  absl::StatusOr<std::vector<EvalResult>> agg = AggregateOverRuns(runs);
+  EXPECT_EQ(agg.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(agg.status().message()), ::testing::HasSubstr("run 2 has no row 'dql'"));
+  EXPECT_EQ(AggregateOverRuns({}).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
 }  // namespace

@@ -182,5 +182,29 @@ TEST(ValidationSplitTest, GraspsHoldOutTheLastTrackOfEachLabelAndArm) {
   EXPECT_EQ(held, 2);
 }
 
+TEST(ValidationSplitTest, AngleBlockRemovesEachObjectsThirdOfTheRange) {
+  // Range [0, 3]: label 0 loses [0, 1), label 1 [1, 2), label 2 [2, 3]
+  // (the top block includes the end). Validation tracks are dropped; the
+  // split holds out the same tracks as kGrasps.
+  const std::vector<std::pair<double, std::vector<float>>> frames = {
+      {0.0, {1, 0}}, {0.5, {1, 0}}, {1.0, {1, 0}}, {1.5, {1, 0}}, {2.0, {1, 0}}, {3.0, {1, 0}}};
+  std::vector<BeliefTrack> train;
+  for (int label : {0, 1, 2, 0}) train.push_back(Track(label, Arm::kLeft, frames));
+  const std::vector<bool> val = ValidationSplit(train, 3, ValidationKind::kAngleBlock, 1);
+  EXPECT_EQ(val, ValidationSplit(train, 3, ValidationKind::kGrasps, 1));
+  EXPECT_EQ(val, (std::vector<bool>{false, true, true, true}));
+  const std::vector<BeliefTrack> blocked =
+      AngleBlockTracks(train, {false, false, false, true}, 0.0, 3.0);
+  ASSERT_EQ(blocked.size(), 3u);
+  auto angles = [](const BeliefTrack& t) {
+    std::vector<double> a;
+    for (const auto& f : t.frames) a.push_back(f.angle);
+    return a;
+  };
+  EXPECT_EQ(angles(blocked[0]), (std::vector<double>{1.0, 1.5, 2.0, 3.0}));
+  EXPECT_EQ(angles(blocked[1]), (std::vector<double>{0.0, 0.5, 2.0, 3.0}));
+  EXPECT_EQ(angles(blocked[2]), (std::vector<double>{0.0, 0.5, 1.0, 1.5}));
+}
+
 }  // namespace
 }  // namespace rubi::aor::learn

@@ -205,6 +205,65 @@ TEST(BtsTest, RootValuesOfTwoObjectTwoActionToy) {
   EXPECT_DOUBLE_EQ(q[1], 15.0);
 }
 
+TEST(BtsTest, SameAnglePoolingIgnoresLookAlikeBeliefsAtOtherAngles) {
+  // Track 1's frame at pi shows exactly the root's belief (L1 0) and track 0's
+  // frame at 0 is 0.1 away: both within delta 0.15 of the root (track 0, pi/2),
+  // so Algorithm 3 pools them. Track 1's frame cannot go to pi (it is there),
+  // track 0's frame cannot go to 0, so only Q(0) mixes in track 1's value of
+  // going to 0 from pi (right at once, +10 ...), which lifts it above -5. With
+  // pool_same_angle no other belief sits at pi/2: the root keeps its own
+  // (-5, 15) of RootValuesOfTwoObjectTwoActionToy.
+  const ObjectModel m = ToyModel({0.0, kPi});
+  const std::vector<BeliefTrack> train = {
+      Track(0, {{0.0, {0.4f, 0.6f}}, {kPi / 2, {0.45f, 0.55f}}, {kPi, {0.9f, 0.1f}}}),
+      Track(0, {{0.0, {0.9f, 0.1f}}, {kPi, {0.45f, 0.55f}}})};
+  BtsOptions o;
+  o.gamma = 0.5;
+  o.reward = 10;
+  o.epsilon = 12;
+  o.rollouts_per_root = 0;
+  const BtsResult pooled = RunBts(m, train, o);
+  ASSERT_EQ(pooled.root_q.size(), 5u);
+  EXPECT_GT(pooled.root_q[1][0], -4.0);
+  EXPECT_DOUBLE_EQ(pooled.root_q[1][1], 15.0);
+  o.pool_same_angle = true;
+  const BtsResult same = RunBts(m, train, o);
+  EXPECT_DOUBLE_EQ(same.root_q[1][0], -5.0);
+  EXPECT_DOUBLE_EQ(same.root_q[1][1], 15.0);
+}
+
+TEST(BtsTest, OnlineQPlansWithTheTrainingHypothesisNotTheTestTrack) {
+  // The live state is on a test track of the other label whose future frames
+  // differ, but its belief at pi/2 equals the training frame's: the Q values
+  // are those of the training track's tree, (-5, 15) with two levels left.
+  // With one level left only the immediate reward counts: going to 0 fuses
+  // (0.45, 0.55) x (0.4, 0.6), still wrong (-10); pi gives (0.405, 0.055),
+  // right (+10).
+  const ObjectModel m = ToyModel({0.0, kPi});
+  const std::vector<BeliefTrack> train = {
+      Track(0, {{0.0, {0.4f, 0.6f}}, {kPi / 2, {0.45f, 0.55f}}, {kPi, {0.9f, 0.1f}}})};
+  const BeliefTrack test =
+      Track(1, {{0.0, {0.1f, 0.9f}}, {kPi / 2, {0.45f, 0.55f}}, {kPi, {0.2f, 0.8f}}});
+  BtsOptions o;
+  o.gamma = 0.5;
+  o.reward = 10;
+  o.epsilon = 12;
+  SimState s;
+  s.Start(&test, 1);
+  const std::vector<double> q2 = OnlineBtsQ(m, train, s, o, 2);
+  ASSERT_EQ(q2.size(), 2u);
+  EXPECT_DOUBLE_EQ(q2[0], -5.0);
+  EXPECT_DOUBLE_EQ(q2[1], 15.0);
+  const std::vector<double> q1 = OnlineBtsQ(m, train, s, o, 1);
+  EXPECT_DOUBLE_EQ(q1[0], -10.0);
+  EXPECT_DOUBLE_EQ(q1[1], 10.0);
+  // After moving to pi the position pi is visited: its Q is NaN.
+  s.Observe(2);
+  const std::vector<double> q = OnlineBtsQ(m, train, s, o, 1);
+  EXPECT_FALSE(std::isnan(q[0]));
+  EXPECT_TRUE(std::isnan(q[1]));
+}
+
 TEST(DqlTest, BeatsRandomOnAToyWhereOnlyOnePoseIsInformative) {
   ObjectModel m = ToyModel({0.0, kPi / 2, kPi});
   std::vector<BeliefTrack> train;

@@ -1,0 +1,46 @@
+// rubi-train's command implementations shared by train_main.cc (the CLI)
+// and train_run.cc (train, eval): the parsed arguments and the runs.
+#ifndef RUBI_MODELS_AOR_LEARN_TRAIN_CLI_H_
+#define RUBI_MODELS_AOR_LEARN_TRAIN_CLI_H_
+
+#include <chrono>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "models/aor_learn/eval.h"
+#include "models/aor_learn/germs.h"
+#include "models/aor_learn/procedural.h"
+
+namespace rubi::aor::learn::cli {
+
+namespace fs = std::filesystem;
+
+struct Args {
+  fs::path coil = "../shared/data/objects/coil20", data, out;
+  uint64_t seed = 1;
+  int seeds = 5;
+  int train_seeds = 3;  // `seeds`: retrain under seeds 1..train_seeds
+  int lstm_hidden = 128, lstm_epochs = 3, dql_iterations = 4000, max_actions = 5;
+  int lstm_batch = 64, rollouts_per_root = 2, pool_nearest = 32;
+  double lstm_lr = 2e-3, bts_temperature = 0.3;
+  bool validate = true, validate_only = false, pool_same_angle = true;
+  std::string lstm_input = "ranked_context";
+  fs::path docs;
+  std::string name = "coil20-aor";  // model name prefix: NAME-i1, NAME-i2, NAME-i3
+  ProceduralOptions procedural;
+  GermsImportOptions germs;
+};
+
+void Log(const std::string& s);
+double Since(std::chrono::steady_clock::time_point t);
+// 60/40 object split of the novel-object experiment: true = novel.
+std::vector<bool> NovelMask(int C, uint64_t seed);
+absl::Status RunTrain(const Args& a);
+// Appends every table row it computed to `out` when not null.
+absl::Status RunEval(const Args& a, std::vector<EvalResult>* out = nullptr);
+
+}  // namespace rubi::aor::learn::cli
+
+#endif  // RUBI_MODELS_AOR_LEARN_TRAIN_CLI_H_

@@ -1,0 +1,336 @@
+// rubi-train train and eval (docs/aor-learning.md sections 5 and 6).
+#include <fstream>
+#include <map>
+#include <optional>
+#include <random>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "models/aor_learn/pipeline.h"
+#include "models/aor_learn/train_cli.h"
+#include "models/aor_learn/validation.h"
+#include "nlohmann/json.hpp"
+#include "spdlog/spdlog.h"
+
+namespace rubi::aor::learn::cli {
+
+void Log(const std::string& s) { spdlog::info("{}", s); }
+
+double Since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+std::vector<bool> NovelMask(int C, uint64_t seed) {
+  // 60/40 object split: true = novel (held out from policy training).
+  std::vector<int> idx(C);
+  for (int i = 0; i < C; ++i) idx[i] = i;
+  std::mt19937_64 rng(seed + 606);
+  std::shuffle(idx.begin(), idx.end(), rng);
+  std::vector<bool> novel(C, false);
+  for (int i = 0; i < C * 2 / 5; ++i) novel[idx[i]] = true;
+  return novel;
+}
+
+absl::Status RunTrain(const Args& a) {
+  const auto t0 = std::chrono::steady_clock::now();
+  absl::StatusOr<TrackDataset> ds = ReadTrackDataset(a.data);
+  if (!ds.ok()) return ds.status();
+  Log(absl::StrFormat("data: %d tracks, %d labels (%.1fs)", ds->tracks.size(), ds->labels.size(),
+                      Since(t0)));
+  absl::StatusOr<std::vector<Eigen::MatrixXf>> feats = ComputeFeatures(*ds, Log);
+  if (!feats.ok()) return feats.status();
+  fs::create_directories(a.out);
+  const int C = static_cast<int>(ds->labels.size());
+  ObservationFitOptions fo;
+  ModelBuildOptions mo;
+  BtsOptions bo;
+  bo.seed = a.seed;
+  bo.rollouts_per_root = a.rollouts_per_root;
+  bo.softmax_temperature = a.bts_temperature;
+  bo.pool_nearest = a.pool_nearest;
+  bo.max_neighbours = std::max(bo.max_neighbours, a.pool_nearest);
+  bo.pool_same_angle = a.pool_same_angle;
+  bo.input = a.lstm_input == "posterior"           ? PolicyInput::kPosterior
+             : a.lstm_input == "posterior_context" ? PolicyInput::kPosteriorContext
+                                                   : PolicyInput::kRankedContext;
+  LstmOptions lo;
+  lo.batch = a.lstm_batch;
+  lo.lr = a.lstm_lr;
+  lo.seed = a.seed;
+  lo.hidden = a.lstm_hidden;
+  lo.epochs = a.lstm_epochs;
+  DqlOptions dqo;
+  dqo.seed = a.seed;
+  dqo.iterations = a.dql_iterations;
+  nlohmann::json report;
+  std::vector<std::vector<float>> weights;
+  std::optional<Pca> pca;
+  std::map<std::string, LearnedPolicy> policies;
+  for (int iter = 1; iter <= 3; ++iter) {
+    auto ti = std::chrono::steady_clock::now();
+    ObservationFit fit = FitObservation(*ds, *feats, pca ? &*pca : nullptr, weights, fo);
+    pca = fit.classifier.pca;
+    Log(absl::StrFormat(
+        "i%d observation: out-of-fold accuracy %.3f, test accuracy %.3f, temperature %.3f "
+        "(OOF NLL %.3f -> %.3f) (%.1fs)",
+        iter, fit.oof_accuracy, fit.test_accuracy, fit.temperature, fit.oof_nll_t1, fit.oof_nll_t,
+        Since(ti)));
+    ObjectModel model = BuildObjectModel(*ds, fit.train, mo);
+    model.name = absl::StrCat(a.name, "-i", iter);
+    if (iter == 1 && !a.validate_only) {
+      ti = std::chrono::steady_clock::now();
+      LearnedPolicy dql;
+      dql.kind = LearnedPolicy::Kind::kQNetwork;
+      dql.description = "deep Q-learning on naive Bayes beliefs (chapter 4)";
+      dql.qnet = std::make_shared<QNetworkWeights>(TrainDql(model, fit.train, dqo, Log));
+      policies["dql"] = dql;
+      Log(absl::StrFormat("dql trained (%.1fs)", Since(ti)));
+      // Chapters 4-5's 10 relative offsets: the same classifier and beliefs,
+      // DQL only (BTS over 10 actions x 5 levels is not tractable here).
+      ti = std::chrono::steady_clock::now();
+      ModelBuildOptions mr = mo;
+      mr.absolute_actions = false;
+      ObjectModel rel = BuildObjectModel(*ds, fit.train, mr);
+      rel.name = absl::StrCat(a.name, "-i1-relative");
+      LearnedPolicy rdql = dql;
+      rdql.description = "deep Q-learning on naive Bayes beliefs, 10 relative offsets (chapter 4)";
+      rdql.qnet = std::make_shared<QNetworkWeights>(TrainDql(rel, fit.train, dqo, Log));
+      rel.learned_policies["dql"] = rdql;
+      rel.default_policy = "dql";
+      absl::Status rst = SaveModelDir(
+          rel, fit.classifier, a.out / "model-i1-relative",
+          absl::StrCat("# ", rel.name,
+                       "\n\nIteration-1 classifier with the 10 relative offsets "
+                       "+-pi/64 ... +-pi/4 (targets clamped to the range); policy dql.\n"));
+      if (!rst.ok()) return rst;
+      Log(absl::StrFormat("dql (relative actions) trained, wrote %s (%.1fs)",
+                          (a.out / "model-i1-relative").string(), Since(ti)));
+    }
+    ti = std::chrono::steady_clock::now();
+    BtsResult bts = RunBts(model, fit.train, bo, Log);
+    Log(absl::StrFormat(
+        "i%d bts: h %d, delta %.4f, %d rollouts, %d/%d roots with unequal action "
+        "values, mean tree %.1f nodes (max %.0f), %.2f ms/root (%.1fs)",
+        iter, bts.height, bts.delta, bts.rollouts.size(), bts.informative_roots, bts.root_q.size(),
+        bts.mean_nodes, bts.max_nodes, bts.ms_per_root, Since(ti)));
+    ti = std::chrono::steady_clock::now();
+    const std::string pname = iter == 1 ? "lstm" : absl::StrCat("lstm-i", iter);
+    LearnedPolicy lp;
+    lp.kind = LearnedPolicy::Kind::kLstm;
+    lp.description = absl::StrCat("LSTM 3x", lo.hidden, " on BTS rollouts, iteration ", iter);
+    LstmTrainStats ls;
+    lp.lstm = std::make_shared<LstmWeights>(TrainLstmPolicy(
+        bts.rollouts, C, static_cast<int>(model.actions.size()), bo.input, lo, Log, &ls));
+    policies[pname] = lp;
+    Log(absl::StrFormat("%s trained: imitation of BTS's best actions %.3f (%.1fs)", pname,
+                        ls.imitation, Since(ti)));
+    report[absl::StrCat("i", iter, "_lstm")] = {{"epoch_loss", ls.epoch_loss},
+                                                {"imitation_train", ls.imitation}};
+    if (iter == 1 && a.validate) {
+      // Policy choices are made here, on held-out training tracks (never on test).
+      nlohmann::json vj;
+      for (auto [kind, kname] : {std::pair{ValidationKind::kGrasps, "grasps"},
+                                 std::pair{ValidationKind::kObjects, "objects"},
+                                 std::pair{ValidationKind::kAngleBlock, "angle-block"}}) {
+        ti = std::chrono::steady_clock::now();
+        absl::StatusOr<ValidationReport> v = ValidateLstm(model, fit.train, bts.rollouts, bo.input,
+                                                          lo, kind, a.max_actions, a.seeds, bo);
+        if (!v.ok()) return v.status();
+        for (int arm = 0; arm < kNumArms; ++arm) {
+          auto d = [&](const std::vector<std::vector<double>>& x, int n) {
+            return 100 * (x[arm][n] - v->random[arm][n]);
+          };
+          Log(absl::StrFormat(
+              "validation (held-out %s, %s arm), minus random after 1 / 2 actions: lstm %+.1f / "
+              "%+.1f, sequential %+.1f / %+.1f, infogain %+.1f / %+.1f",
+              kname, ArmName(static_cast<Arm>(arm)), d(v->lstm, 1), d(v->lstm, 2),
+              d(v->sequential, 1), d(v->sequential, 2), d(v->infogain, 1), d(v->infogain, 2)));
+        }
+        Log(absl::StrFormat("validation (held-out %s): imitation train %.3f, held out %.3f (%.1fs)",
+                            kname, v->imitation_train, v->imitation_val, Since(ti)));
+        vj[kname] = {{"lstm", v->lstm},
+                     {"random", v->random},
+                     {"sequential", v->sequential},
+                     {"infogain", v->infogain},
+                     {"imitation_train", v->imitation_train},
+                     {"imitation_val", v->imitation_val},
+                     {"epoch_loss", v->epoch_loss}};
+      }
+      report["validation"] = vj;
+      if (a.validate_only) {
+        std::ofstream(a.out / "train_report.json") << report.dump(2) << "\n";
+        Log(absl::StrFormat("train: --validate-only, stopped after validation (%.1fs)", Since(t0)));
+        return absl::OkStatus();
+      }
+    }
+    if (iter == 1) {
+      // Novel objects: the policy learns from 60% of the objects only.
+      const std::vector<bool> novel = NovelMask(C, a.seed);
+      std::vector<BeliefTrack> seen;
+      for (const auto& t : fit.train)
+        if (!novel[t.label]) seen.push_back(t);
+      BtsResult nb = RunBts(model, seen, bo, {});
+      LearnedPolicy np = lp;
+      np.description = "LSTM on BTS rollouts of 60% of the objects (novel-object experiment)";
+      np.lstm = std::make_shared<LstmWeights>(
+          TrainLstmPolicy(nb.rollouts, C, static_cast<int>(model.actions.size()), bo.input, lo));
+      policies["lstm-novel60"] = np;
+      nlohmann::json nj = nlohmann::json::array();
+      for (int c = 0; c < C; ++c)
+        if (novel[c]) nj.push_back(ds->labels[c]);
+      report["novel_objects"] = nj;
+      Log("lstm-novel60 trained");
+    }
+    report[absl::StrCat("i", iter)] = {
+        {"oof_accuracy", fit.oof_accuracy}, {"test_accuracy", fit.test_accuracy},
+        {"temperature", fit.temperature},   {"bts_height", bts.height},
+        {"bts_delta", bts.delta},           {"bts_mean_nodes", bts.mean_nodes},
+        {"bts_max_nodes", bts.max_nodes},   {"bts_ms_per_root", bts.ms_per_root},
+        {"rollouts", bts.rollouts.size()}};
+    model.learned_policies = policies;
+    model.default_policy = pname;
+    const fs::path dir = a.out / (iter == 3 ? std::string("model") : absl::StrCat("model-i", iter));
+    const std::string card = absl::StrCat(
+        "# ", model.name, "\n\nTrained by `rubi-train` on ", a.data.string(), " (seed ", a.seed,
+        ").\nObservation model iteration ", iter,
+        " (HOG + thumbnail -> PCA -> logistic regression, temperature ", fit.temperature,
+        ").\nSingle-view test accuracy ", fit.test_accuracy,
+        ".\nPolicies dql and lstm were trained on iteration-1 beliefs; lstm-iK on iteration K.\n");
+    absl::Status st = SaveModelDir(model, fit.classifier, dir, card);
+    if (!st.ok()) return st;
+    Log(absl::StrCat("wrote ", dir.string()));
+    // eq. 6.15 weights for the next iteration, relative to their mean, on top of a
+    // base weight of 1 so that frames no rollout reaches keep counting.
+    weights = bts.image_weight;
+    double s = 0, n = 0;
+    for (const auto& t : weights)
+      for (float w : t)
+        if (w > 0) s += w, n += 1;
+    const double mean = n > 0 ? s / n : 1;
+    for (auto& t : weights)
+      for (float& w : t) w = static_cast<float>(1.0 + w / mean);
+  }
+  report["train_seconds"] = Since(t0);
+  std::ofstream(a.out / "train_report.json") << report.dump(2) << "\n";
+  Log(absl::StrFormat("train: done in %.1fs", Since(t0)));
+  return absl::OkStatus();
+}
+
+absl::Status RunEval(const Args& a, std::vector<EvalResult>* out) {
+  const auto t0 = std::chrono::steady_clock::now();
+  absl::StatusOr<TrackDataset> ds = ReadTrackDataset(a.data, false);
+  if (!ds.ok()) return ds.status();
+  std::vector<std::shared_ptr<const ObjectModel>> models;
+  std::vector<std::vector<BeliefTrack>> tests;
+  for (const char* name : {"model-i1", "model-i2", "model"}) {
+    auto m = LoadObjectModel(a.out / name);
+    if (!m.ok()) return m.status();
+    auto tb = TestBeliefs(*ds, a.out / name);
+    if (!tb.ok()) return tb.status();
+    models.push_back(*m);
+    tests.push_back(*std::move(tb));
+  }
+  Log(absl::StrFormat("eval: test beliefs from 3 model directories (%.1fs)", Since(t0)));
+  std::vector<EvalRow> rows = {
+      Row("random", models[0], &tests[0], "random"),
+      Row("sequential", models[0], &tests[0], "sequential"),
+      Row("infogain", models[0], &tests[0], "infogain"),
+      Row("dql", models[0], &tests[0], "dql"),
+      Row("lstm", models[0], &tests[0], "lstm"),
+      Row("lstm-i2", models[1], &tests[1], "lstm-i2"),
+      Row("lstm-i3", models[2], &tests[2], "lstm-i3"),
+      Row("random (i3 classifier)", models[2], &tests[2], "random"),
+      Row("random NB revisits", models[0], &tests[0], "random", BeliefUpdateKind::kNaiveBayes,
+          false),
+      Row("random DR (Dirichlet, revisits)", models[0], &tests[0], "random",
+          BeliefUpdateKind::kDirichlet, false),
+      Row("random DN (Dirichlet, non-repeated)", models[0], &tests[0], "random",
+          BeliefUpdateKind::kDirichlet, true),
+  };
+  // Pure BTS (upper reference) plans over the training beliefs: the
+  // iteration-1 out-of-fold beliefs, recomputed here (deterministic, as in train).
+  absl::StatusOr<std::vector<Eigen::MatrixXf>> feats = ComputeFeatures(*ds);
+  if (!feats.ok()) return feats.status();
+  const ObservationFit fit1 = FitObservation(*ds, *feats, nullptr, {}, ObservationFitOptions{});
+  BtsOptions bo;
+  bo.pool_nearest = a.pool_nearest;
+  std::vector<EvalResult> results;
+  for (int arm = 0; arm < kNumArms; ++arm) {
+    for (const auto& r : rows) {
+      auto res = Evaluate(r, static_cast<Arm>(arm), a.max_actions, a.seeds);
+      if (!res.ok()) return res.status();
+      results.push_back(*res);
+    }
+    const auto tb = std::chrono::steady_clock::now();
+    auto bres = EvaluateOnlineBts("bts online (reference)", *models[0], fit1.train, tests[0],
+                                  static_cast<Arm>(arm), a.max_actions, bo);
+    if (!bres.ok()) return bres.status();
+    results.push_back(*bres);
+    Log(absl::StrFormat("eval: online BTS, %s arm, %d starts, %.2f ms per start (%.1fs)",
+                        ArmName(static_cast<Arm>(arm)), bres->starts,
+                        1000 * Since(tb) / std::max(1, bres->starts), Since(tb)));
+    Log(absl::StrFormat("eval: %s arm done (%.1fs)", ArmName(static_cast<Arm>(arm)), Since(t0)));
+  }
+  // Novel objects (policy trained on the other 60%).
+  const std::vector<bool> novel = NovelMask(static_cast<int>(ds->labels.size()), a.seed);
+  std::vector<EvalResult> novel_res;
+  for (int arm = 0; arm < kNumArms; ++arm) {
+    for (auto [n, p] : {std::pair{"random (novel objects)", "random"},
+                        {"lstm-novel60 (novel objects)", "lstm-novel60"},
+                        {"lstm, all objects (novel objects)", "lstm"}}) {
+      EvalRow r = Row(n, models[0], &tests[0], p);
+      r.object_mask = novel;
+      auto res = Evaluate(r, static_cast<Arm>(arm), a.max_actions, a.seeds);
+      if (!res.ok()) return res.status();
+      novel_res.push_back(*res);
+    }
+  }
+  // The 10 relative offsets (model-i1-relative, same classifier as model-i1).
+  std::vector<EvalResult> rel_res;
+  auto rel = LoadObjectModel(a.out / "model-i1-relative");
+  if (!rel.ok()) return rel.status();
+  for (int arm = 0; arm < kNumArms; ++arm) {
+    for (const char* p : {"random", "sequential", "infogain", "dql"}) {
+      auto res = Evaluate(Row(absl::StrCat(p, " (relative)"), *rel, &tests[0], p),
+                          static_cast<Arm>(arm), a.max_actions, a.seeds);
+      if (!res.ok()) return res.status();
+      rel_res.push_back(*res);
+    }
+  }
+  const std::string md = ResultsMarkdown(results), nmd = ResultsMarkdown(novel_res),
+                    rmd = ResultsMarkdown(rel_res);
+  std::printf("%s\nNovel objects:\n%s\nRelative actions:\n%s\n", md.c_str(), nmd.c_str(),
+              rmd.c_str());
+  const fs::path dst = a.docs.empty() ? a.out : a.docs;
+  fs::create_directories(dst);
+  std::ofstream(a.out / "results.md") << md << "\n### Novel objects\n"
+                                      << nmd << "\n### Relative actions\n"
+                                      << rmd;
+  std::vector<EvalResult> all = results;
+  all.insert(all.end(), novel_res.begin(), novel_res.end());
+  all.insert(all.end(), rel_res.begin(), rel_res.end());
+  absl::Status st = WriteResultsCsv(all, a.out / "results.csv");
+  if (!st.ok()) return st;
+  std::vector<EvalResult> main_rows;
+  for (const auto& r : results)
+    if (r.name.find("random ") != 0 || r.name == "random (i3 classifier)") main_rows.push_back(r);
+  for (int arm = 0; arm < kNumArms; ++arm) {
+    st = WriteResultsPlot(
+        main_rows, arm,
+        absl::StrCat("COIL-20 GERMS-like benchmark, ", ArmName(static_cast<Arm>(arm)),
+                     " arm: accuracy vs actions"),
+        dst / absl::StrCat("aor-accuracy-", ArmName(static_cast<Arm>(arm)), ".png"));
+    if (!st.ok()) return st;
+    st = WriteResultsPlot(
+        rel_res, arm,
+        absl::StrCat("COIL-20, ", ArmName(static_cast<Arm>(arm)),
+                     " arm, 10 relative offsets: accuracy vs actions"),
+        dst / absl::StrCat("aor-accuracy-relative-", ArmName(static_cast<Arm>(arm)), ".png"));
+    if (!st.ok()) return st;
+  }
+  Log(absl::StrFormat("eval: wrote results.md, results.csv and plots in %.1fs", Since(t0)));
+  if (out != nullptr) out->insert(out->end(), all.begin(), all.end());
+  return absl::OkStatus();
+}
+
+}  // namespace rubi::aor::learn::cli
