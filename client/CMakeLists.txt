@@ -5,7 +5,7 @@ target_link_libraries(rubi_client PUBLIC rubi_proto gRPC::grpc++ absl::status ab
 
 add_executable(rubictl rubictl.cc rubictl_faces.cc rubictl_aor_images.cc rubictl_analytics.cc)
 # rubi_faces brings OpenCV, which reads the image formats the daemon does not take encoded.
-target_link_libraries(rubictl PRIVATE rubi_client rubi_models rubi_faces rubi_aor_learn CLI11::CLI11
+target_link_libraries(rubictl PRIVATE rubi_client rubi_credential rubi_models rubi_faces rubi_aor_learn CLI11::CLI11
   absl::strings absl::str_format absl::time nlohmann_json::nlohmann_json)
 # The end-to-end tests and the demo need rubi-sim whenever they need rubictl.
 add_dependencies(rubictl rubi-sim)

@@ -1,6 +1,7 @@
 // C++ client for rubid's rubi.v1.ActiveRecognition service.
 //
-// RubiClient owns one grpc::Channel (with explicit max message sizes) and puts
+// RubiClient owns one grpc::Channel (with explicit max message sizes and the
+// optional bearer token, ClientOptions::token) and puts
 // a deadline on every call (ClientOptions::timeout; streams get
 // stream_timeout for their whole life). Each wrapper returns absl::StatusOr;
 // a gRPC error becomes an absl::Status with the same code and message, so
@@ -36,7 +37,23 @@ struct ClientOptions {
   std::chrono::milliseconds timeout{5000};
   std::chrono::milliseconds stream_timeout{std::chrono::minutes(10)};
   int max_message_bytes = 16 * 1024 * 1024;
+  // Sent on every call of the channel as `authorization: Bearer <token>`
+  // (rubid's credentials, docs/configuration.md); empty sends nothing.
+  std::string token;
 };
+
+// An insecure channel that adds `authorization: Bearer <token>` to every call
+// made on it (by any stub) when `token` is non-empty. A client interceptor,
+// because gRPC refuses call credentials on an insecure channel.
+std::shared_ptr<grpc::Channel> MakeChannel(const std::string& target,
+                                           const grpc::ChannelArguments& args,
+                                           const std::string& token);
+
+// Reads a token file (surrounding whitespace dropped); NOT_FOUND when it
+// cannot be read, INVALID_ARGUMENT when it is empty. `flag` names the option
+// in messages.
+absl::StatusOr<std::string> ReadTokenFile(const std::string& path,
+                                          const std::string& flag = "--token-file");
 
 // Keeps the gRPC code and message.
 absl::Status ToAbslStatus(const grpc::Status& status);

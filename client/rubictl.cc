@@ -1,6 +1,7 @@
 // rubictl: command-line client for rubid.
 //
-//   rubictl [--target HOST:PORT] [--timeout S] health
+//   rubictl [--target HOST:PORT] [--timeout S] [--token-file F] health
+//   rubictl credential new --name N --role robot|teacher|admin [--out-token FILE]
 //   rubictl models [--model M]
 //   rubictl episode --model M --policy P --tracks FILE --track ID [...]
 //   rubictl run --model M --tracks FILE --policy P1,P2 --episodes N --max-steps K [...]
@@ -13,9 +14,21 @@
 // (docs/belief-tracks.md): the daemon chooses each action, and the next view
 // is the track's frame nearest to the action's target angle. Every number
 // `run` prints comes from the daemon's answers.
+// --token-file sends the file's token as `authorization: Bearer <token>` on
+// every call (rubid's credentials, docs/configuration.md). `credential new`
+// talks to no daemon: it prints a credentials-file entry (the token's
+// SHA-256) on stdout and writes the token to --out-token (mode 0600), or
+// prints it on stderr's last line when no file is given.
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cctype>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <functional>
 #include <memory>
@@ -30,10 +43,11 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "client/rubi_client.h"
-#include "client/rubictl_aor_images.h"
 #include "client/rubictl_analytics.h"
+#include "client/rubictl_aor_images.h"
 #include "client/rubictl_faces.h"
 #include "models/aor/tracks.h"
+#include "server/credential.h"
 
 namespace {
 
@@ -312,6 +326,53 @@ int CmdRun(RubiClient& client, const EpisodeArgs& base, const std::string& polic
   return 0;
 }
 
+// Names go into YAML and log lines unquoted by readers, so keep them plain.
+bool ValidCredentialName(const std::string& name) {
+  if (name.empty() || name.size() > 64) return false;
+  for (char c : name) {
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' || c == '.')) {
+      return false;
+    }
+  }
+  return true;
+}
+
+int CmdCredentialNew(const std::string& name, const std::string& role_name,
+                     const std::string& out_token) {
+  if (!ValidCredentialName(name)) {
+    return Fail(absl::InvalidArgumentError(absl::StrFormat(
+        "--name '%s' must be 1-64 characters of letters, digits, '-', '_' or '.'", name)));
+  }
+  auto role = rubi::server::ParseRole(role_name);
+  if (!role.ok()) return Fail(role.status());
+  auto token = rubi::server::NewToken();
+  if (!token.ok()) return Fail(token.status());
+  if (!out_token.empty()) {
+    // O_EXCL: never overwrite (or follow a link to) an existing file.
+    int fd = open(out_token.c_str(), O_WRONLY | O_CREAT | O_EXCL, 0600);
+    if (fd < 0) {
+      return Fail(absl::FailedPreconditionError(
+          absl::StrFormat("cannot create --out-token %s (%s); it must not exist yet", out_token,
+                          std::strerror(errno))));
+    }
+    const std::string line = *token + "\n";
+    const bool written = write(fd, line.data(), line.size()) == static_cast<ssize_t>(line.size());
+    if (close(fd) != 0 || !written) {
+      return Fail(absl::UnavailableError(absl::StrCat("cannot write --out-token ", out_token)));
+    }
+  }
+  std::printf(
+      "%s",
+      rubi::server::CredentialEntryYaml(name, *role, rubi::server::HashToken(*token)).c_str());
+  if (out_token.empty()) {
+    std::fprintf(stderr, "token (give it to the client; it is not stored anywhere):\n%s\n",
+                 token->c_str());
+  } else {
+    std::fprintf(stderr, "token written to %s (mode 0600)\n", out_token.c_str());
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -323,6 +384,20 @@ int main(int argc, char** argv) {
   app.add_option("--timeout", timeout_s, "Deadline of each call, seconds")
       ->check(CLI::Range(0.001, 3600.0))
       ->capture_default_str();
+  std::string token_file;
+  app.add_option("--token-file", token_file,
+                 "File holding a credential's token, sent as 'authorization: Bearer <token>'");
+
+  std::string cred_name, cred_role, cred_out;
+  CLI::App* credential = app.add_subcommand("credential", "Make credentials for rubid");
+  credential->require_subcommand(1);
+  CLI::App* cred_new =
+      credential->add_subcommand("new", "Print a credentials-file entry for a new random token");
+  cred_new->add_option("--name", cred_name, "Credential name (logged on denials)")->required();
+  cred_new->add_option("--role", cred_role, "robot|teacher|admin")
+      ->required()
+      ->check(CLI::IsMember({"robot", "teacher", "admin"}));
+  cred_new->add_option("--out-token", cred_out, "Write the token here (mode 0600, new file)");
 
   CLI::App* health = app.add_subcommand("health", "grpc.health.v1 check of the daemon");
   std::string models_filter;
@@ -390,6 +465,12 @@ int main(int argc, char** argv) {
   CLI::App* analytics_cmd = rubi::client::AddAnalyticsCommand(app, &analytics_args);
 
   CLI11_PARSE(app, argc, argv);
+  if (cred_new->parsed()) return CmdCredentialNew(cred_name, cred_role, cred_out);
+  if (!token_file.empty()) {
+    auto token = rubi::client::ReadTokenFile(token_file);
+    if (!token.ok()) return Fail(token.status());
+    options.token = *token;
+  }
   options.timeout = std::chrono::milliseconds(static_cast<int64_t>(timeout_s * 1000));
   RubiClient client(options);
   if (health->parsed()) return CmdHealth(client);

@@ -188,7 +188,7 @@ if [[ -x "$robot_sim" && -f "$demo_photos/sample1.jpg" ]]; then
        --crops-dir "$dir/crops" >"$dir/robot-sim.log" 2>&1; then
     tail -n 3 "$dir/robot-sim.log"
     echo "== RUBIGram: P(x) per child, then P(x,y) and the chance-corrected P(x,y)-P(x)P(y) per pair (first rows; the teacher dashboard, rubi-dashboard, draws it)"
-    "$rubictl" --target "$target" analytics rubigram --classroom demo-classroom | head -n 20
+    "$rubictl" --target "$target" analytics rubigram --classroom demo-classroom | awk 'NR <= 20'  # reads it all: head would SIGPIPE rubictl under pipefail
   else
     echo "demo: the classroom session failed; its log:" >&2
     cat "$dir/robot-sim.log" >&2

@@ -1,6 +1,14 @@
+# rubi_credential: token hashing and generation, shared with rubictl (no gRPC).
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
+add_library(rubi_credential STATIC credential.cc)
+target_include_directories(rubi_credential PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(rubi_credential PUBLIC OpenSSL::Crypto absl::status absl::statusor
+  absl::str_format)
+
 # rubi_server: everything rubid is made of except main(), so tests can run the
 # service in-process. rubid: the daemon.
 add_library(rubi_server STATIC
+  auth.cc
   config.cc
   episode_store.cc
   handlers.cc
@@ -28,6 +36,7 @@ target_link_libraries(rubi_server PUBLIC
   rubi_faces
   rubi_analytics
   SQLite::SQLite3
+  rubi_credential
   gRPC::grpc++
   gRPC::grpc++_reflection
   prometheus-cpp::core

@@ -18,6 +18,10 @@ grpc::ServerUnaryReactor* ActiveRecognitionService::Finish(grpc::CallbackServerC
 grpc::ServerUnaryReactor* ActiveRecognitionService::StartEpisode(
     grpc::CallbackServerContext* context, const v1::StartEpisodeRequest* request,
     v1::StartEpisodeResponse* response) {
+  if (auto* r =
+          DenyUnary(*auth_, context, Audience::kRobot, "rubi.v1.ActiveRecognition/StartEpisode")) {
+    return r;
+  }
   absl::Time started = absl::Now();
   return Finish(context, Method::kStartEpisode, started,
                 handlers_->StartEpisode(*request, Access::kUnary, response));
@@ -26,6 +30,8 @@ grpc::ServerUnaryReactor* ActiveRecognitionService::StartEpisode(
 grpc::ServerUnaryReactor* ActiveRecognitionService::Observe(grpc::CallbackServerContext* context,
                                                             const v1::ObserveRequest* request,
                                                             v1::ObserveResponse* response) {
+  if (auto* r = DenyUnary(*auth_, context, Audience::kRobot, "rubi.v1.ActiveRecognition/Observe"))
+    return r;
   absl::Time started = absl::Now();
   return Finish(context, Method::kObserve, started,
                 handlers_->Observe(*request, request->episode_id(), Access::kUnary, response));
@@ -34,6 +40,10 @@ grpc::ServerUnaryReactor* ActiveRecognitionService::Observe(grpc::CallbackServer
 grpc::ServerUnaryReactor* ActiveRecognitionService::EndEpisode(grpc::CallbackServerContext* context,
                                                                const v1::EndEpisodeRequest* request,
                                                                v1::EndEpisodeResponse* response) {
+  if (auto* r =
+          DenyUnary(*auth_, context, Audience::kRobot, "rubi.v1.ActiveRecognition/EndEpisode")) {
+    return r;
+  }
   absl::Time started = absl::Now();
   return Finish(
       context, Method::kEndEpisode, started,
@@ -43,13 +53,21 @@ grpc::ServerUnaryReactor* ActiveRecognitionService::EndEpisode(grpc::CallbackSer
 grpc::ServerUnaryReactor* ActiveRecognitionService::GetModelInfo(
     grpc::CallbackServerContext* context, const v1::GetModelInfoRequest* request,
     v1::GetModelInfoResponse* response) {
+  if (auto* r = DenyUnary(*auth_, context, Audience::kAnyRole,
+                          "rubi.v1.ActiveRecognition/GetModelInfo")) {
+    return r;
+  }
   absl::Time started = absl::Now();
   return Finish(context, Method::kGetModelInfo, started,
                 handlers_->GetModelInfo(*request, response));
 }
 
 grpc::ServerBidiReactor<v1::EpisodeStreamRequest, v1::EpisodeStreamResponse>*
-ActiveRecognitionService::StreamEpisode(grpc::CallbackServerContext* /*context*/) {
+ActiveRecognitionService::StreamEpisode(grpc::CallbackServerContext* context) {
+  if (auto* r = DenyBidi<v1::EpisodeStreamRequest, v1::EpisodeStreamResponse>(
+          *auth_, context, Audience::kRobot, "rubi.v1.ActiveRecognition/StreamEpisode")) {
+    return r;
+  }
   return new EpisodeStreamReactor(handlers_, metrics_);
 }
 

@@ -3,11 +3,14 @@
 // blocking) and finished immediately; StreamEpisode gets one
 // EpisodeStreamReactor per stream (server/episode_stream.h). The request
 // bodies live in server/handlers.h; this layer only times the call, records
-// its metrics and maps the status (server/status.h).
+// its metrics and maps the status (server/status.h). Every call first passes
+// the credentials check (server/auth.h): episodes are robot-facing,
+// GetModelInfo is open to any role.
 #ifndef RUBI_SERVER_ACTIVE_RECOGNITION_SERVICE_H_
 #define RUBI_SERVER_ACTIVE_RECOGNITION_SERVICE_H_
 
 #include "rubi/v1/active_recognition.grpc.pb.h"
+#include "server/auth.h"
 #include "server/handlers.h"
 #include "server/metrics.h"
 
@@ -15,8 +18,8 @@ namespace rubi::server {
 
 class ActiveRecognitionService final : public v1::ActiveRecognition::CallbackService {
  public:
-  ActiveRecognitionService(Handlers* handlers, Metrics* metrics)
-      : handlers_(handlers), metrics_(metrics) {}
+  ActiveRecognitionService(Handlers* handlers, Metrics* metrics, const Authenticator* auth)
+      : handlers_(handlers), metrics_(metrics), auth_(auth) {}
 
   grpc::ServerUnaryReactor* StartEpisode(grpc::CallbackServerContext* context,
                                          const v1::StartEpisodeRequest* request,
@@ -40,6 +43,7 @@ class ActiveRecognitionService final : public v1::ActiveRecognition::CallbackSer
 
   Handlers* handlers_;
   Metrics* metrics_;
+  const Authenticator* auth_;
 };
 
 }  // namespace rubi::server

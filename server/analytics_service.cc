@@ -91,8 +91,12 @@ absl::StatusOr<std::vector<an::TrialCounts>> Counts(sqlite3* db, const std::stri
 
 }  // namespace
 
-grpc::Status AnalyticsService::GetRubiGram(grpc::ServerContext*, const v1::GetRubiGramRequest* req,
-                                           v1::RubiGram* resp) {
+grpc::Status AnalyticsService::GetRubiGram(grpc::ServerContext* ctx,
+                                           const v1::GetRubiGramRequest* req, v1::RubiGram* resp) {
+  if (absl::Status a = auth_->Check(*ctx, Audience::kTeacher, "rubi.v1.Analytics/GetRubiGram");
+      !a.ok()) {
+    return ToGrpcStatus(a);
+  }
   auto range = ToRange(req->range());
   if (!range.ok()) return ToGrpcStatus(range.status());
   if (req->weighting() > v1::RUBIGRAM_WEIGHTING_SECONDS || req->weighting() < 0) {
@@ -160,9 +164,14 @@ grpc::Status AnalyticsService::GetRubiGram(grpc::ServerContext*, const v1::GetRu
   return grpc::Status::OK;
 }
 
-grpc::Status AnalyticsService::GetActivityPreferences(grpc::ServerContext*,
+grpc::Status AnalyticsService::GetActivityPreferences(grpc::ServerContext* ctx,
                                                       const v1::GetActivityPreferencesRequest* req,
                                                       v1::ActivityPreferences* resp) {
+  if (absl::Status a =
+          auth_->Check(*ctx, Audience::kTeacher, "rubi.v1.Analytics/GetActivityPreferences");
+      !a.ok()) {
+    return ToGrpcStatus(a);
+  }
   auto range = ToRange(req->range());
   if (!range.ok()) return ToGrpcStatus(range.status());
   auto channel = ToChannel(req->channel());
@@ -202,9 +211,14 @@ void ToProto(const an::Correlation& c, v1::Correlation* o) {
 }
 }  // namespace
 
-grpc::Status AnalyticsService::CompareWithRatings(grpc::ServerContext*,
+grpc::Status AnalyticsService::CompareWithRatings(grpc::ServerContext* ctx,
                                                   const v1::CompareWithRatingsRequest* req,
                                                   v1::RatingsComparison* resp) {
+  if (absl::Status a =
+          auth_->Check(*ctx, Audience::kTeacher, "rubi.v1.Analytics/CompareWithRatings");
+      !a.ok()) {
+    return ToGrpcStatus(a);
+  }
   auto range = ToRange(req->range());
   if (!range.ok()) return ToGrpcStatus(range.status());
   an::Score score = an::Score::kRawCount;
@@ -267,9 +281,14 @@ grpc::Status AnalyticsService::CompareWithRatings(grpc::ServerContext*,
   return grpc::Status::OK;
 }
 
-grpc::Status AnalyticsService::GetExpressionTimeline(grpc::ServerContext*,
+grpc::Status AnalyticsService::GetExpressionTimeline(grpc::ServerContext* ctx,
                                                      const v1::GetExpressionTimelineRequest* req,
                                                      v1::ExpressionTimeline* resp) {
+  if (absl::Status a =
+          auth_->Check(*ctx, Audience::kTeacher, "rubi.v1.Analytics/GetExpressionTimeline");
+      !a.ok()) {
+    return ToGrpcStatus(a);
+  }
   auto range = ToRange(req->range());
   if (!range.ok()) return ToGrpcStatus(range.status());
   auto channel = ToChannel(req->channel());

@@ -13,13 +13,14 @@
 #define RUBI_SERVER_ANALYTICS_SERVICE_H_
 
 #include "rubi/v1/analytics.grpc.pb.h"
+#include "server/auth.h"
 #include "server/face_store.h"
 
 namespace rubi::server {
 
 class AnalyticsService final : public v1::Analytics::Service {
  public:
-  explicit AnalyticsService(FaceStore* store) : store_(store) {}
+  AnalyticsService(FaceStore* store, const Authenticator* auth) : store_(store), auth_(auth) {}
 
   grpc::Status GetRubiGram(grpc::ServerContext* ctx, const v1::GetRubiGramRequest* req,
                            v1::RubiGram* resp) override;
@@ -35,6 +36,7 @@ class AnalyticsService final : public v1::Analytics::Service {
 
  private:
   FaceStore* store_;
+  const Authenticator* auth_;
 };
 
 }  // namespace rubi::server

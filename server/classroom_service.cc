@@ -114,9 +114,13 @@ absl::StatusOr<std::vector<Activity>> LoadActivities(sqlite3* db, const std::str
   return out;
 }
 
-grpc::Status ClassroomService::StartActivity(grpc::ServerContext*,
+grpc::Status ClassroomService::StartActivity(grpc::ServerContext* ctx,
                                              const v1::StartActivityRequest* req,
                                              v1::StartActivityResponse* resp) {
+  if (absl::Status a = auth_->Check(*ctx, Audience::kRobot, "rubi.v1.Classroom/StartActivity");
+      !a.ok()) {
+    return ToGrpcStatus(a);
+  }
   if (req->kind() < v1::ACTIVITY_KIND_SONG || req->kind() > v1::ACTIVITY_KIND_IDLE) {
     return ToGrpcStatus(absl::InvalidArgumentError(absl::StrCat(
         "kind = ", req->kind(), " is not one of song, game, give_and_take, idle (1-4)")));
@@ -165,8 +169,13 @@ grpc::Status ClassroomService::StartActivity(grpc::ServerContext*,
   return grpc::Status::OK;
 }
 
-grpc::Status ClassroomService::EndActivity(grpc::ServerContext*, const v1::EndActivityRequest* req,
+grpc::Status ClassroomService::EndActivity(grpc::ServerContext* ctx,
+                                           const v1::EndActivityRequest* req,
                                            v1::EndActivityResponse* resp) {
+  if (absl::Status a = auth_->Check(*ctx, Audience::kRobot, "rubi.v1.Classroom/EndActivity");
+      !a.ok()) {
+    return ToGrpcStatus(a);
+  }
   auto id = ParseActivityId(req->activity_id());
   if (!id.ok()) return ToGrpcStatus(id.status());
   if (!req->has_end_time()) return ToGrpcStatus(absl::InvalidArgumentError("end_time is missing"));
@@ -196,9 +205,13 @@ grpc::Status ClassroomService::EndActivity(grpc::ServerContext*, const v1::EndAc
   return ToGrpcStatus(st);
 }
 
-grpc::Status ClassroomService::ListActivities(grpc::ServerContext*,
+grpc::Status ClassroomService::ListActivities(grpc::ServerContext* ctx,
                                               const v1::ListActivitiesRequest* req,
                                               v1::ListActivitiesResponse* resp) {
+  if (absl::Status a = auth_->Check(*ctx, Audience::kAnyRole, "rubi.v1.Classroom/ListActivities");
+      !a.ok()) {
+    return ToGrpcStatus(a);
+  }
   auto range = ToRange(req->range());
   if (!range.ok()) return ToGrpcStatus(range.status());
   absl::Status st = store_->WithDatabase([&](sqlite3* db) -> absl::Status {

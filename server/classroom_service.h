@@ -22,6 +22,7 @@
 #include "absl/status/statusor.h"
 #include "models/analytics/records.h"
 #include "rubi/v1/classroom.grpc.pb.h"
+#include "server/auth.h"
 #include "server/face_store.h"
 
 namespace rubi::server {
@@ -42,7 +43,7 @@ absl::StatusOr<std::vector<analytics::Activity>> LoadActivities(sqlite3* db,
 
 class ClassroomService final : public v1::Classroom::Service {
  public:
-  explicit ClassroomService(FaceStore* store) : store_(store) {}
+  ClassroomService(FaceStore* store, const Authenticator* auth) : store_(store), auth_(auth) {}
 
   grpc::Status StartActivity(grpc::ServerContext* ctx, const v1::StartActivityRequest* req,
                              v1::StartActivityResponse* resp) override;
@@ -53,6 +54,7 @@ class ClassroomService final : public v1::Classroom::Service {
 
  private:
   FaceStore* store_;
+  const Authenticator* auth_;
 };
 
 }  // namespace rubi::server

@@ -39,7 +39,7 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   std::vector<std::string> unknown;
   UnknownKeys(root,
               {"listen", "metrics_listen", "port_file", "metrics_port_file", "log_level", "models",
-               "episodes", "grpc", "faces", "store", "privacy"},
+               "episodes", "grpc", "faces", "store", "privacy", "auth"},
               "", &unknown);
   YAML::Node episodes = root["episodes"];
   if (episodes && episodes.IsMap()) {
@@ -63,6 +63,10 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   YAML::Node privacy = root["privacy"];
   if (privacy && privacy.IsMap()) {
     UnknownKeys(privacy, {"store_thumbnails"}, "privacy.", &unknown);
+  }
+  YAML::Node auth = root["auth"];
+  if (auth && auth.IsMap()) {
+    UnknownKeys(auth, {"credentials_file", "allow_unauthenticated"}, "auth.", &unknown);
   }
   if (!unknown.empty()) {
     return absl::InvalidArgumentError(
@@ -101,6 +105,10 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   }
   if (store) Read(store, "path", &c.store_path);
   if (privacy) Read(privacy, "store_thumbnails", &c.store_thumbnails);
+  if (auth) {
+    Read(auth, "credentials_file", &c.credentials_file);
+    Read(auth, "allow_unauthenticated", &c.allow_unauthenticated);
+  }
   return c;
 }
 
@@ -147,6 +155,11 @@ std::optional<int> ParseFlags(int argc, char** argv, Flags* flags) {
   app.add_option("--store", flags->store_path, "SQLite store file (\":memory:\" for tests)");
   app.add_option("--store-thumbnails", flags->store_thumbnails,
                  "Keep a small face thumbnail with each sighting (default false)");
+  app.add_option("--credentials-file", flags->credentials_file,
+                 "YAML list of {name, role, token_sha256} (rubictl credential new); every call "
+                 "but health then needs 'authorization: Bearer <token>'");
+  app.add_option("--allow-unauthenticated", flags->allow_unauthenticated,
+                 "Serve a non-loopback --listen without a credentials file (default false)");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -199,6 +212,8 @@ absl::StatusOr<Config> BuildConfig(const Flags& flags) {
   if (flags.stream_drop_policy) c.stream_drop_policy = *flags.stream_drop_policy;
   if (flags.store_path) c.store_path = *flags.store_path;
   if (flags.store_thumbnails) c.store_thumbnails = *flags.store_thumbnails;
+  if (flags.credentials_file) c.credentials_file = *flags.credentials_file;
+  if (flags.allow_unauthenticated) c.allow_unauthenticated = *flags.allow_unauthenticated;
   if (absl::Status s = ValidateConfig(c); !s.ok()) return s;
   return c;
 }
@@ -276,18 +291,52 @@ absl::Status ValidateConfig(const Config& c) {
   return absl::OkStatus();
 }
 
+bool IsLoopbackListen(const std::string& listen) {
+  std::string host = listen;
+  const size_t colon = listen.rfind(':');
+  if (colon != std::string::npos) host = listen.substr(0, colon);
+  if (host == "localhost" || host == "[::1]") return true;
+  // 127.0.0.0/8, written as four dotted decimal numbers.
+  if (host.rfind("127.", 0) != 0) return false;
+  int parts = 1;
+  for (char ch : host) {
+    if (ch == '.') {
+      ++parts;
+    } else if (ch < '0' || ch > '9') {
+      return false;
+    }
+  }
+  return parts == 4 && host.back() != '.';
+}
+
+absl::Status ValidateAuthExposure(const Config& c) {
+  if (!c.credentials_file.empty() || c.allow_unauthenticated || IsLoopbackListen(c.listen)) {
+    return absl::OkStatus();
+  }
+  return absl::FailedPreconditionError(absl::StrFormat(
+      "listen %s is not a loopback address and no credentials are configured: anyone who can "
+      "reach it could read and change children's face data. Set auth.credentials_file "
+      "(--credentials-file; `rubictl credential new` makes entries), or set "
+      "auth.allow_unauthenticated: true (--allow-unauthenticated true) if something in front of "
+      "rubid authenticates callers",
+      c.listen));
+}
+
 std::string ConfigSummary(const Config& c) {
   return absl::StrFormat(
       "listen=%s metrics_listen=%s models=[%s] idle_timeout=%gs capacity=%d "
       "default_max_steps=%d max_message_bytes=%d shutdown_grace=%gs log_level=%s faces=%s "
       "detector=%s identity=%s net_backend=%s faceapi_dir=%s face_workers=%d max_pixels=%d "
       "store=%s "
-      "store_thumbnails=%s",
+      "store_thumbnails=%s auth=%s",
       c.listen, c.metrics_listen.empty() ? "(disabled)" : c.metrics_listen,
       absl::StrJoin(c.model_dirs, ", "), c.idle_timeout_seconds, c.max_episodes,
       c.default_max_steps, c.max_message_bytes, c.shutdown_grace_seconds, c.log_level,
       c.faces_enabled, c.face_detector, c.face_identity, c.face_net_backend, c.faceapi_dir,
-      c.face_workers, c.max_pixels, c.store_path, c.store_thumbnails ? "true" : "false");
+      c.face_workers, c.max_pixels, c.store_path, c.store_thumbnails ? "true" : "false",
+      !c.credentials_file.empty() ? c.credentials_file
+      : c.allow_unauthenticated   ? "(unauthenticated, allowed)"
+                                  : "(none)");
 }
 
 }  // namespace rubi::server

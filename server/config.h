@@ -45,6 +45,10 @@ struct Config {
   std::string store_path = "var/rubi.db";
   // privacy
   bool store_thumbnails = false;
+  // auth (server/auth.h): no file means no checks, allowed only on loopback
+  // unless allow_unauthenticated (ValidateAuthExposure).
+  std::string credentials_file;
+  bool allow_unauthenticated = false;
 };
 
 // Flags as given on the command line; unset ones leave the file's value.
@@ -60,6 +64,8 @@ struct Flags {
   std::optional<int64_t> max_pixels;
   std::optional<double> max_clock_skew;
   std::optional<bool> store_thumbnails;
+  std::optional<std::string> credentials_file;
+  std::optional<bool> allow_unauthenticated;
 };
 
 // Parses argv. Returns nullopt to go on; otherwise the process exit code
@@ -70,6 +76,14 @@ std::optional<int> ParseFlags(int argc, char** argv, Flags* flags);
 absl::StatusOr<Config> BuildConfig(const Flags& flags);
 absl::StatusOr<Config> ParseConfigYaml(const std::string& yaml_text, const std::string& origin);
 absl::Status ValidateConfig(const Config& config);
+
+// True when the host of `listen` (host:port) is 127.0.0.0/8, [::1] or localhost.
+bool IsLoopbackListen(const std::string& listen);
+// A daemon without auth.credentials_file answers anyone who can reach it, so
+// that is allowed only on a loopback address or with allow_unauthenticated;
+// otherwise FAILED_PRECONDITION saying what to configure. RubidServer::Start
+// runs it (kept out of ValidateConfig, which judges values one by one).
+absl::Status ValidateAuthExposure(const Config& config);
 
 // One line for the startup log.
 std::string ConfigSummary(const Config& config);

@@ -146,6 +146,13 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()) {
                           .Help("Enrolled people, all classrooms")
                           .Register(*registry_)
                           .Add({});
+  auto& denied = prometheus::BuildCounter()
+                     .Name("rubi_auth_denied_total")
+                     .Help("Calls refused by the credentials check, by reason")
+                     .Register(*registry_);
+  constexpr const char* kReasons[kNumAuthDenials] = {"missing", "unknown_token", "role"};
+  for (int i = 0; i < kNumAuthDenials; ++i)
+    auth_denied_[i] = &denied.Add({{"reason", kReasons[i]}});
 }
 
 Metrics::~Metrics() = default;
@@ -156,6 +163,7 @@ void Metrics::Stage(FrameStage stage, double seconds) {
   stages_[static_cast<int>(stage)]->Observe(seconds);
 }
 void Metrics::StreamFramesDropped(int n) { stream_dropped_->Increment(n); }
+void Metrics::AuthDenied(AuthDenial reason) { auth_denied_[static_cast<int>(reason)]->Increment(); }
 void Metrics::SetPeopleEnrolled(int64_t n) { people_enrolled_->Set(static_cast<double>(n)); }
 
 absl::Status Metrics::Serve(const std::string& listen) {

@@ -15,6 +15,8 @@
 //                                             expression | store | total
 //   rubi_stream_frames_dropped_total          StreamFrames frames replaced (DROP_OLDEST)
 //   rubi_people_enrolled                      enrolled people, all classrooms
+//   rubi_auth_denied_total{reason}            calls refused by server/auth.h: missing |
+//                                             unknown_token | role
 //
 // Every labelled child is created in the constructor and cached, so the hot
 // path is an atomic add with no hashing; label values come from fixed sets
@@ -66,6 +68,9 @@ enum class FrameOutcome {
 inline constexpr int kNumFrameOutcomes = 5;
 FrameOutcome FrameOutcomeOf(absl::StatusCode code);
 
+enum class AuthDenial { kMissing, kUnknownToken, kRole };
+inline constexpr int kNumAuthDenials = 3;
+
 enum class FrameStage { kDecode, kDetect, kLandmarks, kIdentity, kExpression, kStore, kTotal };
 inline constexpr int kNumFrameStages = 7;
 
@@ -90,6 +95,7 @@ class Metrics {
   void Stage(FrameStage stage, double seconds);
   void StreamFramesDropped(int n);
   void SetPeopleEnrolled(int64_t n);
+  void AuthDenied(AuthDenial reason);
 
   // Text exposition format, as /metrics would serve it.
   std::string Scrape() const;
@@ -112,6 +118,7 @@ class Metrics {
   std::array<prometheus::Histogram*, kNumFrameStages> stages_{};
   prometheus::Counter* stream_dropped_ = nullptr;
   prometheus::Gauge* people_enrolled_ = nullptr;
+  std::array<prometheus::Counter*, kNumAuthDenials> auth_denied_{};
 };
 
 }  // namespace rubi::server

@@ -28,6 +28,8 @@ grpc::ServerUnaryReactor* OffloadUnary(grpc::CallbackServerContext* context, Wor
 grpc::ServerUnaryReactor* PerceptionService::AnalyzeFrame(grpc::CallbackServerContext* context,
                                                           const v1::Frame* request,
                                                           v1::FrameAnalysis* response) {
+  if (auto* r = DenyUnary(*auth_, context, Audience::kRobot, "rubi.v1.Perception/AnalyzeFrame"))
+    return r;
   // Analysed on the pool; answered from the store's committer once the
   // sightings are durable, so the pool thread never waits for the fsync.
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
@@ -47,13 +49,19 @@ grpc::ServerUnaryReactor* PerceptionService::AnalyzeFrame(grpc::CallbackServerCo
 }
 
 grpc::ServerBidiReactor<v1::Frame, v1::FrameAnalysis>* PerceptionService::StreamFrames(
-    grpc::CallbackServerContext* /*context*/) {
+    grpc::CallbackServerContext* context) {
+  if (auto* r = DenyBidi<v1::Frame, v1::FrameAnalysis>(*auth_, context, Audience::kRobot,
+                                                       "rubi.v1.Perception/StreamFrames")) {
+    return r;
+  }
   return new FrameStreamReactor(engine_, pool_, metrics_, default_policy_);
 }
 
 grpc::ServerUnaryReactor* PeopleService::EnrollPerson(grpc::CallbackServerContext* context,
                                                       const v1::EnrollPersonRequest* request,
                                                       v1::Person* response) {
+  if (auto* r = DenyUnary(*auth_, context, Audience::kTeacher, "rubi.v1.People/EnrollPerson"))
+    return r;
   FaceEngine* engine = engine_;
   return OffloadUnary(context, pool_, metrics_, Method::kEnrollPerson, [engine, request, response] {
     return engine->EnrollPerson(*request, response);
@@ -63,6 +71,8 @@ grpc::ServerUnaryReactor* PeopleService::EnrollPerson(grpc::CallbackServerContex
 grpc::ServerUnaryReactor* PeopleService::AddImages(grpc::CallbackServerContext* context,
                                                    const v1::AddImagesRequest* request,
                                                    v1::Person* response) {
+  if (auto* r = DenyUnary(*auth_, context, Audience::kTeacher, "rubi.v1.People/AddImages"))
+    return r;
   FaceEngine* engine = engine_;
   return OffloadUnary(context, pool_, metrics_, Method::kAddImages, [engine, request, response] {
     return engine->AddImages(*request, response);
@@ -72,6 +82,8 @@ grpc::ServerUnaryReactor* PeopleService::AddImages(grpc::CallbackServerContext* 
 grpc::ServerUnaryReactor* PeopleService::ListPeople(grpc::CallbackServerContext* context,
                                                     const v1::ListPeopleRequest* request,
                                                     v1::ListPeopleResponse* response) {
+  if (auto* r = DenyUnary(*auth_, context, Audience::kTeacher, "rubi.v1.People/ListPeople"))
+    return r;
   FaceEngine* engine = engine_;
   return OffloadUnary(context, pool_, metrics_, Method::kListPeople, [engine, request, response] {
     return engine->ListPeople(*request, response);
@@ -81,6 +93,8 @@ grpc::ServerUnaryReactor* PeopleService::ListPeople(grpc::CallbackServerContext*
 grpc::ServerUnaryReactor* PeopleService::DeletePerson(grpc::CallbackServerContext* context,
                                                       const v1::DeletePersonRequest* request,
                                                       v1::DeletePersonResponse* response) {
+  if (auto* r = DenyUnary(*auth_, context, Audience::kTeacher, "rubi.v1.People/DeletePerson"))
+    return r;
   FaceEngine* engine = engine_;
   return OffloadUnary(context, pool_, metrics_, Method::kDeletePerson, [engine, request, response] {
     return engine->DeletePerson(*request, response);
@@ -90,6 +104,7 @@ grpc::ServerUnaryReactor* PeopleService::DeletePerson(grpc::CallbackServerContex
 grpc::ServerUnaryReactor* PeopleService::Relabel(grpc::CallbackServerContext* context,
                                                  const v1::RelabelRequest* request,
                                                  v1::RelabelResponse* response) {
+  if (auto* r = DenyUnary(*auth_, context, Audience::kTeacher, "rubi.v1.People/Relabel")) return r;
   FaceEngine* engine = engine_;
   return OffloadUnary(context, pool_, metrics_, Method::kRelabel,
                       [engine, request, response] { return engine->Relabel(*request, response); });

@@ -4,12 +4,15 @@
 // finished from there, so gRPC's callback threads never block. StreamFrames
 // gets one FrameStreamReactor per stream (server/perception_stream.h). The
 // bodies live in server/face_engine.h; this layer times calls, records
-// rubi_rpc_* metrics and maps statuses (server/status.h).
+// rubi_rpc_* metrics and maps statuses (server/status.h). Credentials
+// (server/auth.h) are checked first: Perception is robot-facing, People
+// teacher-facing.
 #ifndef RUBI_SERVER_PERCEPTION_SERVICE_H_
 #define RUBI_SERVER_PERCEPTION_SERVICE_H_
 
 #include "rubi/v1/people.grpc.pb.h"
 #include "rubi/v1/perception.grpc.pb.h"
+#include "server/auth.h"
 #include "server/face_engine.h"
 #include "server/metrics.h"
 #include "server/worker_pool.h"
@@ -19,8 +22,12 @@ namespace rubi::server {
 class PerceptionService final : public v1::Perception::CallbackService {
  public:
   PerceptionService(FaceEngine* engine, WorkerPool* pool, Metrics* metrics,
-                    v1::DropPolicy default_policy)
-      : engine_(engine), pool_(pool), metrics_(metrics), default_policy_(default_policy) {}
+                    v1::DropPolicy default_policy, const Authenticator* auth)
+      : engine_(engine),
+        pool_(pool),
+        metrics_(metrics),
+        default_policy_(default_policy),
+        auth_(auth) {}
 
   grpc::ServerUnaryReactor* AnalyzeFrame(grpc::CallbackServerContext* context,
                                          const v1::Frame* request,
@@ -33,12 +40,13 @@ class PerceptionService final : public v1::Perception::CallbackService {
   WorkerPool* pool_;
   Metrics* metrics_;
   v1::DropPolicy default_policy_;
+  const Authenticator* auth_;
 };
 
 class PeopleService final : public v1::People::CallbackService {
  public:
-  PeopleService(FaceEngine* engine, WorkerPool* pool, Metrics* metrics)
-      : engine_(engine), pool_(pool), metrics_(metrics) {}
+  PeopleService(FaceEngine* engine, WorkerPool* pool, Metrics* metrics, const Authenticator* auth)
+      : engine_(engine), pool_(pool), metrics_(metrics), auth_(auth) {}
 
   grpc::ServerUnaryReactor* EnrollPerson(grpc::CallbackServerContext* context,
                                          const v1::EnrollPersonRequest* request,
@@ -60,6 +68,7 @@ class PeopleService final : public v1::People::CallbackService {
   FaceEngine* engine_;
   WorkerPool* pool_;
   Metrics* metrics_;
+  const Authenticator* auth_;
 };
 
 }  // namespace rubi::server

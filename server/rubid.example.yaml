@@ -30,3 +30,8 @@ store:
   path: /var/lib/rubi/rubi.db  # SQLite (WAL): people, features, activities, sightings
 privacy:
   store_thumbnails: false      # no face image is ever written unless this is true
+auth:
+  # Required here because listen is not loopback; `rubictl credential new --name robot-1
+  # --role robot --out-token robot-1.token >> /etc/rubi/credentials.yaml` adds an entry.
+  credentials_file: /etc/rubi/credentials.yaml
+  allow_unauthenticated: false # true: serve a non-loopback listen without credentials

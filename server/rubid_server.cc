@@ -98,10 +98,12 @@ absl::Status RubidServer::StartFaces() {
   pool_ = std::make_unique<WorkerPool>(workers);
   perception_service_ = std::make_unique<PerceptionService>(
       face_engine_.get(), pool_.get(), &metrics_,
-      config_.stream_drop_policy == "wait" ? v1::DROP_POLICY_WAIT : v1::DROP_POLICY_DROP_OLDEST);
-  people_service_ = std::make_unique<PeopleService>(face_engine_.get(), pool_.get(), &metrics_);
-  classroom_service_ = std::make_unique<ClassroomService>(face_store_.get());
-  analytics_service_ = std::make_unique<AnalyticsService>(face_store_.get());
+      config_.stream_drop_policy == "wait" ? v1::DROP_POLICY_WAIT : v1::DROP_POLICY_DROP_OLDEST,
+      auth_.get());
+  people_service_ =
+      std::make_unique<PeopleService>(face_engine_.get(), pool_.get(), &metrics_, auth_.get());
+  classroom_service_ = std::make_unique<ClassroomService>(face_store_.get(), auth_.get());
+  analytics_service_ = std::make_unique<AnalyticsService>(face_store_.get(), auth_.get());
   return absl::OkStatus();
 }
 
@@ -111,7 +113,25 @@ RubidServer::RubidServer(const Config& config, std::unique_ptr<ModelRegistry> mo
 
 absl::StatusOr<std::unique_ptr<RubidServer>> RubidServer::Start(
     const Config& config, std::unique_ptr<ModelRegistry> models, const Clock* clock) {
+  if (absl::Status st = ValidateAuthExposure(config); !st.ok()) return st;
   auto s = std::unique_ptr<RubidServer>(new RubidServer(config, std::move(models), clock));
+  if (!config.credentials_file.empty()) {
+    auto auth = Authenticator::FromFile(config.credentials_file, &s->metrics_);
+    if (!auth.ok()) return auth.status();
+    s->auth_ = *std::move(auth);
+    int per_role[3] = {0, 0, 0};
+    for (const Credential& c : s->auth_->credentials()) ++per_role[static_cast<int>(c.role)];
+    spdlog::info("credentials: {} from {} (robot {}, teacher {}, admin {})",
+                 s->auth_->credentials().size(), config.credentials_file, per_role[0], per_role[1],
+                 per_role[2]);
+  } else {
+    s->auth_ = Authenticator::Open();
+    spdlog::warn(
+        "no credentials file (auth.credentials_file): every caller that reaches {} may read and "
+        "change face data{}",
+        config.listen,
+        IsLoopbackListen(config.listen) ? " (loopback only)" : " (auth.allow_unauthenticated)");
+  }
   s->metrics_.SetModelsLoaded(static_cast<int>(s->models_->models().size()));
   if (!config.metrics_listen.empty()) {
     if (absl::Status st = s->metrics_.Serve(config.metrics_listen); !st.ok()) return st;
@@ -124,7 +144,8 @@ absl::StatusOr<std::unique_ptr<RubidServer>> RubidServer::Start(
   s->store_ = std::make_unique<EpisodeStore>(store_options, clock, s->metrics_.StoreHooks());
   s->handlers_ = std::make_unique<Handlers>(s->models_.get(), s->store_.get(), &s->metrics_, clock,
                                             config.default_max_steps, config.max_pixels);
-  s->service_ = std::make_unique<ActiveRecognitionService>(s->handlers_.get(), &s->metrics_);
+  s->service_ =
+      std::make_unique<ActiveRecognitionService>(s->handlers_.get(), &s->metrics_, s->auth_.get());
   if (absl::Status st = s->StartFaces(); !st.ok()) return st;
 
   grpc::EnableDefaultHealthCheckService(true);

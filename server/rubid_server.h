@@ -4,9 +4,10 @@
 // rubi.v1.People: FaceStore, FacePipeline, FaceEngine, WorkerPool). main.cc runs one; tests run one
 // in-process (with a FakeClock) on 127.0.0.1:0.
 //
-// Start() fails (no half-started server) when the address cannot be bound or
-// the metrics port is busy. Shutdown() marks health NOT_SERVING, gives
-// in-flight calls `shutdown_grace_seconds`, then cancels the rest; it is
+// Start() fails (no half-started server) when the address cannot be bound,
+// the metrics port is busy, the credentials file is unreadable or invalid, or
+// there is none and `listen` is not loopback (ValidateAuthExposure). Shutdown() marks health
+// NOT_SERVING, gives in-flight calls `shutdown_grace_seconds`, then cancels the rest; it is
 // idempotent and also run by the destructor.
 #ifndef RUBI_SERVER_RUBID_SERVER_H_
 #define RUBI_SERVER_RUBID_SERVER_H_
@@ -20,6 +21,7 @@
 #include "grpcpp/grpcpp.h"
 #include "server/active_recognition_service.h"
 #include "server/analytics_service.h"
+#include "server/auth.h"
 #include "server/classroom_service.h"
 #include "server/clock.h"
 #include "server/config.h"
@@ -48,6 +50,7 @@ class RubidServer {
   FaceStore& face_store() { return *face_store_; }
   FaceEngine& face_engine() { return *face_engine_; }
   const ModelRegistry& models() const { return *models_; }
+  const Authenticator& auth() const { return *auth_; }
 
   void Shutdown();
 
@@ -60,6 +63,7 @@ class RubidServer {
   std::unique_ptr<ModelRegistry> models_;
   const Clock* clock_;
   Metrics metrics_;
+  std::unique_ptr<Authenticator> auth_;
   std::unique_ptr<EpisodeStore> store_;
   std::unique_ptr<Handlers> handlers_;
   std::unique_ptr<ActiveRecognitionService> service_;

@@ -13,8 +13,8 @@
 //   400, NOT_FOUND 404, FAILED_PRECONDITION 409, UNAUTHENTICATED 401,
 //   PERMISSION_DENIED 403, UNAVAILABLE / DEADLINE_EXCEEDED 502, others 500.
 // - The teacher's token (if any) goes on every call as gRPC metadata
-//   `authorization: Bearer <token>`. rubid does not check it yet; checking
-//   it comes with the authentication issue.
+//   `authorization: Bearer <token>`; a rubid with a credentials file needs
+//   a teacher or admin token for People and Analytics (server/auth.h).
 // - Thread-safe: httplib calls Handle from its worker threads; the stubs
 //   and channel are shared.
 #ifndef RUBI_CLIENT_DASHBOARD_DASHBOARD_API_H_

@@ -9,5 +9,5 @@ target_link_libraries(rubi_robot_sim PUBLIC yaml-cpp nlohmann_json::nlohmann_jso
 
 add_executable(rubi-robot-sim robot_sim_main.cc)
 target_include_directories(rubi-robot-sim SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(rubi-robot-sim PRIVATE rubi_robot_sim rubi_proto gRPC::grpc++ CLI11::CLI11
+target_link_libraries(rubi-robot-sim PRIVATE rubi_robot_sim rubi_client rubi_proto gRPC::grpc++ CLI11::CLI11
   absl::time ${OpenCV_LIBS})

@@ -16,6 +16,9 @@
 // `demo` enrols the people of the face-api demo photos (a crop per detected
 // face, up to 4 per photo) and replays MakeDemoScript. Exit code 0 only
 // when every call and every frame succeeded.
+// --token-file sends a credential's token on every call; enrolment uses
+// rubi.v1.People (teacher-facing) and the replay Classroom/Perception
+// (robot-facing), so a run that enrols needs an admin credential.
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -29,6 +32,7 @@
 #include "absl/time/time.h"
 #include "client/robot_sim/session_script.h"
 #include "client/robot_sim/study.h"
+#include "client/rubi_client.h"
 #include "grpcpp/grpcpp.h"
 #include "opencv2/imgcodecs.hpp"
 #include "rubi/v1/classroom.grpc.pb.h"
@@ -51,12 +55,12 @@ struct Rpc {
   }
 };
 
-Rpc Connect(const std::string& target) {
+Rpc Connect(const std::string& target, const std::string& token) {
   grpc::ChannelArguments args;
   args.SetMaxSendMessageSize(32 << 20);
   args.SetMaxReceiveMessageSize(32 << 20);
   Rpc r;
-  r.channel = grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args);
+  r.channel = rubi::client::MakeChannel(target, args, token);
   r.classroom = v1::Classroom::NewStub(r.channel);
   r.perception = v1::Perception::NewStub(r.channel);
   r.people = v1::People::NewStub(r.channel);
@@ -279,6 +283,9 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   std::string target = "127.0.0.1:50051";
   app.add_option("--target", target, "rubid address");
+  std::string token_file;
+  app.add_option("--token-file", token_file,
+                 "file holding a credential's token, sent as 'authorization: Bearer <token>'");
   ReplayOptions ro;
   auto add_replay = [&](CLI::App* cmd) {
     cmd->add_option("--speed", ro.speed, "replay speed factor (0: as fast as possible)")
@@ -333,7 +340,16 @@ int main(int argc, char** argv) {
                 study->script.activities.size());
     return 0;
   }
-  Rpc rpc = Connect(target);
+  std::string token;
+  if (!token_file.empty()) {
+    auto read = rubi::client::ReadTokenFile(token_file);
+    if (!read.ok()) {
+      std::fprintf(stderr, "rubi-robot-sim: %s\n", std::string(read.status().message()).c_str());
+      return 2;
+    }
+    token = *read;
+  }
+  Rpc rpc = Connect(target, token);
   if (*run) {
     auto script = rubi::robot_sim::LoadSessionScript(script_path);
     if (!script.ok()) {

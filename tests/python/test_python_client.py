@@ -5,9 +5,13 @@ Generates stubs from $RUBI_PROTO_DIR (protoc + grpc_python_plugin), writes a tin
 object model directory itself (manifest.json + .npy written without numpy, per
 docs/object-model-format.md), starts $RUBID on 127.0.0.1:0 with --port-file,
 runs a whole episode, checks error codes, and stops rubid with SIGTERM.
+CredentialsTest starts a second rubid with a credentials file whose SHA-256
+hashes Python's hashlib computed, and checks the codes of calls with and
+without `authorization: Bearer <token>` metadata.
 
 Run: RUBID=build/server/rubid RUBI_PROTO_DIR=proto /usr/bin/python3 tests/python/test_python_client.py
 """
+import hashlib
 import json
 import os
 import shutil
@@ -256,6 +260,70 @@ class PythonClientTest(unittest.TestCase):
         rc = self.proc.wait(timeout=10)
         self.assertEqual(rc, 0, read_log(self.log))
         self.assertIn("shutting down", read_log(self.log))
+
+
+class CredentialsTest(unittest.TestCase):
+    TOKENS = {"robot-1": ("robot", "r0b0t-t0ken"), "teacher-1": ("teacher", "teach-t0ken")}
+
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.mkdtemp(prefix="rubi_py_auth_")
+        generate_stubs(os.environ["RUBI_PROTO_DIR"], cls.tmp)
+        global grpc, pb, pb_grpc
+        import grpc
+        from rubi.v1 import active_recognition_pb2 as pb
+        from rubi.v1 import active_recognition_pb2_grpc as pb_grpc
+        model_dir = os.path.join(cls.tmp, "pytoys")
+        write_model(model_dir)
+        creds = os.path.join(cls.tmp, "credentials.yaml")
+        with open(creds, "w") as f:
+            for name, (role, token) in cls.TOKENS.items():
+                f.write("- {name: %s, role: %s, token_sha256: %s}\n" % (
+                    name, role, hashlib.sha256(token.encode()).hexdigest()))
+        cls.proc, cls.log, port = start_rubid(cls.tmp, model_dir,
+                                              ["--credentials-file", creds])
+        cls.channel = grpc.insecure_channel("127.0.0.1:%d" % port)
+        cls.stub = pb_grpc.ActiveRecognitionStub(cls.channel)
+
+    @classmethod
+    def tearDownClass(cls):
+        PythonClientTest.tearDownClass.__func__(cls)
+
+    def bearer(self, name):
+        return [("authorization", "Bearer " + self.TOKENS[name][1])]
+
+    def code_of(self, call, *args, **kwargs):
+        try:
+            call(*args, timeout=5, **kwargs)
+        except grpc.RpcError as e:
+            return e.code(), e.details()
+        return grpc.StatusCode.OK, ""
+
+    def test_codes_by_token(self):
+        start = pb.StartEpisodeRequest(arm=pb.ARM_RIGHT, model="pytoys", max_steps=2, seed=1,
+                                       initial_wrist_angle=1.0)
+        code, details = self.code_of(self.stub.GetModelInfo, pb.GetModelInfoRequest())
+        self.assertEqual(code, grpc.StatusCode.UNAUTHENTICATED)
+        self.assertIn("missing 'authorization: Bearer <token>' metadata", details)
+        code, details = self.code_of(self.stub.GetModelInfo, pb.GetModelInfoRequest(),
+                                     metadata=[("authorization", "Bearer wrong")])
+        self.assertEqual(code, grpc.StatusCode.UNAUTHENTICATED)
+        self.assertIn("unknown token", details)
+        # GetModelInfo is read-only: any role; episodes are the robot's.
+        self.assertEqual(self.code_of(self.stub.GetModelInfo, pb.GetModelInfoRequest(),
+                                      metadata=self.bearer("teacher-1"))[0],
+                         grpc.StatusCode.OK)
+        self.assertEqual(self.code_of(self.stub.StartEpisode, start,
+                                      metadata=self.bearer("robot-1"))[0], grpc.StatusCode.OK)
+        code, details = self.code_of(self.stub.StartEpisode, start,
+                                     metadata=self.bearer("teacher-1"))
+        self.assertEqual(code, grpc.StatusCode.PERMISSION_DENIED)
+        self.assertEqual(details, "credential 'teacher-1' has role teacher; "
+                                  "rubi.v1.ActiveRecognition needs robot or admin")
+        # The token never reaches the log; the credential's name does.
+        log = read_log(self.log)
+        self.assertIn("credential 'teacher-1'", log)
+        self.assertNotIn(self.TOKENS["teacher-1"][1], log)
 
 
 if __name__ == "__main__":

@@ -93,5 +93,48 @@ TEST(ConfigTest, FaceNetBackendIsReadAndChecked) {
   EXPECT_EQ(built->face_net_backend, "xnnpack");
 }
 
+TEST(ConfigTest, AuthKeysAndFlags) {
+  auto c = ParseConfigYaml(
+      "models: [/m]\nauth: {credentials_file: /etc/rubi/creds.yaml, allow_unauthenticated: true}\n",
+      "a.yaml");
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->credentials_file, "/etc/rubi/creds.yaml");
+  EXPECT_TRUE(c->allow_unauthenticated);
+  EXPECT_THAT(ParseConfigYaml("auth: {credentials: x}\n", "a.yaml").status().message(),
+              HasSubstr("unknown configuration key(s): auth.credentials"));
+
+  const char* argv[] = {"rubid", "--credentials-file", "/c.yaml", "--allow-unauthenticated",
+                        "true",  "--model-dir",        "/m"};
+  Flags flags;
+  ASSERT_FALSE(ParseFlags(7, const_cast<char**>(argv), &flags).has_value());
+  auto built = BuildConfig(flags);
+  ASSERT_TRUE(built.ok()) << built.status();
+  EXPECT_EQ(built->credentials_file, "/c.yaml");
+  EXPECT_TRUE(built->allow_unauthenticated);
+}
+
+TEST(ConfigTest, LoopbackRuleForDaemonsWithoutCredentials) {
+  for (const char* listen : {"127.0.0.1:50051", "127.1.2.3:0", "[::1]:50051", "localhost:0"}) {
+    EXPECT_TRUE(IsLoopbackListen(listen)) << listen;
+  }
+  for (const char* listen : {"0.0.0.0:50051", "[::]:50051", "10.0.0.5:50051", "127.0.0.1.evil:1",
+                             "1127.0.0.1:5", "127.0.0:5", "unix:/tmp/rubi.sock", "rubi:50051"}) {
+    EXPECT_FALSE(IsLoopbackListen(listen)) << listen;
+  }
+  Config c;  // default listen 127.0.0.1:50051, no credentials
+  EXPECT_TRUE(ValidateAuthExposure(c).ok());
+  c.listen = "0.0.0.0:50051";
+  absl::Status s = ValidateAuthExposure(c);
+  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(s.message(), HasSubstr("listen 0.0.0.0:50051 is not a loopback address"));
+  EXPECT_THAT(s.message(), HasSubstr("Set auth.credentials_file (--credentials-file"));
+  EXPECT_THAT(s.message(), HasSubstr("auth.allow_unauthenticated: true"));
+  c.allow_unauthenticated = true;
+  EXPECT_TRUE(ValidateAuthExposure(c).ok());
+  c.allow_unauthenticated = false;
+  c.credentials_file = "/etc/rubi/creds.yaml";
+  EXPECT_TRUE(ValidateAuthExposure(c).ok());
+}
+
 }  // namespace
 }  // namespace rubi::server
