@@ -1,6 +1,10 @@
 // Config: YAML parsing, unknown keys, flag overrides, validation messages.
 #include "server/config.h"
 
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
@@ -134,6 +138,28 @@ TEST(ConfigTest, LoopbackRuleForDaemonsWithoutCredentials) {
   c.allow_unauthenticated = false;
   c.credentials_file = "/etc/rubi/creds.yaml";
   EXPECT_TRUE(ValidateAuthExposure(c).ok());
+}
+
+// The configuration the container image ships (deploy/docker/rubid.yaml) must stay valid: every
+// key known, values in range, and - since it listens on all interfaces - credentials configured.
+TEST(ConfigTest, ContainerConfigIsValid) {
+  const std::filesystem::path file =
+      std::filesystem::path(__FILE__).parent_path().parent_path().parent_path() / "deploy" /
+      "docker" / "rubid.yaml";
+  std::ifstream in(file);
+  ASSERT_TRUE(in.good()) << file;
+  std::stringstream text;
+  text << in.rdbuf();
+  auto c = ParseConfigYaml(text.str(), file.string());
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_TRUE(ValidateConfig(*c).ok()) << ValidateConfig(*c);
+  EXPECT_EQ(c->listen, "0.0.0.0:50051");
+  EXPECT_EQ(c->credentials_file, "/etc/rubi/credentials.yaml");
+  EXPECT_FALSE(c->store_thumbnails);
+  EXPECT_TRUE(ValidateAuthExposure(*c).ok());
+  Config open = *c;
+  open.credentials_file.clear();
+  EXPECT_FALSE(ValidateAuthExposure(open).ok());
 }
 
 }  // namespace

@@ -1,0 +1,16 @@
+# rubid inside the container (deploy/docker/Dockerfile). It listens on all interfaces, so it must
+# have credentials: mount the file at /etc/rubi/credentials.yaml (rubictl credential new ...,
+# docs/configuration.md "Credentials"); without it rubid refuses to start.
+listen: 0.0.0.0:50051
+metrics_listen: 0.0.0.0:9464
+models: [/usr/share/rubi/models/aor]   # add your own trained model directories here
+faces:
+  enabled: auto
+  faceapi_dir: /usr/share/rubi/models/face-api
+  net_backend: xnnpack
+store:
+  path: /var/lib/rubi/rubi.db
+privacy:
+  store_thumbnails: false
+auth:
+  credentials_file: /etc/rubi/credentials.yaml
