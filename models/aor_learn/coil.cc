@@ -37,16 +37,7 @@ std::vector<cv::Mat> LoadPhotos(const CoilOptions& o, bool test) {
 // Clutter when no photos are installed: random rectangles and ellipses.
 cv::Mat ProceduralClutter(int size, cv::RNG& rng) {
   cv::Mat m(size, size, CV_8UC3, cv::Scalar::all(rng.uniform(40, 200)));
-  for (int i = 0; i < 25; ++i) {
-    const cv::Scalar c(rng.uniform(0, 255), rng.uniform(0, 255), rng.uniform(0, 255));
-    const cv::Point p(rng.uniform(0, size), rng.uniform(0, size));
-    if (i % 2) {
-      cv::rectangle(m, p, p + cv::Point(rng.uniform(5, size / 2), rng.uniform(5, size / 2)), c, -1);
-    } else {
-      cv::ellipse(m, p, cv::Size(rng.uniform(3, size / 3), rng.uniform(3, size / 3)),
-                  rng.uniform(0, 180), 0, 360, c, -1);
-    }
-  }
+  ScatterShapes(m, 25, 5, 2, 3, rng);
   return m;
 }
 

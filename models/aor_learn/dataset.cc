@@ -9,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "nlohmann/json.hpp"
 #include "opencv2/imgcodecs.hpp"
+#include "opencv2/imgproc.hpp"
 
 namespace rubi::aor::learn {
 namespace {
@@ -215,6 +216,25 @@ absl::Status WriteTrackDataset(const TrackDataset& ds) {
   if (ec)
     return absl::InternalError(absl::StrCat(file.string(), ": rename failed: ", ec.message()));
   return absl::OkStatus();
+}
+
+void ScatterShapes(cv::Mat& m, int count, int rect_min, int rect_div, int ellipse_div,
+                   cv::RNG& rng) {
+  const int size = m.cols;
+  for (int i = 0; i < count; ++i) {
+    const cv::Scalar c(rng.uniform(0, 255), rng.uniform(0, 255), rng.uniform(0, 255));
+    const cv::Point p(rng.uniform(0, size), rng.uniform(0, size));
+    if (i % 2) {
+      cv::rectangle(m, p,
+                    p + cv::Point(rng.uniform(rect_min, size / rect_div),
+                                  rng.uniform(rect_min, size / rect_div)),
+                    c, -1);
+    } else {
+      cv::ellipse(m, p,
+                  cv::Size(rng.uniform(3, size / ellipse_div), rng.uniform(3, size / ellipse_div)),
+                  rng.uniform(0, 180), 0, 360, c, -1);
+    }
+  }
 }
 
 absl::Status AppendNoisyFrame(cv::Mat frame, double noise_sigma, cv::RNG& rng,

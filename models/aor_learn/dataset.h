@@ -64,6 +64,13 @@ absl::StatusOr<TrackDataset> ReadTrackDataset(const std::filesystem::path& dir,
 // Writes tracks.json into dataset.dir (images must already be there).
 absl::Status WriteTrackDataset(const TrackDataset& dataset);
 
+// For the synthetic datasets' clutter: draws `count` filled shapes of random colour on the square
+// `m`, alternating ellipses (semi-axes 3 .. side / ellipse_div) and rectangles (sides
+// rect_min .. side / rect_div), all drawn from `rng` in a fixed order (seeded outputs stay the
+// same).
+void ScatterShapes(cv::Mat& m, int count, int rect_min, int rect_div, int ellipse_div,
+                   cv::RNG& rng);
+
 // For the synthetic datasets (COIL adapter, procedural objects): adds Gaussian sensor noise of
 // `noise_sigma` grey levels drawn from `rng` to `frame`, writes it losslessly as
 // <dir>/img/<track.id>_<k>.png and appends it to `track` with its angle and box.

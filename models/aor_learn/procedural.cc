@@ -52,16 +52,7 @@ cv::Mat NoiseClutter(int size, cv::RNG& rng) {
   cv::Mat small(6, 6, CV_8UC3), m;
   rng.fill(small, cv::RNG::UNIFORM, 20, 235);
   cv::resize(small, m, cv::Size(size, size), 0, 0, cv::INTER_CUBIC);
-  for (int i = 0; i < 14; ++i) {
-    const cv::Scalar c(rng.uniform(0, 255), rng.uniform(0, 255), rng.uniform(0, 255));
-    const cv::Point p(rng.uniform(0, size), rng.uniform(0, size));
-    if (i % 2) {
-      cv::rectangle(m, p, p + cv::Point(rng.uniform(4, size / 3), rng.uniform(4, size / 3)), c, -1);
-    } else {
-      cv::ellipse(m, p, cv::Size(rng.uniform(3, size / 4), rng.uniform(3, size / 4)),
-                  rng.uniform(0, 180), 0, 360, c, -1);
-    }
-  }
+  ScatterShapes(m, 14, 4, 3, 4, rng);
   return m;
 }
 
