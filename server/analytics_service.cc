@@ -93,10 +93,9 @@ absl::StatusOr<std::vector<an::TrialCounts>> Counts(sqlite3* db, const std::stri
 
 grpc::Status AnalyticsService::GetRubiGram(grpc::ServerContext* ctx,
                                            const v1::GetRubiGramRequest* req, v1::RubiGram* resp) {
-  if (absl::Status a = auth_->Check(*ctx, Audience::kTeacher, "rubi.v1.Analytics/GetRubiGram");
-      !a.ok()) {
-    return ToGrpcStatus(a);
-  }
+  if (grpc::Status a = Authorize(*auth_, *ctx, Audience::kTeacher, "rubi.v1.Analytics/GetRubiGram");
+      !a.ok())
+    return a;
   auto range = ToRange(req->range());
   if (!range.ok()) return ToGrpcStatus(range.status());
   if (req->weighting() > v1::RUBIGRAM_WEIGHTING_SECONDS || req->weighting() < 0) {
@@ -167,11 +166,10 @@ grpc::Status AnalyticsService::GetRubiGram(grpc::ServerContext* ctx,
 grpc::Status AnalyticsService::GetActivityPreferences(grpc::ServerContext* ctx,
                                                       const v1::GetActivityPreferencesRequest* req,
                                                       v1::ActivityPreferences* resp) {
-  if (absl::Status a =
-          auth_->Check(*ctx, Audience::kTeacher, "rubi.v1.Analytics/GetActivityPreferences");
-      !a.ok()) {
-    return ToGrpcStatus(a);
-  }
+  if (grpc::Status a =
+          Authorize(*auth_, *ctx, Audience::kTeacher, "rubi.v1.Analytics/GetActivityPreferences");
+      !a.ok())
+    return a;
   auto range = ToRange(req->range());
   if (!range.ok()) return ToGrpcStatus(range.status());
   auto channel = ToChannel(req->channel());
@@ -214,11 +212,10 @@ void ToProto(const an::Correlation& c, v1::Correlation* o) {
 grpc::Status AnalyticsService::CompareWithRatings(grpc::ServerContext* ctx,
                                                   const v1::CompareWithRatingsRequest* req,
                                                   v1::RatingsComparison* resp) {
-  if (absl::Status a =
-          auth_->Check(*ctx, Audience::kTeacher, "rubi.v1.Analytics/CompareWithRatings");
-      !a.ok()) {
-    return ToGrpcStatus(a);
-  }
+  if (grpc::Status a =
+          Authorize(*auth_, *ctx, Audience::kTeacher, "rubi.v1.Analytics/CompareWithRatings");
+      !a.ok())
+    return a;
   auto range = ToRange(req->range());
   if (!range.ok()) return ToGrpcStatus(range.status());
   an::Score score = an::Score::kRawCount;
@@ -284,11 +281,10 @@ grpc::Status AnalyticsService::CompareWithRatings(grpc::ServerContext* ctx,
 grpc::Status AnalyticsService::GetExpressionTimeline(grpc::ServerContext* ctx,
                                                      const v1::GetExpressionTimelineRequest* req,
                                                      v1::ExpressionTimeline* resp) {
-  if (absl::Status a =
-          auth_->Check(*ctx, Audience::kTeacher, "rubi.v1.Analytics/GetExpressionTimeline");
-      !a.ok()) {
-    return ToGrpcStatus(a);
-  }
+  if (grpc::Status a =
+          Authorize(*auth_, *ctx, Audience::kTeacher, "rubi.v1.Analytics/GetExpressionTimeline");
+      !a.ok())
+    return a;
   auto range = ToRange(req->range());
   if (!range.ok()) return ToGrpcStatus(range.status());
   auto channel = ToChannel(req->channel());

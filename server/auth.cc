@@ -187,4 +187,9 @@ grpc::ServerUnaryReactor* DenyUnary(const Authenticator& auth, grpc::CallbackSer
   return reactor;
 }
 
+grpc::Status Authorize(const Authenticator& auth, const grpc::ServerContextBase& context,
+                       Audience audience, std::string_view method) {
+  return ToGrpcStatus(auth.Check(context, audience, method));
+}
+
 }  // namespace rubi::server

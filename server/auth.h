@@ -93,6 +93,11 @@ class Authenticator {
 grpc::ServerUnaryReactor* DenyUnary(const Authenticator& auth, grpc::CallbackServerContext* context,
                                     Audience audience, std::string_view method);
 
+// For synchronous handlers: the check as a grpc::Status (OK when admitted):
+//   if (grpc::Status a = Authorize(*auth_, *ctx, Audience::kTeacher, "..."); !a.ok()) return a;
+grpc::Status Authorize(const Authenticator& auth, const grpc::ServerContextBase& context,
+                       Audience audience, std::string_view method);
+
 // A bidi reactor that finishes at once with `status` and deletes itself.
 template <typename Req, typename Resp>
 class RejectedBidiReactor final : public grpc::ServerBidiReactor<Req, Resp> {
