@@ -10,19 +10,14 @@
 #include "models/aor_learn/learners.h"
 #include "models/aor_learn/nets.h"
 #include "models/aor_learn/observation.h"
+#include "tests/unit/aor_learn_test_util.h"
 
 namespace rubi::aor::learn {
 namespace {
 
 constexpr double kPi = std::numbers::pi;
 
-Eigen::MatrixXf RandomMatrix(int r, int c, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<float> n(0, 1);
-  Eigen::MatrixXf m(r, c);
-  for (int i = 0; i < m.size(); ++i) m.data()[i] = n(rng);
-  return m;
-}
+using test_util::RandomMatrix;
 
 TEST(LogRegTest, GradientMatchesFiniteDifferences) {
   const Eigen::MatrixXf z = RandomMatrix(12, 4, 1);
