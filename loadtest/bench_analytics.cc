@@ -70,6 +70,18 @@ rubi::server::SightingRecord Sighting(int64_t person, const std::string& activit
   return r;
 }
 
+// Enrols `people` toddlers "child0".. in classroom "bench"; their ids in order.
+absl::StatusOr<std::vector<int64_t>> AddChildren(rubi::server::FaceStore& store, int people) {
+  std::vector<int64_t> ids;
+  for (int p = 0; p < people; ++p) {
+    auto rec =
+        store.AddPerson("bench", absl::StrCat("child", p), "toddler", "deep", {}, absl::Now());
+    if (!rec.ok()) return rec.status();
+    ids.push_back(rec->id);
+  }
+  return ids;
+}
+
 int Fail(const absl::Status& s) {
   std::fprintf(stderr, "rubi-bench-analytics: %s\n", s.ToString().c_str());
   return 1;
@@ -128,13 +140,9 @@ int main(int argc, char** argv) {
         absl::StrCat(work_dir, "/ingest-", run.writers, "x", run.per_call, ".db");
     auto store = rubi::server::FaceStore::Open(path);
     if (!store.ok()) return Fail(store.status());
-    std::vector<int64_t> ids;
-    for (int p = 0; p < people; ++p) {
-      auto rec = (*store)->AddPerson("bench", absl::StrCat("child", p), "toddler", "deep", {},
-                                     absl::Now());
-      if (!rec.ok()) return Fail(rec.status());
-      ids.push_back(rec->id);
-    }
+    auto enrolled = AddChildren(**store, people);
+    if (!enrolled.ok()) return Fail(enrolled.status());
+    const std::vector<int64_t>& ids = *enrolled;
     const int64_t batches_before = (*store)->sighting_batches();
     std::atomic<int64_t> total{0};
     std::atomic<bool> failed{false};
@@ -176,13 +184,9 @@ int main(int argc, char** argv) {
   {
     auto store = rubi::server::FaceStore::Open(path);
     if (!store.ok()) return Fail(store.status());
-    std::vector<int64_t> ids;
-    for (int p = 0; p < people; ++p) {
-      auto rec = (*store)->AddPerson("bench", absl::StrCat("child", p), "toddler", "deep", {},
-                                     absl::Now());
-      if (!rec.ok()) return Fail(rec.status());
-      ids.push_back(rec->id);
-    }
+    auto enrolled = AddChildren(**store, people);
+    if (!enrolled.ok()) return Fail(enrolled.status());
+    const std::vector<int64_t>& ids = *enrolled;
     // Activities of 60 s with 10 s gaps, like the scripted study.
     const auto f0 = Clock::now();
     absl::Status st = (*store)->WithDatabase([&](sqlite3* db) -> absl::Status {
