@@ -93,12 +93,8 @@ absl::StatusOr<TrackDataset> BuildCoilDataset(const CoilOptions& o) {
         const int grasps = split == 0 ? o.train_grasps : o.test_grasps;
         for (int g = 0; g < grasps; ++g, ++track_index) {
           cv::RNG rng(o.seed * 1000003ULL + static_cast<uint64_t>(track_index) * 7919ULL + 17);
-          ImageTrack tr;
-          tr.id = absl::StrCat(ds.labels[obj], arm == 0 ? "_L" : "_R",
-                               split == 0 ? "_train" : "_test", g);
-          tr.label = obj;
-          tr.arm = static_cast<Arm>(arm);
-          tr.split = split == 0 ? Split::kTrain : Split::kTest;
+          ImageTrack tr = NewGraspTrack(ds.labels[obj], obj, static_cast<Arm>(arm),
+                                        split == 0 ? Split::kTrain : Split::kTest, g);
           // Per-grasp nuisances.
           const double scale = o.object_scale * rng.uniform(0.92, 1.08);
           const int obj_px = std::max(16, static_cast<int>(std::lround(S * scale)));

@@ -218,6 +218,16 @@ absl::Status WriteTrackDataset(const TrackDataset& ds) {
   return absl::OkStatus();
 }
 
+ImageTrack NewGraspTrack(const std::string& name, int label, Arm arm, Split split, int grasp) {
+  ImageTrack tr;
+  tr.id = absl::StrCat(name, arm == Arm::kLeft ? "_L" : "_R",
+                       split == Split::kTrain ? "_train" : "_test", grasp);
+  tr.label = label;
+  tr.arm = arm;
+  tr.split = split;
+  return tr;
+}
+
 void ScatterShapes(cv::Mat& m, int count, int rect_min, int rect_div, int ellipse_div,
                    cv::RNG& rng) {
   const int size = m.cols;

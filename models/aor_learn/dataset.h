@@ -64,6 +64,10 @@ absl::StatusOr<TrackDataset> ReadTrackDataset(const std::filesystem::path& dir,
 // Writes tracks.json into dataset.dir (images must already be there).
 absl::Status WriteTrackDataset(const TrackDataset& dataset);
 
+// For the synthetic datasets: an empty track of object `label` (named `name`) seen in `arm`, grasp
+// `grasp` of its split, with the id "<name>_<L|R>_<train|test><grasp>".
+ImageTrack NewGraspTrack(const std::string& name, int label, Arm arm, Split split, int grasp);
+
 // For the synthetic datasets' clutter: draws `count` filled shapes of random colour on the square
 // `m`, alternating ellipses (semi-axes 3 .. side / ellipse_div) and rectangles (sides
 // rect_min .. side / rect_div), all drawn from `rng` in a fixed order (seeded outputs stay the

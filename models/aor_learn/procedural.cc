@@ -128,12 +128,8 @@ absl::StatusOr<TrackDataset> BuildProceduralDataset(
         const int grasps = split == 0 ? o.train_grasps : o.test_grasps;
         for (int g = 0; g < grasps; ++g, ++track_index) {
           cv::RNG rng(o.seed * 1000003ULL + static_cast<uint64_t>(track_index) * 7919ULL + 29);
-          ImageTrack tr;
-          tr.id = absl::StrCat(ds.labels[obj], arm == 0 ? "_L" : "_R",
-                               split == 0 ? "_train" : "_test", g);
-          tr.label = obj;
-          tr.arm = static_cast<Arm>(arm);
-          tr.split = split == 0 ? Split::kTrain : Split::kTest;
+          ImageTrack tr = NewGraspTrack(ds.labels[obj], obj, static_cast<Arm>(arm),
+                                        split == 0 ? Split::kTrain : Split::kTest, g);
           // How the object sits in the gripper, for this grasp.
           const double yaw0 = rng.uniform(0.0, 2 * std::numbers::pi);
           const double tilt = rng.uniform(-o.max_tilt, o.max_tilt);
