@@ -94,8 +94,9 @@ absl::StatusOr<std::vector<an::TrialCounts>> Counts(sqlite3* db, const std::stri
 grpc::Status AnalyticsService::GetRubiGram(grpc::ServerContext* ctx,
                                            const v1::GetRubiGramRequest* req, v1::RubiGram* resp) {
   if (grpc::Status a = Authorize(*auth_, *ctx, Audience::kTeacher, "rubi.v1.Analytics/GetRubiGram");
-      !a.ok())
+      !a.ok()) {
     return a;
+  }
   auto range = ToRange(req->range());
   if (!range.ok()) return ToGrpcStatus(range.status());
   if (req->weighting() > v1::RUBIGRAM_WEIGHTING_SECONDS || req->weighting() < 0) {
@@ -168,8 +169,9 @@ grpc::Status AnalyticsService::GetActivityPreferences(grpc::ServerContext* ctx,
                                                       v1::ActivityPreferences* resp) {
   if (grpc::Status a =
           Authorize(*auth_, *ctx, Audience::kTeacher, "rubi.v1.Analytics/GetActivityPreferences");
-      !a.ok())
+      !a.ok()) {
     return a;
+  }
   auto range = ToRange(req->range());
   if (!range.ok()) return ToGrpcStatus(range.status());
   auto channel = ToChannel(req->channel());
@@ -214,8 +216,9 @@ grpc::Status AnalyticsService::CompareWithRatings(grpc::ServerContext* ctx,
                                                   v1::RatingsComparison* resp) {
   if (grpc::Status a =
           Authorize(*auth_, *ctx, Audience::kTeacher, "rubi.v1.Analytics/CompareWithRatings");
-      !a.ok())
+      !a.ok()) {
     return a;
+  }
   auto range = ToRange(req->range());
   if (!range.ok()) return ToGrpcStatus(range.status());
   an::Score score = an::Score::kRawCount;
@@ -283,8 +286,9 @@ grpc::Status AnalyticsService::GetExpressionTimeline(grpc::ServerContext* ctx,
                                                      v1::ExpressionTimeline* resp) {
   if (grpc::Status a =
           Authorize(*auth_, *ctx, Audience::kTeacher, "rubi.v1.Analytics/GetExpressionTimeline");
-      !a.ok())
+      !a.ok()) {
     return a;
+  }
   auto range = ToRange(req->range());
   if (!range.ok()) return ToGrpcStatus(range.status());
   auto channel = ToChannel(req->channel());

@@ -118,8 +118,9 @@ grpc::Status ClassroomService::StartActivity(grpc::ServerContext* ctx,
                                              const v1::StartActivityRequest* req,
                                              v1::StartActivityResponse* resp) {
   if (grpc::Status a = Authorize(*auth_, *ctx, Audience::kRobot, "rubi.v1.Classroom/StartActivity");
-      !a.ok())
+      !a.ok()) {
     return a;
+  }
   if (req->kind() < v1::ACTIVITY_KIND_SONG || req->kind() > v1::ACTIVITY_KIND_IDLE) {
     return ToGrpcStatus(absl::InvalidArgumentError(absl::StrCat(
         "kind = ", req->kind(), " is not one of song, game, give_and_take, idle (1-4)")));
@@ -172,8 +173,9 @@ grpc::Status ClassroomService::EndActivity(grpc::ServerContext* ctx,
                                            const v1::EndActivityRequest* req,
                                            v1::EndActivityResponse* resp) {
   if (grpc::Status a = Authorize(*auth_, *ctx, Audience::kRobot, "rubi.v1.Classroom/EndActivity");
-      !a.ok())
+      !a.ok()) {
     return a;
+  }
   auto id = ParseActivityId(req->activity_id());
   if (!id.ok()) return ToGrpcStatus(id.status());
   if (!req->has_end_time()) return ToGrpcStatus(absl::InvalidArgumentError("end_time is missing"));
@@ -208,8 +210,9 @@ grpc::Status ClassroomService::ListActivities(grpc::ServerContext* ctx,
                                               v1::ListActivitiesResponse* resp) {
   if (grpc::Status a =
           Authorize(*auth_, *ctx, Audience::kAnyRole, "rubi.v1.Classroom/ListActivities");
-      !a.ok())
+      !a.ok()) {
     return a;
+  }
   auto range = ToRange(req->range());
   if (!range.ok()) return ToGrpcStatus(range.status());
   absl::Status st = store_->WithDatabase([&](sqlite3* db) -> absl::Status {
