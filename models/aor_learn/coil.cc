@@ -43,6 +43,12 @@ cv::Mat ProceduralClutter(int size, cv::RNG& rng) {
 
 }  // namespace
 
+CoilSweep DrawCoilSweep(const CoilOptions& o, Split split, cv::RNG& rng) {
+  const int test = split == Split::kTest ? 1 : 0;
+  if (o.split == CoilSplit::kAngularRange) return CoilSweep{test * kViewsPerHalf, 1, kViewsPerHalf};
+  return CoilSweep{2 * rng.uniform(0, kViewsPerHalf) + test, 2, kViewsPerHalf / 2};
+}
+
 double OccluderFraction(const CoilOptions& o, double angle) {
   const double u = std::abs(angle / std::numbers::pi - 0.5) * 2.0;  // 0 mid, 1 at the ends
   return o.occluder_min + (o.occluder_max - o.occluder_min) * u * u;
@@ -95,6 +101,7 @@ absl::StatusOr<TrackDataset> BuildCoilDataset(const CoilOptions& o) {
           cv::RNG rng(o.seed * 1000003ULL + static_cast<uint64_t>(track_index) * 7919ULL + 17);
           ImageTrack tr = NewGraspTrack(ds.labels[obj], obj, static_cast<Arm>(arm),
                                         split == 0 ? Split::kTrain : Split::kTest, g);
+          const CoilSweep sweep = DrawCoilSweep(o, split == 0 ? Split::kTrain : Split::kTest, rng);
           // Per-grasp nuisances.
           const double scale = o.object_scale * rng.uniform(0.92, 1.08);
           const int obj_px = std::max(16, static_cast<int>(std::lround(S * scale)));
@@ -114,9 +121,10 @@ absl::StatusOr<TrackDataset> BuildCoilDataset(const CoilOptions& o) {
           } else {
             bg = ProceduralClutter(S, rng);
           }
-          for (int k = 0; k < kViewsPerHalf; ++k) {
-            const double angle = k * std::numbers::pi / (kViewsPerHalf - 1);
-            const cv::Mat& src = views[obj][split * kViewsPerHalf + k];
+          for (int k = 0; k < sweep.frames; ++k) {
+            const double angle = k * std::numbers::pi / (sweep.frames - 1);
+            const cv::Mat& src =
+                views[obj][(sweep.first_view + sweep.step * k) % (2 * kViewsPerHalf)];
             cv::Mat obj_img, mask;
             cv::resize(src, obj_img, cv::Size(obj_px, obj_px), 0, 0, cv::INTER_AREA);
             cv::threshold(obj_img, mask, 12, 255, cv::THRESH_BINARY);

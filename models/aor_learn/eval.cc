@@ -58,6 +58,7 @@ absl::StatusOr<EvalResult> Evaluate(const EvalRow& row, Arm arm, int max_actions
   const bool seeded = row.policy == "random";
   res.seeds = seeded ? seeds : 1;
   std::vector<std::vector<double>> acc(res.seeds, std::vector<double>(max_actions + 1, 0.0));
+  res.action_share.assign(max_actions, std::vector<double>(row.model->actions.size(), 0.0));
   for (int s = 0; s < res.seeds; ++s) {
     int starts = 0;
     uint64_t k = 0;
@@ -86,6 +87,7 @@ absl::StatusOr<EvalResult> Evaluate(const EvalRow& row, Arm arm, int max_actions
             for (int m = n + 1; m <= max_actions; ++m) acc[s][m] += correct;
             break;
           }
+          if (s == 0 && n < max_actions) res.action_share[n][r->next_action->index] += 1;
           f = &t.Observe(r->next_action->target_angle);
         }
         ++starts;
@@ -93,6 +95,10 @@ absl::StatusOr<EvalResult> Evaluate(const EvalRow& row, Arm arm, int max_actions
     }
     res.starts = starts;
     for (double& a : acc[s]) a /= std::max(1, starts);
+    if (s == 0) {
+      for (auto& share : res.action_share)
+        for (double& x : share) x /= std::max(1, starts);
+    }
   }
   res.mean.assign(max_actions + 1, 0.0);
   res.std.assign(max_actions + 1, 0.0);
@@ -191,6 +197,33 @@ std::string ResultsMarkdown(const std::vector<EvalResult>& results) {
     absl::StrAppend(&out, "| ", r.name, " | ", r.seeds, " |");
     for (size_t n = 0; n < r.mean.size(); ++n) {
       absl::StrAppend(&out, absl::StrFormat(" %.3f +- %.3f |", r.mean[n], r.std[n]));
+    }
+    absl::StrAppend(&out, "\n");
+  }
+  return out;
+}
+
+std::string ActionShareMarkdown(const std::vector<EvalResult>& results, const ActionSet& actions,
+                                int num_actions) {
+  std::string out;
+  int arm = -1;
+  for (const auto& r : results) {
+    if (r.action_share.size() < static_cast<size_t>(num_actions)) continue;
+    if (r.arm != arm) {
+      arm = r.arm;
+      absl::StrAppend(&out, "\n**", ArmName(static_cast<Arm>(arm)), " arm**\n\n| policy |");
+      for (int n = 1; n <= num_actions; ++n) {
+        for (double v : actions.values) absl::StrAppend(&out, absl::StrFormat(" %d: %.2f |", n, v));
+      }
+      absl::StrAppend(&out, "\n|---|");
+      for (int n = 0; n < num_actions * static_cast<int>(actions.size()); ++n)
+        absl::StrAppend(&out, "---|");
+      absl::StrAppend(&out, "\n");
+    }
+    absl::StrAppend(&out, "| ", r.name, " |");
+    for (int n = 0; n < num_actions; ++n) {
+      for (double x : r.action_share[n])
+        absl::StrAppend(&out, absl::StrFormat(" %.0f%% |", 100 * x));
     }
     absl::StrAppend(&out, "\n");
   }

@@ -35,6 +35,10 @@ struct EvalResult {
   std::vector<double> mean, std;  // after 0..N actions
   int seeds = 0;
   int starts = 0;
+  // action_share[n][a]: share of the starts whose action n + 1 was action a
+  // (first seed; empty for rows that do not go through Episode). Where a
+  // policy sends the wrist explains its accuracy more than the accuracy does.
+  std::vector<std::vector<double>> action_share;
 };
 
 // Test-track beliefs through the model directory's image classifier
@@ -66,6 +70,10 @@ absl::StatusOr<std::vector<EvalResult>> AggregateOverRuns(
     const std::vector<std::vector<EvalResult>>& runs);
 
 std::string ResultsMarkdown(const std::vector<EvalResult>& results);
+// Per arm, one row per result: the action_share of its first `actions`
+// actions as percentages, columns labelled with the actions' values.
+std::string ActionShareMarkdown(const std::vector<EvalResult>& results, const ActionSet& actions,
+                                int num_actions);
 absl::Status WriteResultsCsv(const std::vector<EvalResult>& results,
                              const std::filesystem::path& file);
 // Line plot of mean accuracy vs actions for one arm (OpenCV drawing).

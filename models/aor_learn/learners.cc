@@ -197,6 +197,14 @@ int BtsHeight(const BtsOptions& o) {
 
 namespace {
 
+// Largest allowed (non-NaN) action value; -infinity when none is allowed.
+double MaxQ(const std::vector<double>& q) {
+  double v = -INFINITY;
+  for (double x : q)
+    if (!std::isnan(x)) v = std::max(v, x);
+  return v;
+}
+
 struct Node {
   std::vector<double> belief;
   double value = 0;
@@ -228,11 +236,8 @@ class Tree {
           const size_t id = levels_[level + 1].size();
           levels_[level + 1].push_back(Node{child.posterior, 0, {}});
           std::vector<double> cq = Expand(child, level + 1);
-          double best = 0;
-          bool any = false;
-          for (double x : cq) {
-            if (!std::isnan(x) && (!any || x > best)) best = x, any = true;
-          }
+          const double mq = MaxQ(cq);
+          const double best = std::isfinite(mq) ? mq : 0.0;
           levels_[level + 1][id].value = best;
           levels_[level + 1][id].q = std::move(cq);
           v = best;
@@ -393,9 +398,7 @@ BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train, co
     for (int a = 0; a < A; ++a) {
       if (!std::isnan(own_q[a])) root_q[a] = qsum[a] / qn[a];  // pool only actions the root allows
     }
-    double v = -INFINITY;
-    for (double x : root_q)
-      if (!std::isnan(x)) v = std::max(v, x);
+    const double v = MaxQ(root_q);
     {
       double lo = INFINITY, hi = -INFINITY;
       for (double x : root_q)
@@ -438,25 +441,30 @@ BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train, co
         const std::vector<double> prev = s.posterior;
         const size_t f = ActionFrame(m, s, a);
         s.Observe(f);
-        // eq. 6.15: pi(b_j, a_j) b_j(s) V(b_i), V(b_i) of the node the new belief falls in.
-        double vnext = 0;
+        // Q and value of the new state: replanned, or the nearest node's at
+        // that level (eq. 6.15 below needs the value).
         const int lvl = level + 1;
-        int node = lvl < res.height ? tree.Nearest(s.posterior, lvl) : -1;
-        if (node >= 0)
-          vnext = tree.node(lvl, node).value;
-        else
-          vnext = s.Correct() ? o.reward : -o.reward;
+        bool more = lvl < res.height;
+        double vnext = s.Correct() ? o.reward : -o.reward;
+        if (more && o.replan) {
+          q = OnlineBtsQ(m, train, s, o, res.height - lvl);
+          if (const double v = MaxQ(q); std::isfinite(v)) vnext = v;
+        } else if (more) {
+          const int node = tree.Nearest(s.posterior, lvl);
+          more = node >= 0;
+          if (more) q = tree.node(lvl, node).q, vnext = tree.node(lvl, node).value;
+        }
+        if (more) {
+          // A nearest node may have another history: keep only what this
+          // rollout may still do (non-repeated visits).
+          const std::vector<bool> allowed = AllowedActions(m, s);
+          for (int i = 0; i < A; ++i)
+            if (!allowed[i] || q[i] != q[i]) q[i] = kNaN;
+        }
         const double vmin = -o.reward / (1 - o.gamma);
         wsum[imgs[r].track][f] += p[a] * prev[train[imgs[r].track].label] * (vnext - vmin);
         wcount[imgs[r].track][f] += 1;
-        if (node < 0) break;
-        // The nearest node may have another history: keep only what this
-        // rollout may still do (non-repeated visits).
-        q = tree.node(lvl, node).q;
-        const std::vector<bool> allowed = AllowedActions(m, s);
-        for (int i = 0; i < A; ++i)
-          if (!allowed[i] || q[i] != q[i]) q[i] = kNaN;
-        if (std::all_of(q.begin(), q.end(), [](double x) { return std::isnan(x); })) break;
+        if (!more || std::all_of(q.begin(), q.end(), [](double x) { return std::isnan(x); })) break;
       }
       if (!ro.actions.empty()) res.rollouts.push_back(std::move(ro));
     }

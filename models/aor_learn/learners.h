@@ -70,6 +70,12 @@ struct BtsOptions {
   // where the wrist is, so beliefs elsewhere answer another question.
   bool pool_same_angle = false;
   int rollouts_per_root = 2;
+  // Rollout steps after the root take their Q from OnlineBtsQ at the
+  // rollout's live state (the pool_nearest training frames at its wrist angle
+  // nearest its fused posterior) instead of the root trees' nearest node. That
+  // node mostly lies on the root's own track, so its Q says which of that
+  // track's future frames will be right: hindsight again, one level down.
+  bool replan = false;
   double softmax_temperature = 0.3;                 // pi(b, a) ~ exp(Q / temperature)
   PolicyInput input = PolicyInput::kRankedContext;  // what the rollouts record
   uint64_t seed = 1;

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "models/aor_learn/coil.h"
 #include "models/aor_learn/eval.h"
 #include "models/aor_learn/germs.h"
 #include "models/aor_learn/procedural.h"
@@ -25,10 +26,11 @@ struct Args {
   int lstm_hidden = 128, lstm_epochs = 3, dql_iterations = 4000, max_actions = 5;
   int lstm_batch = 64, rollouts_per_root = 2, pool_nearest = 32;
   double lstm_lr = 2e-3, bts_temperature = 0.3;
-  bool validate = true, validate_only = false, pool_same_angle = true;
+  bool validate = true, validate_only = false, pool_same_angle = true, bts_replan = false;
   std::string lstm_input = "ranked_context";
   fs::path docs;
   std::string name = "coil20-aor";  // model name prefix: NAME-i1, NAME-i2, NAME-i3
+  CoilOptions coil_options;         // `coil`, `all --coil`: split and grasps
   ProceduralOptions procedural;
   GermsImportOptions germs;
 };

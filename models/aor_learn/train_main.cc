@@ -9,6 +9,7 @@
 //   rubi-train seeds --data DATASET --out OUT [--train-seeds 3]  (spread over training seeds)
 #include <chrono>
 #include <fstream>
+#include <map>
 #include <random>
 
 #include "CLI/CLI.hpp"
@@ -65,14 +66,16 @@ int Fail(const absl::Status& st) {
 }
 
 absl::Status RunCoil(const Args& a, const fs::path& out) {
-  CoilOptions o;
+  CoilOptions o = a.coil_options;
   o.coil_dir = a.coil;
   o.out_dir = out;
   o.seed = a.seed;
   const auto t0 = std::chrono::steady_clock::now();
   const auto photos = ClutterPhotos(o);
-  Log(absl::StrCat("coil: ", photos.size(), " clutter photos",
-                   photos.empty() ? " (none found: procedural clutter)" : ""));
+  Log(absl::StrCat(
+      "coil: ", o.split == CoilSplit::kRotatedGrasps ? "rotated grasps" : "angular range", ", ",
+      o.train_grasps, "+", o.test_grasps, " grasps per object and arm, ", photos.size(),
+      " clutter photos", photos.empty() ? " (none found: procedural clutter)" : ""));
   absl::StatusOr<TrackDataset> ds = BuildCoilDataset(o);
   if (!ds.ok()) return ds.status();
   Log(absl::StrFormat("coil: %d tracks written to %s in %.1fs", ds->tracks.size(), out.string(),
@@ -135,6 +138,21 @@ int main(int argc, char** argv) {
   all->add_option("--seed", a.seed, "seed");
   all->add_option("--seeds", a.seeds, "evaluation seeds");
   all->add_option("--docs", a.docs, "where to write the PNG plots");
+  for (auto* sc : {coil, all}) {
+    const std::map<std::string, CoilSplit> splits = {{"rotated-grasps", CoilSplit::kRotatedGrasps},
+                                                     {"angular-range", CoilSplit::kAngularRange}};
+    sc->add_option("--split", a.coil_options.split,
+                   "COIL views of test grasps: rotated-grasps (every grasp its own rotation, "
+                   "train even views, test odd) or angular-range (train 0-175, test 180-355 deg)")
+        ->transform(CLI::CheckedTransformer(splits, CLI::ignore_case))
+        ->default_str("rotated-grasps");
+    sc->add_option("--train-grasps", a.coil_options.train_grasps,
+                   "COIL training grasps per object and arm")
+        ->capture_default_str();
+    sc->add_option("--test-grasps", a.coil_options.test_grasps,
+                   "COIL test grasps per object and arm")
+        ->capture_default_str();
+  }
   auto* seeds = app.add_subcommand("seeds", "train + eval under training seeds 1..N, mean +- std");
   seeds->add_option("--data", a.data, "dataset directory")->required();
   seeds->add_option("--out", a.out, "output directory (seed-K per seed)")->required();
@@ -164,6 +182,8 @@ int main(int argc, char** argv) {
         ->capture_default_str();
     sc->add_flag("--pool-same-angle,!--no-pool-same-angle", a.pool_same_angle,
                  "pool only over training beliefs at the root's wrist angle (default)");
+    sc->add_flag("--bts-replan,!--no-bts-replan", a.bts_replan,
+                 "rollout steps after the root replan BTS from the live belief (online BTS)");
   }
   auto* proc = app.add_subcommand(
       "make-procedural", "render procedural toy objects into a GERMS-like image track dataset");

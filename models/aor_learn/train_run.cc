@@ -50,6 +50,7 @@ absl::Status RunTrain(const Args& a) {
   bo.pool_nearest = a.pool_nearest;
   bo.max_neighbours = std::max(bo.max_neighbours, a.pool_nearest);
   bo.pool_same_angle = a.pool_same_angle;
+  bo.replan = a.bts_replan;
   bo.input = a.lstm_input == "posterior"           ? PolicyInput::kPosterior
              : a.lstm_input == "posterior_context" ? PolicyInput::kPosteriorContext
                                                    : PolicyInput::kRankedContext;
@@ -186,7 +187,7 @@ absl::Status RunTrain(const Args& a) {
         {"temperature", fit.temperature},   {"bts_height", bts.height},
         {"bts_delta", bts.delta},           {"bts_mean_nodes", bts.mean_nodes},
         {"bts_max_nodes", bts.max_nodes},   {"bts_ms_per_root", bts.ms_per_root},
-        {"rollouts", bts.rollouts.size()}};
+        {"rollouts", bts.rollouts.size()},  {"bts_replan", bo.replan}};
     model.learned_policies = policies;
     model.default_policy = pname;
     const fs::path dir = a.out / (iter == 3 ? std::string("model") : absl::StrCat("model-i", iter));
@@ -303,9 +304,12 @@ absl::Status RunEval(const Args& a, std::vector<EvalResult>* out) {
               rmd.c_str());
   const fs::path dst = a.docs.empty() ? a.out : a.docs;
   fs::create_directories(dst);
+  const std::string amd = ActionShareMarkdown(results, models[0]->actions, 2);
+  std::printf("Where the wrist goes (share of starts per action, first seed):\n%s\n", amd.c_str());
   std::ofstream(a.out / "results.md") << md << "\n### Novel objects\n"
                                       << nmd << "\n### Relative actions\n"
-                                      << rmd;
+                                      << rmd << "\n### Where the wrist goes\n"
+                                      << amd;
   std::vector<EvalResult> all = results;
   all.insert(all.end(), novel_res.begin(), novel_res.end());
   all.insert(all.end(), rel_res.begin(), rel_res.end());

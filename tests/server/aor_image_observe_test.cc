@@ -41,6 +41,10 @@ class AorImageTest : public ::testing::Test {
     co.coil_dir = kCoil;
     co.out_dir = *tmp_ / "dataset";
     co.num_objects = 4;
+    // 36 frames per track, each object's whole training half seen by both
+    // grasps: a classifier this small (2 grasps) is then good enough for the
+    // fusion checks below, which are about the server path, not the benchmark.
+    co.split = learn::CoilSplit::kAngularRange;
     co.train_grasps = 2;
     co.test_grasps = 1;
     auto ds = learn::BuildCoilDataset(co);

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <set>
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -122,7 +123,10 @@ TEST(CoilTest, SameSeedGivesIdenticalImagesOtherSeedDiffers) {
   o.seed = 2;
   ASSERT_TRUE(BuildCoilDataset(o).ok());
   ASSERT_EQ(a->tracks.size(), 8u);  // 2 objects x 2 arms x (1 train + 1 test)
-  EXPECT_EQ(a->tracks[0].frames.size(), 36u);
+  // Rotated grasps (the default): 18 frames 10 degrees of the object apart over [0, pi].
+  ASSERT_EQ(a->tracks[0].frames.size(), 18u);
+  EXPECT_NEAR(a->tracks[0].frames[1].angle, 3.14159265358979323846 / 17, 1e-9);
+  EXPECT_NEAR(a->tracks[0].frames[17].angle, 3.14159265358979323846, 1e-9);
   auto bytes = [](const fs::path& p) {
     std::ifstream in(p, std::ios::binary);
     return std::string(std::istreambuf_iterator<char>(in), {});
@@ -138,6 +142,39 @@ TEST(CoilTest, SameSeedGivesIdenticalImagesOtherSeedDiffers) {
   EXPECT_DOUBLE_EQ(OccluderFraction(o, 0.0), o.occluder_max);
   EXPECT_DOUBLE_EQ(OccluderFraction(o, 3.14159265358979323846 / 2), o.occluder_min);
   fs::remove_all(base);
+}
+
+TEST(CoilTest, TestSweepsNeverShowATrainingView) {
+  CoilOptions o;
+  cv::RNG rng(7);
+  std::set<int> train_views, test_views, first_views;
+  for (int g = 0; g < 200; ++g) {
+    for (Split split : {Split::kTrain, Split::kTest}) {
+      const CoilSweep s = DrawCoilSweep(o, split, rng);
+      ASSERT_EQ(s.frames, 18);
+      ASSERT_EQ(s.step, 2);
+      ASSERT_GE(s.first_view, 0);
+      ASSERT_LT(s.first_view, 72);
+      first_views.insert(s.first_view);
+      for (int k = 0; k < s.frames; ++k)
+        (split == Split::kTrain ? train_views : test_views).insert((s.first_view + 2 * k) % 72);
+    }
+  }
+  // Grasps start anywhere (every even and odd view), and the two sets are disjoint halves.
+  EXPECT_EQ(first_views.size(), 72u);
+  EXPECT_EQ(train_views.size(), 36u);
+  EXPECT_EQ(test_views.size(), 36u);
+  for (int v : test_views) EXPECT_EQ(train_views.count(v), 0u) << "view " << v;
+  // The angular-range split: every grasp sweeps its half, 36 frames, without drawing.
+  o.split = CoilSplit::kAngularRange;
+  cv::RNG untouched(7), before(7);
+  const CoilSweep tr = DrawCoilSweep(o, Split::kTrain, untouched);
+  const CoilSweep te = DrawCoilSweep(o, Split::kTest, untouched);
+  EXPECT_EQ(tr.first_view, 0);
+  EXPECT_EQ(te.first_view, 36);
+  EXPECT_EQ(tr.frames, 36);
+  EXPECT_EQ(tr.step, 1);
+  EXPECT_EQ(untouched.next(), before.next());
 }
 
 TEST(ObservationRuntimeTest, SavedClassifierReproducesInMemoryBeliefs) {
