@@ -45,13 +45,21 @@ class BearerInterceptorFactory final : public gx::ClientInterceptorFactoryInterf
 
 std::shared_ptr<grpc::Channel> MakeChannel(const std::string& target,
                                            const grpc::ChannelArguments& args,
-                                           const std::string& token) {
-  if (token.empty()) {
-    return grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args);
+                                           const std::string& token, const TlsOptions& tls) {
+  std::shared_ptr<grpc::ChannelCredentials> credentials = grpc::InsecureChannelCredentials();
+  grpc::ChannelArguments channel_args = args;
+  if (tls.enabled) {
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = tls.root_certs_pem;
+    ssl.pem_cert_chain = tls.cert_chain_pem;
+    ssl.pem_private_key = tls.private_key_pem;
+    credentials = grpc::SslCredentials(ssl);
+    if (!tls.server_name.empty()) channel_args.SetSslTargetNameOverride(tls.server_name);
   }
+  if (token.empty()) return grpc::CreateCustomChannel(target, credentials, channel_args);
   std::vector<std::unique_ptr<gx::ClientInterceptorFactoryInterface>> factories;
   factories.push_back(std::make_unique<BearerInterceptorFactory>(token));
-  return gx::CreateCustomChannelWithInterceptors(target, grpc::InsecureChannelCredentials(), args,
+  return gx::CreateCustomChannelWithInterceptors(target, credentials, channel_args,
                                                  std::move(factories));
 }
 
@@ -89,7 +97,7 @@ RubiClient::RubiClient(ClientOptions options) : options_(std::move(options)) {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(options_.max_message_bytes);
   args.SetMaxSendMessageSize(options_.max_message_bytes);
-  channel_ = MakeChannel(options_.target, args, options_.token);
+  channel_ = MakeChannel(options_.target, args, options_.token, options_.tls);
   stub_ = v1::ActiveRecognition::NewStub(channel_);
   perception_ = v1::Perception::NewStub(channel_);
   people_ = v1::People::NewStub(channel_);

@@ -1,7 +1,8 @@
 // C++ client for rubid's rubi.v1.ActiveRecognition service.
 //
-// RubiClient owns one grpc::Channel (with explicit max message sizes and the
-// optional bearer token, ClientOptions::token) and puts
+// RubiClient owns one grpc::Channel (with explicit max message sizes, the
+// optional bearer token, ClientOptions::token, and optional TLS,
+// ClientOptions::tls; client/tls_flags.h turns --tls-* flags into it) and puts
 // a deadline on every call (ClientOptions::timeout; streams get
 // stream_timeout for their whole life). Each wrapper returns absl::StatusOr;
 // a gRPC error becomes an absl::Status with the same code and message, so
@@ -32,6 +33,19 @@
 
 namespace rubi::client {
 
+// TLS towards rubid (docs/configuration.md, "TLS"). PEM text, not paths, so
+// making a channel cannot fail; LoadTlsOptions (client/tls_flags.h) reads
+// and checks the files.
+struct TlsOptions {
+  bool enabled = false;        // false: plaintext (every other field ignored)
+  std::string root_certs_pem;  // CAs trusted for rubid's certificate; empty: gRPC's default roots
+  std::string cert_chain_pem;  // client certificate for mutual TLS (with private_key_pem)
+  std::string private_key_pem;
+  // Name checked against rubid's certificate instead of the target's host,
+  // e.g. a certificate for "rubi.school.lan" dialled as 10.0.0.5:50051.
+  std::string server_name;
+};
+
 struct ClientOptions {
   std::string target = "127.0.0.1:50051";
   std::chrono::milliseconds timeout{5000};
@@ -40,14 +54,17 @@ struct ClientOptions {
   // Sent on every call of the channel as `authorization: Bearer <token>`
   // (rubid's credentials, docs/configuration.md); empty sends nothing.
   std::string token;
+  TlsOptions tls;
 };
 
-// An insecure channel that adds `authorization: Bearer <token>` to every call
-// made on it (by any stub) when `token` is non-empty. A client interceptor,
-// because gRPC refuses call credentials on an insecure channel.
+// A channel (TLS when tls.enabled, else plaintext) that adds `authorization:
+// Bearer <token>` to every call made on it (by any stub) when `token` is
+// non-empty. A client interceptor rather than call credentials, because gRPC
+// refuses call credentials on an insecure channel and one mechanism serves both.
 std::shared_ptr<grpc::Channel> MakeChannel(const std::string& target,
                                            const grpc::ChannelArguments& args,
-                                           const std::string& token);
+                                           const std::string& token,
+                                           const TlsOptions& tls = TlsOptions());
 
 // Reads a token file (surrounding whitespace dropped); NOT_FOUND when it
 // cannot be read, INVALID_ARGUMENT when it is empty. `flag` names the option

@@ -1,7 +1,8 @@
 // rubictl: command-line client for rubid.
 //
-//   rubictl [--target HOST:PORT] [--timeout S] [--token-file F] health
+//   rubictl [--target HOST:PORT] [--timeout S] [--token-file F] [--tls-ca F ...] health
 //   rubictl credential new --name N --role robot|teacher|admin [--out-token FILE]
+//   rubictl tls new-ca|new-server|new-client ...   (client/rubictl_tls.h)
 //   rubictl models [--model M]
 //   rubictl episode --model M --policy P --tracks FILE --track ID [...]
 //   rubictl run --model M --tracks FILE --policy P1,P2 --episodes N --max-steps K [...]
@@ -18,7 +19,8 @@
 // every call (rubid's credentials, docs/configuration.md). `credential new`
 // talks to no daemon: it prints a credentials-file entry (the token's
 // SHA-256) on stdout and writes the token to --out-token (mode 0600), or
-// prints it on stderr's last line when no file is given.
+// prints it on stderr's last line when no file is given. The --tls-* flags
+// (client/tls_flags.h) make every call over TLS; `tls ...` talks to no daemon.
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -46,6 +48,8 @@
 #include "client/rubictl_analytics.h"
 #include "client/rubictl_aor_images.h"
 #include "client/rubictl_faces.h"
+#include "client/rubictl_tls.h"
+#include "client/tls_flags.h"
 #include "models/aor/tracks.h"
 #include "server/credential.h"
 
@@ -387,6 +391,10 @@ int main(int argc, char** argv) {
   std::string token_file;
   app.add_option("--token-file", token_file,
                  "File holding a credential's token, sent as 'authorization: Bearer <token>'");
+  rubi::client::TlsFlags tls_flags;
+  rubi::client::AddTlsFlags(&app, &tls_flags);
+  rubi::client::TlsCommandArgs tls_args;
+  rubi::client::AddTlsCommand(app, &tls_args);
 
   std::string cred_name, cred_role, cred_out;
   CLI::App* credential = app.add_subcommand("credential", "Make credentials for rubid");
@@ -466,6 +474,12 @@ int main(int argc, char** argv) {
 
   CLI11_PARSE(app, argc, argv);
   if (cred_new->parsed()) return CmdCredentialNew(cred_name, cred_role, cred_out);
+  if (tls_args.new_ca->parsed() || tls_args.new_server->parsed() || tls_args.new_client->parsed()) {
+    return rubi::client::CmdTls(tls_args);
+  }
+  auto tls = rubi::client::LoadTlsOptions(tls_flags);
+  if (!tls.ok()) return Fail(tls.status());
+  options.tls = *std::move(tls);
   if (!token_file.empty()) {
     auto token = rubi::client::ReadTokenFile(token_file);
     if (!token.ok()) return Fail(token.status());

@@ -5,6 +5,13 @@ target_include_directories(rubi_credential PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(rubi_credential PUBLIC OpenSSL::Crypto absl::status absl::statusor
   absl::str_format)
 
+# rubi_tls: certificates for rubid's TLS (making them for rubictl and tests,
+# checking rubid's files at startup); OpenSSL, no gRPC.
+add_library(rubi_tls STATIC tls_certs.cc tls_files.cc)
+target_include_directories(rubi_tls PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(rubi_tls PUBLIC OpenSSL::Crypto absl::status absl::statusor
+  absl::strings absl::str_format absl::time)
+
 # rubi_server: everything rubid is made of except main(), so tests can run the
 # service in-process. rubid: the daemon.
 add_library(rubi_server STATIC
@@ -37,6 +44,7 @@ target_link_libraries(rubi_server PUBLIC
   rubi_analytics
   SQLite::SQLite3
   rubi_credential
+  rubi_tls
   gRPC::grpc++
   gRPC::grpc++_reflection
   prometheus-cpp::core

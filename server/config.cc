@@ -39,7 +39,7 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   std::vector<std::string> unknown;
   UnknownKeys(root,
               {"listen", "metrics_listen", "port_file", "metrics_port_file", "log_level", "models",
-               "episodes", "grpc", "faces", "store", "privacy", "auth"},
+               "episodes", "grpc", "faces", "store", "privacy", "auth", "tls"},
               "", &unknown);
   YAML::Node episodes = root["episodes"];
   if (episodes && episodes.IsMap()) {
@@ -67,6 +67,10 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   YAML::Node auth = root["auth"];
   if (auth && auth.IsMap()) {
     UnknownKeys(auth, {"credentials_file", "allow_unauthenticated"}, "auth.", &unknown);
+  }
+  YAML::Node tls = root["tls"];
+  if (tls && tls.IsMap()) {
+    UnknownKeys(tls, {"cert_file", "key_file", "client_ca_file"}, "tls.", &unknown);
   }
   if (!unknown.empty()) {
     return absl::InvalidArgumentError(
@@ -108,6 +112,11 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   if (auth) {
     Read(auth, "credentials_file", &c.credentials_file);
     Read(auth, "allow_unauthenticated", &c.allow_unauthenticated);
+  }
+  if (tls) {
+    Read(tls, "cert_file", &c.tls_cert_file);
+    Read(tls, "key_file", &c.tls_key_file);
+    Read(tls, "client_ca_file", &c.tls_client_ca_file);
   }
   return c;
 }
@@ -160,6 +169,14 @@ std::optional<int> ParseFlags(int argc, char** argv, Flags* flags) {
                  "but health then needs 'authorization: Bearer <token>'");
   app.add_option("--allow-unauthenticated", flags->allow_unauthenticated,
                  "Serve a non-loopback --listen without a credentials file (default false)");
+  app.add_option("--tls-cert-file", flags->tls_cert_file,
+                 "PEM certificate chain (leaf first); serves gRPC over TLS (rubictl tls "
+                 "new-server makes one)");
+  app.add_option("--tls-key-file", flags->tls_key_file,
+                 "PEM private key of --tls-cert-file (keep it mode 0600)");
+  app.add_option("--tls-client-ca-file", flags->tls_client_ca_file,
+                 "PEM CA certificate(s); clients must present a certificate signed by one "
+                 "(mutual TLS)");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -214,6 +231,9 @@ absl::StatusOr<Config> BuildConfig(const Flags& flags) {
   if (flags.store_thumbnails) c.store_thumbnails = *flags.store_thumbnails;
   if (flags.credentials_file) c.credentials_file = *flags.credentials_file;
   if (flags.allow_unauthenticated) c.allow_unauthenticated = *flags.allow_unauthenticated;
+  if (flags.tls_cert_file) c.tls_cert_file = *flags.tls_cert_file;
+  if (flags.tls_key_file) c.tls_key_file = *flags.tls_key_file;
+  if (flags.tls_client_ca_file) c.tls_client_ca_file = *flags.tls_client_ca_file;
   if (absl::Status s = ValidateConfig(c); !s.ok()) return s;
   return c;
 }
@@ -288,6 +308,18 @@ absl::Status ValidateConfig(const Config& c) {
     return bad("log_level \"%s\" is not one of trace, debug, info, warn, error, critical, off",
                c.log_level);
   }
+  if (c.tls_cert_file.empty() != c.tls_key_file.empty()) {
+    return bad(
+        "tls.cert_file (--tls-cert-file) and tls.key_file (--tls-key-file) go together: "
+        "%s is set, %s is not",
+        c.tls_cert_file.empty() ? "key_file" : "cert_file",
+        c.tls_cert_file.empty() ? "cert_file" : "key_file");
+  }
+  if (!c.tls_client_ca_file.empty() && c.tls_cert_file.empty()) {
+    return bad(
+        "tls.client_ca_file (--tls-client-ca-file) needs tls.cert_file and tls.key_file: "
+        "mutual TLS is TLS with client certificates");
+  }
   return absl::OkStatus();
 }
 
@@ -322,13 +354,17 @@ absl::Status ValidateAuthExposure(const Config& c) {
       c.listen));
 }
 
+bool TokensInClear(const Config& c) {
+  return !c.credentials_file.empty() && !c.tls_enabled() && !IsLoopbackListen(c.listen);
+}
+
 std::string ConfigSummary(const Config& c) {
   return absl::StrFormat(
       "listen=%s metrics_listen=%s models=[%s] idle_timeout=%gs capacity=%d "
       "default_max_steps=%d max_message_bytes=%d shutdown_grace=%gs log_level=%s faces=%s "
       "detector=%s identity=%s net_backend=%s faceapi_dir=%s face_workers=%d max_pixels=%d "
       "store=%s "
-      "store_thumbnails=%s auth=%s",
+      "store_thumbnails=%s auth=%s tls=%s",
       c.listen, c.metrics_listen.empty() ? "(disabled)" : c.metrics_listen,
       absl::StrJoin(c.model_dirs, ", "), c.idle_timeout_seconds, c.max_episodes,
       c.default_max_steps, c.max_message_bytes, c.shutdown_grace_seconds, c.log_level,
@@ -336,7 +372,11 @@ std::string ConfigSummary(const Config& c) {
       c.face_workers, c.max_pixels, c.store_path, c.store_thumbnails ? "true" : "false",
       !c.credentials_file.empty() ? c.credentials_file
       : c.allow_unauthenticated   ? "(unauthenticated, allowed)"
-                                  : "(none)");
+                                  : "(none)",
+      !c.tls_enabled() ? "off"
+      : c.tls_client_ca_file.empty()
+          ? c.tls_cert_file
+          : c.tls_cert_file + " (mutual, clients of " + c.tls_client_ca_file + ")");
 }
 
 }  // namespace rubi::server

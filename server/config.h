@@ -49,6 +49,12 @@ struct Config {
   // unless allow_unauthenticated (ValidateAuthExposure).
   std::string credentials_file;
   bool allow_unauthenticated = false;
+  // tls (server/tls_files.h): no cert_file means plaintext gRPC. cert_file and
+  // key_file come together; client_ca_file turns on mutual TLS.
+  std::string tls_cert_file;
+  std::string tls_key_file;
+  std::string tls_client_ca_file;
+  bool tls_enabled() const { return !tls_cert_file.empty(); }
 };
 
 // Flags as given on the command line; unset ones leave the file's value.
@@ -66,6 +72,7 @@ struct Flags {
   std::optional<bool> store_thumbnails;
   std::optional<std::string> credentials_file;
   std::optional<bool> allow_unauthenticated;
+  std::optional<std::string> tls_cert_file, tls_key_file, tls_client_ca_file;
 };
 
 // Parses argv. Returns nullopt to go on; otherwise the process exit code
@@ -84,6 +91,9 @@ bool IsLoopbackListen(const std::string& listen);
 // otherwise FAILED_PRECONDITION saying what to configure. RubidServer::Start
 // runs it (kept out of ValidateConfig, which judges values one by one).
 absl::Status ValidateAuthExposure(const Config& config);
+// True when tokens would cross a network in clear: credentials are checked,
+// `listen` is not loopback and TLS is off. RubidServer::Start logs a warning.
+bool TokensInClear(const Config& config);
 
 // One line for the startup log.
 std::string ConfigSummary(const Config& config);

@@ -1,7 +1,7 @@
 # Example rubid configuration for a deployment (docs/configuration.md explains
 # every key). Flags override these values, e.g. `rubid --config rubid.yaml
 # --log-level debug`. Unknown keys are a startup error.
-listen: 0.0.0.0:50051          # gRPC; put it behind TLS termination if it leaves the host
+listen: 0.0.0.0:50051          # gRPC; with `tls` below it is encrypted on the LAN
 metrics_listen: 0.0.0.0:9464   # Prometheus /metrics; "" disables
 port_file: ""                  # write the bound gRPC port here (useful with port 0)
 metrics_port_file: ""
@@ -35,3 +35,10 @@ auth:
   # --role robot --out-token robot-1.token >> /etc/rubi/credentials.yaml` adds an entry.
   credentials_file: /etc/rubi/credentials.yaml
   allow_unauthenticated: false # true: serve a non-loopback listen without credentials
+tls:
+  # rubictl tls new-ca, then rubictl tls new-server --ca-cert ca.crt --ca-key ca.key
+  # --host rubi.school.lan --host 10.0.0.5; clients pass --tls-ca ca.crt. Checked at startup
+  # (missing, not PEM, key of another certificate, expired: rubid exits 1).
+  cert_file: /etc/rubi/server.crt
+  key_file: /etc/rubi/server.key  # mode 0600 (rubid warns otherwise)
+  # client_ca_file: /etc/rubi/ca.crt   # mutual TLS: clients need a certificate from this CA

@@ -8,6 +8,8 @@
 #include "absl/strings/str_format.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/health_check_service_interface.h"
+#include "grpcpp/security/server_credentials.h"
+#include "server/tls_files.h"
 #include "spdlog/spdlog.h"
 
 namespace rubi::server {
@@ -18,6 +20,33 @@ constexpr char kDefaultHaarCascade[] =
     "/usr/share/opencv4/haarcascades/haarcascade_frontalface_alt2.xml";
 // A file every complete face-api weights directory has.
 constexpr char kFaceApiProbe[] = "face_landmark_68_model-weights_manifest.json";
+
+// Plaintext without tls.cert_file; otherwise the checked files, with client
+// certificates required and verified when tls.client_ca_file is set.
+absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> MakeServerCredentials(
+    const Config& config) {
+  if (!config.tls_enabled()) {
+    if (TokensInClear(config)) {
+      spdlog::warn(
+          "listen {} is not a loopback address and TLS is off: bearer tokens and face data cross "
+          "the network in clear; set tls.cert_file and tls.key_file (docs/configuration.md, "
+          "\"TLS\")",
+          config.listen);
+    }
+    return grpc::InsecureServerCredentials();
+  }
+  auto files = LoadServerTls(config.tls_cert_file, config.tls_key_file, config.tls_client_ca_file);
+  if (!files.ok()) return files.status();
+  for (const std::string& w : files->warnings) spdlog::warn("tls: {}", w);
+  spdlog::info("tls: {}", files->summary);
+  const bool mutual = !files->client_ca_pem.empty();
+  grpc::SslServerCredentialsOptions options(
+      mutual ? GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY
+             : GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE);
+  options.pem_root_certs = files->client_ca_pem;
+  options.pem_key_cert_pairs.push_back({files->private_key_pem, files->cert_chain_pem});
+  return grpc::SslServerCredentials(options);
+}
 
 }  // namespace
 
@@ -114,6 +143,8 @@ RubidServer::RubidServer(const Config& config, std::unique_ptr<ModelRegistry> mo
 absl::StatusOr<std::unique_ptr<RubidServer>> RubidServer::Start(
     const Config& config, std::unique_ptr<ModelRegistry> models, const Clock* clock) {
   if (absl::Status st = ValidateAuthExposure(config); !st.ok()) return st;
+  auto server_credentials = MakeServerCredentials(config);
+  if (!server_credentials.ok()) return server_credentials.status();
   auto s = std::unique_ptr<RubidServer>(new RubidServer(config, std::move(models), clock));
   if (!config.credentials_file.empty()) {
     auto auth = Authenticator::FromFile(config.credentials_file, &s->metrics_);
@@ -151,7 +182,7 @@ absl::StatusOr<std::unique_ptr<RubidServer>> RubidServer::Start(
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(config.listen, grpc::InsecureServerCredentials(), &s->port_);
+  builder.AddListeningPort(config.listen, *server_credentials, &s->port_);
   // gRPC enables SO_REUSEPORT by default, which would let a second rubid
   // silently share a busy port; a busy port must be a startup error.
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);

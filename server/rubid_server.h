@@ -6,7 +6,9 @@
 //
 // Start() fails (no half-started server) when the address cannot be bound,
 // the metrics port is busy, the credentials file is unreadable or invalid, or
-// there is none and `listen` is not loopback (ValidateAuthExposure). Shutdown() marks health
+// there is none and `listen` is not loopback (ValidateAuthExposure), or a TLS file fails its
+// checks (server/tls_files.h). With tls.cert_file it serves TLS only (mutual TLS with
+// tls.client_ca_file); a plaintext client's handshake fails. Shutdown() marks health
 // NOT_SERVING, gives in-flight calls `shutdown_grace_seconds`, then cancels the rest; it is
 // idempotent and also run by the destructor.
 #ifndef RUBI_SERVER_RUBID_SERVER_H_

@@ -40,7 +40,7 @@ foreach(src ${RUBI_PY_TESTS})
   get_filename_component(name ${src} NAME_WE)
   add_test(NAME python.${name} COMMAND /usr/bin/python3 ${src})
   set_tests_properties(python.${name} PROPERTIES LABELS python TIMEOUT 120
-    ENVIRONMENT "RUBID=$<TARGET_FILE:rubid>;RUBI_SIM=$<TARGET_FILE:rubi-sim>;RUBI_PROTO_DIR=${PROJECT_SOURCE_DIR}/proto")
+    ENVIRONMENT "RUBID=$<TARGET_FILE:rubid>;RUBICTL=$<TARGET_FILE:rubictl>;RUBI_SIM=$<TARGET_FILE:rubi-sim>;RUBI_PROTO_DIR=${PROJECT_SOURCE_DIR}/proto")
 endforeach()
 
 # Teacher dashboard in headless Chromium against a real rubid + the demo

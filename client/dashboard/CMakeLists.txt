@@ -11,4 +11,4 @@ target_link_libraries(rubi_dashboard PUBLIC rubi_proto gRPC::grpc++ nlohmann_jso
   absl::strings absl::time absl::status)
 
 add_executable(rubi-dashboard dashboard_main.cc)
-target_link_libraries(rubi-dashboard PRIVATE rubi_dashboard PkgConfig::HTTPLIB CLI11::CLI11)
+target_link_libraries(rubi-dashboard PRIVATE rubi_dashboard rubi_client PkgConfig::HTTPLIB CLI11::CLI11)

@@ -2,6 +2,7 @@
 //
 //   rubi-dashboard [--listen 127.0.0.1:8080] [--port-file F] [--target HOST:PORT]
 //                  [--token-file F] [--timeout S]
+//                  [--tls-ca F] [--tls-cert F --tls-key F] [--tls-server-name N]
 //
 // GET  /                      the page (dashboard_page.h)
 // GET  /api/activities        ?classroom=&from=&to=&name=
@@ -12,7 +13,9 @@
 // GET  /healthz               "ok"
 //
 // Port 0 picks a free port; --port-file receives the bound port once the
-// server listens (tests read it). SIGINT/SIGTERM stop it cleanly.
+// server listens (tests read it). SIGINT/SIGTERM stop it cleanly. The
+// --tls-* flags (client/tls_flags.h) make the channel to rubid TLS; the page
+// itself is plain HTTP, meant for 127.0.0.1 on the teacher's machine.
 #include <signal.h>
 
 #include <chrono>
@@ -27,6 +30,8 @@
 #include "absl/strings/numbers.h"
 #include "client/dashboard/dashboard_api.h"
 #include "client/dashboard/dashboard_page.h"
+#include "client/rubi_client.h"
+#include "client/tls_flags.h"
 #include "httplib.h"
 
 namespace {
@@ -72,6 +77,8 @@ int main(int argc, char** argv) {
                  "file holding the teacher's token, sent as 'authorization: Bearer <token>'");
   app.add_option("--timeout", timeout_s, "deadline of each rubid call, seconds")
       ->check(CLI::Range(0.1, 600.0));
+  rubi::client::TlsFlags tls_flags;
+  rubi::client::AddTlsFlags(&app, &tls_flags);
   CLI11_PARSE(app, argc, argv);
 
   std::string host;
@@ -79,6 +86,11 @@ int main(int argc, char** argv) {
   if (!SplitHostPort(listen, &host, &port)) {
     std::fprintf(stderr, "rubi-dashboard: --listen '%s' is not HOST:PORT (port 0-65535)\n",
                  listen.c_str());
+    return 2;
+  }
+  auto tls = rubi::client::LoadTlsOptions(tls_flags);
+  if (!tls.ok()) {
+    std::fprintf(stderr, "rubi-dashboard: %s\n", std::string(tls.status().message()).c_str());
     return 2;
   }
   std::string token;
@@ -107,7 +119,8 @@ int main(int argc, char** argv) {
 
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(64 * 1024 * 1024);
-  auto channel = grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args);
+  // DashboardApi sends the token per call, so the channel carries none.
+  auto channel = rubi::client::MakeChannel(target, args, "", *tls);
   DashboardApi api(channel, token,
                    std::chrono::milliseconds(static_cast<int64_t>(timeout_s * 1000)));
 
@@ -161,8 +174,9 @@ int main(int argc, char** argv) {
     std::ofstream(tmp) << port << "\n";
     std::rename(tmp.c_str(), port_file.c_str());
   }
-  std::fprintf(stderr, "rubi-dashboard: http://%s:%d/ -> rubid %s%s\n", host.c_str(), port,
-               target.c_str(), token.empty() ? "" : " (with teacher token)");
+  std::fprintf(stderr, "rubi-dashboard: http://%s:%d/ -> rubid %s%s%s\n", host.c_str(), port,
+               target.c_str(), tls->enabled ? " over TLS" : "",
+               token.empty() ? "" : " (with teacher token)");
 
   std::thread waiter([&] {
     int sig = 0;

@@ -19,6 +19,8 @@
 // --token-file sends a credential's token on every call; enrolment uses
 // rubi.v1.People (teacher-facing) and the replay Classroom/Perception
 // (robot-facing), so a run that enrols needs an admin credential.
+// --tls-ca/--tls-cert/--tls-key/--tls-server-name (client/tls_flags.h) dial
+// rubid over TLS.
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -33,6 +35,7 @@
 #include "client/robot_sim/session_script.h"
 #include "client/robot_sim/study.h"
 #include "client/rubi_client.h"
+#include "client/tls_flags.h"
 #include "grpcpp/grpcpp.h"
 #include "opencv2/imgcodecs.hpp"
 #include "rubi/v1/classroom.grpc.pb.h"
@@ -55,12 +58,13 @@ struct Rpc {
   }
 };
 
-Rpc Connect(const std::string& target, const std::string& token) {
+Rpc Connect(const std::string& target, const std::string& token,
+            const rubi::client::TlsOptions& tls) {
   grpc::ChannelArguments args;
   args.SetMaxSendMessageSize(32 << 20);
   args.SetMaxReceiveMessageSize(32 << 20);
   Rpc r;
-  r.channel = rubi::client::MakeChannel(target, args, token);
+  r.channel = rubi::client::MakeChannel(target, args, token, tls);
   r.classroom = v1::Classroom::NewStub(r.channel);
   r.perception = v1::Perception::NewStub(r.channel);
   r.people = v1::People::NewStub(r.channel);
@@ -286,6 +290,8 @@ int main(int argc, char** argv) {
   std::string token_file;
   app.add_option("--token-file", token_file,
                  "file holding a credential's token, sent as 'authorization: Bearer <token>'");
+  rubi::client::TlsFlags tls_flags;
+  rubi::client::AddTlsFlags(&app, &tls_flags);
   ReplayOptions ro;
   auto add_replay = [&](CLI::App* cmd) {
     cmd->add_option("--speed", ro.speed, "replay speed factor (0: as fast as possible)")
@@ -349,7 +355,12 @@ int main(int argc, char** argv) {
     }
     token = *read;
   }
-  Rpc rpc = Connect(target, token);
+  auto tls = rubi::client::LoadTlsOptions(tls_flags);
+  if (!tls.ok()) {
+    std::fprintf(stderr, "rubi-robot-sim: %s\n", std::string(tls.status().message()).c_str());
+    return 2;
+  }
+  Rpc rpc = Connect(target, token, *tls);
   if (*run) {
     auto script = rubi::robot_sim::LoadSessionScript(script_path);
     if (!script.ok()) {

@@ -17,6 +17,9 @@ services:
     volumes:
       - rubi-data:/var/lib/rubi
       - ./credentials.yaml:/etc/rubi/credentials.yaml:ro
+      # TLS: server.crt, server.key (owned by the container's rubi user, mode 0600), ca.crt;
+      # then uncomment `tls:` in rubid.yaml.
+      # - ./tls:/etc/rubi/tls:ro
     stop_grace_period: 10s
   prometheus:
     image: prom/prometheus:v2.48.1

@@ -14,3 +14,9 @@ privacy:
   store_thumbnails: false
 auth:
   credentials_file: /etc/rubi/credentials.yaml
+# TLS (docs/configuration.md "TLS"): mount rubictl tls new-server's files at /etc/rubi/tls
+# (compose.yaml) and uncomment; add client_ca_file for mutual TLS.
+# tls:
+#   cert_file: /etc/rubi/tls/server.crt
+#   key_file: /etc/rubi/tls/server.key
+#   client_ca_file: /etc/rubi/tls/ca.crt

@@ -117,6 +117,63 @@ TEST(ConfigTest, AuthKeysAndFlags) {
   EXPECT_TRUE(built->allow_unauthenticated);
 }
 
+TEST(ConfigTest, TlsKeysAndFlags) {
+  auto c = ParseConfigYaml(
+      "models: [/m]\ntls: {cert_file: /etc/rubi/server.crt, key_file: /etc/rubi/server.key, "
+      "client_ca_file: /etc/rubi/ca.crt}\n",
+      "t.yaml");
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->tls_cert_file, "/etc/rubi/server.crt");
+  EXPECT_EQ(c->tls_key_file, "/etc/rubi/server.key");
+  EXPECT_EQ(c->tls_client_ca_file, "/etc/rubi/ca.crt");
+  EXPECT_TRUE(c->tls_enabled());
+  EXPECT_TRUE(ValidateConfig(*c).ok()) << ValidateConfig(*c);
+  EXPECT_THAT(ParseConfigYaml("tls: {cert: x}\n", "t.yaml").status().message(),
+              HasSubstr("unknown configuration key(s): tls.cert"));
+
+  const char* argv[] = {"rubid",       "--tls-cert-file", "/s.crt", "--tls-key-file",
+                        "/s.key",      "--model-dir",     "/m",     "--tls-client-ca-file",
+                        "/clients.crt"};
+  Flags flags;
+  ASSERT_FALSE(ParseFlags(9, const_cast<char**>(argv), &flags).has_value());
+  auto built = BuildConfig(flags);
+  ASSERT_TRUE(built.ok()) << built.status();
+  EXPECT_EQ(built->tls_cert_file, "/s.crt");
+  EXPECT_EQ(built->tls_key_file, "/s.key");
+  EXPECT_EQ(built->tls_client_ca_file, "/clients.crt");
+
+  Config half;
+  half.model_dirs = {"/m"};
+  half.tls_cert_file = "/s.crt";
+  absl::Status s = ValidateConfig(half);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("tls.cert_file (--tls-cert-file) and tls.key_file "
+                                     "(--tls-key-file) go together: cert_file is set, key_file "
+                                     "is not"));
+  half.tls_cert_file.clear();
+  half.tls_client_ca_file = "/ca.crt";
+  s = ValidateConfig(half);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("tls.client_ca_file (--tls-client-ca-file) needs "
+                                     "tls.cert_file and tls.key_file"));
+}
+
+TEST(ConfigTest, TokensInClearOnlyOffLoopbackWithoutTls) {
+  Config c;
+  c.credentials_file = "/etc/rubi/creds.yaml";
+  EXPECT_FALSE(TokensInClear(c));  // loopback
+  c.listen = "0.0.0.0:50051";
+  EXPECT_TRUE(TokensInClear(c));
+  c.tls_cert_file = "/s.crt";
+  c.tls_key_file = "/s.key";
+  EXPECT_FALSE(TokensInClear(c));
+  c.tls_cert_file.clear();
+  c.tls_key_file.clear();
+  c.credentials_file.clear();
+  c.allow_unauthenticated = true;
+  EXPECT_FALSE(TokensInClear(c));  // no tokens to leak
+}
+
 TEST(ConfigTest, LoopbackRuleForDaemonsWithoutCredentials) {
   for (const char* listen : {"127.0.0.1:50051", "127.1.2.3:0", "[::1]:50051", "localhost:0"}) {
     EXPECT_TRUE(IsLoopbackListen(listen)) << listen;
@@ -160,6 +217,24 @@ TEST(ConfigTest, ContainerConfigIsValid) {
   Config open = *c;
   open.credentials_file.clear();
   EXPECT_FALSE(ValidateAuthExposure(open).ok());
+}
+
+// server/rubid.example.yaml, the documented deployment file, parses and turns TLS on.
+TEST(ConfigTest, ExampleConfigParses) {
+  const std::filesystem::path file =
+      std::filesystem::path(__FILE__).parent_path().parent_path().parent_path() / "server" /
+      "rubid.example.yaml";
+  std::ifstream in(file);
+  ASSERT_TRUE(in.good()) << file;
+  std::stringstream text;
+  text << in.rdbuf();
+  auto c = ParseConfigYaml(text.str(), file.string());
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_TRUE(ValidateConfig(*c).ok()) << ValidateConfig(*c);
+  EXPECT_EQ(c->tls_cert_file, "/etc/rubi/server.crt");
+  EXPECT_EQ(c->tls_key_file, "/etc/rubi/server.key");
+  EXPECT_EQ(c->tls_client_ca_file, "");
+  EXPECT_FALSE(TokensInClear(*c));
 }
 
 }  // namespace
