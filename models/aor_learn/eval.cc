@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_replace.h"
 #include "models/aor/episode.h"
 #include "models/aor_learn/observation.h"
 #include "opencv2/imgcodecs.hpp"
@@ -236,7 +237,11 @@ absl::Status WriteResultsCsv(const std::vector<EvalResult>& results,
   out << "policy,arm,actions,mean,std,seeds,starts\n";
   for (const auto& r : results) {
     for (size_t n = 0; n < r.mean.size(); ++n) {
-      out << r.name << "," << ArmName(static_cast<Arm>(r.arm)) << "," << n << ","
+      // RFC 4180: row names such as "random DR (Dirichlet, revisits)" hold commas.
+      out << (r.name.find_first_of(",\"") == std::string::npos
+                  ? r.name
+                  : absl::StrCat("\"", absl::StrReplaceAll(r.name, {{"\"", "\"\""}}), "\""))
+          << "," << ArmName(static_cast<Arm>(r.arm)) << "," << n << ","
           << absl::StrFormat("%.4f,%.4f", r.mean[n], r.std[n]) << "," << r.seeds << "," << r.starts
           << "\n";
     }

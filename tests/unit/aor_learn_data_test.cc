@@ -250,5 +250,26 @@ TEST(AggregateOverRunsTest, ARowMissingFromARunIsAnError) {
   EXPECT_EQ(AggregateOverRuns({}).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
+TEST(ResultsFilesTest, CsvQuotesNamesWithCommasAndMarkdownSharesActions) {
+  EvalResult dr = Result("random DR (Dirichlet, revisits)", 1, {0.5, 0.625});
+  dr.action_share = {{0.25, 0.75}};
+  const fs::path csv = fs::temp_directory_path() / "rubi_results_quoting.csv";
+  ASSERT_TRUE(WriteResultsCsv({Result("lstm", 0, {0.5}), dr}, csv).ok());
+  std::ifstream in(csv);
+  std::vector<std::string> lines;
+  for (std::string l; std::getline(in, l);) lines.push_back(l);
+  fs::remove(csv);
+  ASSERT_EQ(lines.size(), 4u);
+  EXPECT_EQ(lines[1], "lstm,left,0,0.5000,0.0000,1,10");
+  EXPECT_EQ(lines[3], "\"random DR (Dirichlet, revisits)\",right,1,0.6250,0.0000,1,10");
+  // Rows without shares (not run through Episode) are left out of the table.
+  ActionSet two;
+  two.values = {0.0, 1.5};
+  const std::string md = ActionShareMarkdown({Result("lstm", 0, {0.5}), dr}, two, 1);
+  EXPECT_EQ(md,
+            "\n**right arm**\n\n| policy | 1: 0.00 | 1: 1.50 |\n|---|---|---|\n"
+            "| random DR (Dirichlet, revisits) | 25% | 75% |\n");
+}
+
 }  // namespace
 }  // namespace rubi::aor::learn
