@@ -197,17 +197,21 @@ TEST(ConfigTest, LoopbackRuleForDaemonsWithoutCredentials) {
   EXPECT_TRUE(ValidateAuthExposure(c).ok());
 }
 
+// A configuration file shipped in the repository (path relative to its root), parsed.
+absl::StatusOr<Config> ParseRepoConfig(const std::string& relative) {
+  const std::filesystem::path file =
+      std::filesystem::path(__FILE__).parent_path().parent_path().parent_path() / relative;
+  std::ifstream in(file);
+  if (!in.good()) return absl::NotFoundError(file.string());
+  std::stringstream text;
+  text << in.rdbuf();
+  return ParseConfigYaml(text.str(), file.string());
+}
+
 // The configuration the container image ships (deploy/docker/rubid.yaml) must stay valid: every
 // key known, values in range, and - since it listens on all interfaces - credentials configured.
 TEST(ConfigTest, ContainerConfigIsValid) {
-  const std::filesystem::path file =
-      std::filesystem::path(__FILE__).parent_path().parent_path().parent_path() / "deploy" /
-      "docker" / "rubid.yaml";
-  std::ifstream in(file);
-  ASSERT_TRUE(in.good()) << file;
-  std::stringstream text;
-  text << in.rdbuf();
-  auto c = ParseConfigYaml(text.str(), file.string());
+  absl::StatusOr<Config> c = ParseRepoConfig("deploy/docker/rubid.yaml");
   ASSERT_TRUE(c.ok()) << c.status();
   EXPECT_TRUE(ValidateConfig(*c).ok()) << ValidateConfig(*c);
   EXPECT_EQ(c->listen, "0.0.0.0:50051");
@@ -221,14 +225,7 @@ TEST(ConfigTest, ContainerConfigIsValid) {
 
 // server/rubid.example.yaml, the documented deployment file, parses and turns TLS on.
 TEST(ConfigTest, ExampleConfigParses) {
-  const std::filesystem::path file =
-      std::filesystem::path(__FILE__).parent_path().parent_path().parent_path() / "server" /
-      "rubid.example.yaml";
-  std::ifstream in(file);
-  ASSERT_TRUE(in.good()) << file;
-  std::stringstream text;
-  text << in.rdbuf();
-  auto c = ParseConfigYaml(text.str(), file.string());
+  absl::StatusOr<Config> c = ParseRepoConfig("server/rubid.example.yaml");
   ASSERT_TRUE(c.ok()) << c.status();
   EXPECT_TRUE(ValidateConfig(*c).ok()) << ValidateConfig(*c);
   EXPECT_EQ(c->tls_cert_file, "/etc/rubi/server.crt");
