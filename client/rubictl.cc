@@ -8,6 +8,7 @@
 //   rubictl run --model M --tracks FILE --policy P1,P2 --episodes N --max-steps K [...]
 //   rubictl run-images --model M --tracks DATASET [...]   (client/rubictl_aor_images.h)
 //   rubictl analytics rubigram|preferences|compare|timeline ...  (client/rubictl_analytics.h)
+//   rubictl unknown list|label ...  (client/rubictl_unknown.h)
 //   rubictl enroll --classroom C --folder DIR [--role toddler|adult|teacher] [--crops]
 //   rubictl analyze --classroom C IMAGE...
 //
@@ -49,6 +50,7 @@
 #include "client/rubictl_aor_images.h"
 #include "client/rubictl_faces.h"
 #include "client/rubictl_tls.h"
+#include "client/rubictl_unknown.h"
 #include "client/tls_flags.h"
 #include "models/aor/tracks.h"
 #include "server/credential.h"
@@ -471,6 +473,8 @@ int main(int argc, char** argv) {
 
   rubi::client::AnalyticsArgs analytics_args;
   CLI::App* analytics_cmd = rubi::client::AddAnalyticsCommand(app, &analytics_args);
+  rubi::client::UnknownArgs unknown_args;
+  CLI::App* unknown_cmd = rubi::client::AddUnknownCommand(app, &unknown_args);
 
   CLI11_PARSE(app, argc, argv);
   if (cred_new->parsed()) return CmdCredentialNew(cred_name, cred_role, cred_out);
@@ -493,6 +497,7 @@ int main(int argc, char** argv) {
   if (run_cmd->parsed()) return CmdRun(client, run, policies, episodes, csv_out);
   if (run_images_cmd->parsed()) return rubi::client::CmdRunImages(client, run_images);
   if (analytics_cmd->parsed()) return rubi::client::CmdAnalytics(client, analytics_args);
+  if (unknown_cmd->parsed()) return rubi::client::CmdUnknown(client, unknown_args);
   if (enroll->parsed()) {
     return rubi::client::CmdEnroll(client, enroll_classroom, enroll_folder, enroll_role,
                                    enroll_crops);

@@ -26,6 +26,8 @@ add_library(rubi_server STATIC
   face_engine.cc
   face_store.cc
   face_store_sightings.cc
+  face_store_unknown.cc
+  face_engine_unknown.cc
   sighting_writer.cc
   presence_query.cc
   image_decode.cc

@@ -52,11 +52,11 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   }
   YAML::Node faces = root["faces"];
   if (faces && faces.IsMap()) {
-    UnknownKeys(
-        faces,
-        {"enabled", "faceapi_dir", "detector", "identity", "net_backend", "yunet_model",
-         "haar_cascade", "workers", "max_pixels", "max_clock_skew_seconds", "stream_drop_policy"},
-        "faces.", &unknown);
+    UnknownKeys(faces,
+                {"enabled", "faceapi_dir", "detector", "identity", "net_backend", "yunet_model",
+                 "haar_cascade", "workers", "max_pixels", "max_clock_skew_seconds",
+                 "stream_drop_policy", "cluster_unknown", "unknown_retention_days"},
+                "faces.", &unknown);
   }
   YAML::Node store = root["store"];
   if (store && store.IsMap()) UnknownKeys(store, {"path"}, "store.", &unknown);
@@ -106,6 +106,8 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
     Read(faces, "max_pixels", &c.max_pixels);
     Read(faces, "max_clock_skew_seconds", &c.max_clock_skew_seconds);
     Read(faces, "stream_drop_policy", &c.stream_drop_policy);
+    Read(faces, "cluster_unknown", &c.cluster_unknown);
+    Read(faces, "unknown_retention_days", &c.unknown_retention_days);
   }
   if (store) Read(store, "path", &c.store_path);
   if (privacy) Read(privacy, "store_thumbnails", &c.store_thumbnails);
@@ -161,6 +163,10 @@ std::optional<int> ParseFlags(int argc, char** argv, Flags* flags) {
                  "Largest |capture_time - now| accepted, seconds");
   app.add_option("--stream-drop-policy", flags->stream_drop_policy,
                  "StreamFrames default when a stream does not choose: drop_oldest|wait");
+  app.add_option("--cluster-unknown", flags->cluster_unknown,
+                 "Keep unknown faces' descriptors for People.ListUnknownClusters (default false)");
+  app.add_option("--unknown-retention-days", flags->unknown_retention_days,
+                 "Days an unknown face's descriptor is kept (default 14)");
   app.add_option("--store", flags->store_path, "SQLite store file (\":memory:\" for tests)");
   app.add_option("--store-thumbnails", flags->store_thumbnails,
                  "Keep a small face thumbnail with each sighting (default false)");
@@ -228,6 +234,8 @@ absl::StatusOr<Config> BuildConfig(const Flags& flags) {
   if (flags.max_clock_skew) c.max_clock_skew_seconds = *flags.max_clock_skew;
   if (flags.stream_drop_policy) c.stream_drop_policy = *flags.stream_drop_policy;
   if (flags.store_path) c.store_path = *flags.store_path;
+  if (flags.cluster_unknown) c.cluster_unknown = *flags.cluster_unknown;
+  if (flags.unknown_retention_days) c.unknown_retention_days = *flags.unknown_retention_days;
   if (flags.store_thumbnails) c.store_thumbnails = *flags.store_thumbnails;
   if (flags.credentials_file) c.credentials_file = *flags.credentials_file;
   if (flags.allow_unauthenticated) c.allow_unauthenticated = *flags.allow_unauthenticated;
@@ -280,6 +288,12 @@ absl::Status ValidateConfig(const Config& c) {
     return bad("faces.identity (--face-identity) \"%s\" is not one of deep, classic",
                c.face_identity);
   }
+  if (c.cluster_unknown && c.face_identity != "deep") {
+    return bad(
+        "faces.cluster_unknown (--cluster-unknown) needs faces.identity: deep (clusters "
+        "compare face-api descriptors), got \"%s\"",
+        c.face_identity);
+  }
   if (c.face_net_backend != "xnnpack" && c.face_net_backend != "opencv") {
     return bad("faces.net_backend (--face-net-backend) \"%s\" is not one of xnnpack, opencv",
                c.face_net_backend);
@@ -290,6 +304,10 @@ absl::Status ValidateConfig(const Config& c) {
   }
   if (c.max_pixels < 1)
     return bad("faces.max_pixels (--max-pixels) must be >= 1, got %d", c.max_pixels);
+  if (!(std::isfinite(c.unknown_retention_days) && c.unknown_retention_days > 0)) {
+    return bad("faces.unknown_retention_days (--unknown-retention-days) must be > 0, got %g",
+               c.unknown_retention_days);
+  }
   if (!(std::isfinite(c.max_clock_skew_seconds) && c.max_clock_skew_seconds > 0)) {
     return bad("faces.max_clock_skew_seconds (--max-clock-skew) must be > 0, got %g",
                c.max_clock_skew_seconds);

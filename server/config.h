@@ -41,6 +41,10 @@ struct Config {
   int64_t max_pixels = 4096 * 4096;
   double max_clock_skew_seconds = 300.0;
   std::string stream_drop_policy = "drop_oldest";  // drop_oldest | wait
+  // Keep unknown faces' descriptors for People.ListUnknownClusters (off: they
+  // are biometric templates of people nobody enrolled; docs/faces.md).
+  bool cluster_unknown = false;
+  double unknown_retention_days = 14.0;
   // store
   std::string store_path = "var/rubi.db";
   // privacy
@@ -69,7 +73,8 @@ struct Flags {
   std::optional<int> face_workers;
   std::optional<int64_t> max_pixels;
   std::optional<double> max_clock_skew;
-  std::optional<bool> store_thumbnails;
+  std::optional<bool> store_thumbnails, cluster_unknown;
+  std::optional<double> unknown_retention_days;
   std::optional<std::string> credentials_file;
   std::optional<bool> allow_unauthenticated;
   std::optional<std::string> tls_cert_file, tls_key_file, tls_client_ca_file;

@@ -33,6 +33,22 @@ absl::Status CheckId(const std::string& value, const char* field, bool required)
   return absl::OkStatus();
 }
 
+// A small JPEG of the face box, only when privacy.store_thumbnails is on.
+std::string Thumbnail(const cv::Mat& bgr, const cv::Rect2f& box) {
+  cv::Rect r = cv::Rect(box) & cv::Rect(0, 0, bgr.cols, bgr.rows);
+  if (r.area() <= 0) return "";
+  cv::Mat small;
+  const double scale = static_cast<double>(kThumbnailSide) / std::max(r.width, r.height);
+  cv::resize(bgr(r), small, cv::Size(), std::min(1.0, scale), std::min(1.0, scale), cv::INTER_AREA);
+  std::vector<uchar> jpeg;
+  cv::imencode(".jpg", small, jpeg, {cv::IMWRITE_JPEG_QUALITY, 80});
+  return std::string(jpeg.begin(), jpeg.end());
+}
+
+}  // namespace
+
+namespace engine_internal {
+
 absl::StatusOr<std::string> RoleName(v1::Role role) {
   switch (role) {
     case v1::ROLE_TODDLER:
@@ -65,19 +81,10 @@ void ToProto(const PersonRecord& p, v1::Person* out) {
   out->mutable_enrolled_at()->set_nanos(static_cast<int32_t>(micros % 1000000) * 1000);
 }
 
-// A small JPEG of the face box, only when privacy.store_thumbnails is on.
-std::string Thumbnail(const cv::Mat& bgr, const cv::Rect2f& box) {
-  cv::Rect r = cv::Rect(box) & cv::Rect(0, 0, bgr.cols, bgr.rows);
-  if (r.area() <= 0) return "";
-  cv::Mat small;
-  const double scale = static_cast<double>(kThumbnailSide) / std::max(r.width, r.height);
-  cv::resize(bgr(r), small, cv::Size(), std::min(1.0, scale), std::min(1.0, scale), cv::INTER_AREA);
-  std::vector<uchar> jpeg;
-  cv::imencode(".jpg", small, jpeg, {cv::IMWRITE_JPEG_QUALITY, 80});
-  return std::string(jpeg.begin(), jpeg.end());
-}
+}  // namespace engine_internal
 
-}  // namespace
+using engine_internal::RoleName;
+using engine_internal::ToProto;
 
 FaceEngine::FaceEngine(std::unique_ptr<faces::FacePipeline> pipeline,
                        std::string unavailable_reason, FaceStore* store, Metrics* metrics,
@@ -89,6 +96,21 @@ FaceEngine::FaceEngine(std::unique_ptr<faces::FacePipeline> pipeline,
       clock_(clock),
       options_(options) {
   UpdatePeopleGauge();
+  // Switching faces.cluster_unknown off deletes what it kept: without the feature nothing may
+  // hold those templates.
+  store_->SetUnknownFaceRetention(options_.cluster_unknown ? options_.unknown_retention
+                                                           : absl::ZeroDuration());
+  auto purged = store_->PurgeUnknownFaces(options_.cluster_unknown
+                                              ? clock_->Now() - options_.unknown_retention
+                                              : absl::InfiniteFuture());
+  if (!purged.ok()) {
+    spdlog::error("cannot purge unknown-face descriptors: {}",
+                  std::string(purged.status().message()));
+  } else if (*purged > 0) {
+    spdlog::info("purged {} unknown-face descriptor(s) ({})", *purged,
+                 options_.cluster_unknown ? "older than faces.unknown_retention_days"
+                                          : "faces.cluster_unknown is off");
+  }
 }
 
 absl::Status FaceEngine::Available() const {
@@ -254,6 +276,7 @@ absl::Status FaceEngine::DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* ou
     rec.pipeline = pipeline;
     rec.feature = f.feature;
     if (options_.store_thumbnails) rec.thumbnail = Thumbnail(*bgr, b);
+    rec.keep_unknown_descriptor = options_.cluster_unknown;
     sightings.push_back(std::move(rec));
   }
   *sightings_out = std::move(sightings);

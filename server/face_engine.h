@@ -13,6 +13,10 @@
 //   EnrollPerson / AddImages: decode + EnrollmentFeature for every image
 //     first, then one transaction (all or nothing), then the classroom's
 //     classifier is rebuilt from the store.
+//   ListUnknownClusters / LabelCluster: the stored descriptors of unknown
+//     faces (faces.cluster_unknown) clustered with cannot-link per frame;
+//     labelling relabels the sightings and enrols their descriptors, then
+//     rebuilds the classifier like an enrolment.
 //   DeletePerson / Relabel / ListPeople: store operations (work even when the
 //     face models are not installed, so data can always be deleted).
 //
@@ -49,7 +53,17 @@ struct FaceEngineOptions {
   int64_t max_pixels = 4096 * 4096;
   absl::Duration max_clock_skew = absl::Seconds(300);
   bool store_thumbnails = false;
+  // faces.cluster_unknown / faces.unknown_retention_days (face_engine_unknown.cc).
+  bool cluster_unknown = false;
+  absl::Duration unknown_retention = absl::Hours(24 * 14);
 };
+
+// Shared by face_engine.cc and face_engine_unknown.cc.
+namespace engine_internal {
+// "toddler" | "adult" | "teacher", or INVALID_ARGUMENT naming the value.
+absl::StatusOr<std::string> RoleName(v1::Role role);
+void ToProto(const PersonRecord& p, v1::Person* out);
+}  // namespace engine_internal
 
 class FaceEngine {
  public:
@@ -75,6 +89,11 @@ class FaceEngine {
   absl::Status ListPeople(const v1::ListPeopleRequest& request, v1::ListPeopleResponse* out);
   absl::Status DeletePerson(const v1::DeletePersonRequest& request, v1::DeletePersonResponse* out);
   absl::Status Relabel(const v1::RelabelRequest& request, v1::RelabelResponse* out);
+  // Semi-supervised naming of unknown faces (face_engine_unknown.cc): cluster the stored
+  // unknown descriptors (models/faces/unknown_clusters.h); label a cluster's sightings.
+  absl::Status ListUnknownClusters(const v1::ListUnknownClustersRequest& request,
+                                   v1::ListUnknownClustersResponse* out);
+  absl::Status LabelCluster(const v1::LabelClusterRequest& request, v1::LabelClusterResponse* out);
 
   // The classroom's current snapshot; null when nobody is enrolled there.
   std::shared_ptr<const faces::IdentityClassifier> Classifier(const std::string& classroom);
@@ -90,6 +109,8 @@ class FaceEngine {
   std::shared_ptr<const faces::IdentityClassifier> Train(const std::string& classroom)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(rebuild_mu_);
   void UpdatePeopleGauge();
+  // FAILED_PRECONDITION naming faces.cluster_unknown when it is off.
+  absl::Status UnknownClusteringOn() const;
   std::string PipelineName() const;
 
   std::unique_ptr<faces::FacePipeline> pipeline_;

@@ -133,6 +133,28 @@ BEGIN
     last_time = MAX(last_time, excluded.last_time);
 END;
 )sql",
+    // v4: descriptors of unknown faces kept for clustering (faces.cluster_unknown,
+    // docs/faces.md "Naming unknown faces"); written only when that key is on, in
+    // the same savepoint as their sighting. frame_key = the frame's first sighting
+    // id (two faces of one frame are two people). The rows go with their sighting
+    // (CASCADE: person deletion, retention) and when the sighting gets a person.
+    R"sql(
+CREATE TABLE unknown_faces (
+  sighting_id INTEGER PRIMARY KEY REFERENCES sightings(id) ON DELETE CASCADE,
+  classroom TEXT NOT NULL,
+  frame_key INTEGER NOT NULL,
+  pipeline TEXT NOT NULL,
+  capture_time INTEGER NOT NULL,
+  descriptor BLOB NOT NULL);
+CREATE INDEX unknown_faces_by_classroom ON unknown_faces(classroom, pipeline, sighting_id);
+CREATE INDEX unknown_faces_by_time ON unknown_faces(capture_time);
+CREATE TRIGGER unknown_faces_named AFTER UPDATE OF person_id ON sightings
+WHEN new.person_id IS NOT NULL
+BEGIN
+  DELETE FROM unknown_faces WHERE sighting_id = new.id;
+END;
+UPDATE sightings SET feature = NULL WHERE person_id IS NULL AND feature IS NOT NULL;
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
@@ -174,6 +196,10 @@ const std::map<std::string, const char*>& Statements() {
        "neutral, pipeline, feature, thumbnail FROM sightings WHERE id = ?1"},
       {"count_sightings", "SELECT COUNT(*) FROM sightings"},
       {"relabel", "UPDATE sightings SET person_id = ?2 WHERE id = ?1"},
+      {"insert_unknown_face",
+       "INSERT INTO unknown_faces (sighting_id, classroom, frame_key, pipeline, capture_time, "
+       "descriptor) VALUES (?1, ?2, ?3, ?4, ?5, ?6)"},
+      {"purge_unknown_faces", "DELETE FROM unknown_faces WHERE capture_time < ?1"},
       {"savepoint", "SAVEPOINT frame"},
       {"release", "RELEASE frame"},
       {"rollback_to", "ROLLBACK TO frame"},

@@ -25,6 +25,11 @@
 //     other UPDATE), so it is exact after relabels and deletions whichever
 //     code path changes sightings. The RUBIGram reads it instead of grouping
 //     the raw sightings (server/presence_query.h).
+//   - Migration v4 adds unknown_faces: descriptors of unknown sightings kept
+//     for clustering only when faces.cluster_unknown is on (biometric
+//     templates of people nobody enrolled), written in their sighting's
+//     savepoint, removed with their sighting (ON DELETE CASCADE), when the
+//     sighting gets a person (trigger) and after faces.unknown_retention_days.
 //   - Ids on the wire are "p_<n>" (people) and "s_<n>" (sightings); n is the
 //     table's AUTOINCREMENT key, never reused after deletion.
 //   - Names are personal data: this class never logs.
@@ -82,6 +87,32 @@ struct SightingRecord {
   std::string pipeline;        // identity pipeline that computed `feature`
   std::vector<float> feature;  // kept for relabel / clustering
   std::string thumbnail;       // JPEG bytes; empty unless privacy.store_thumbnails
+  // Also keep `feature` in unknown_faces when the face is unknown
+  // (faces.cluster_unknown); same savepoint as the sighting.
+  bool keep_unknown_descriptor = false;
+};
+
+struct UnknownFaceRecord {
+  int64_t sighting_id = 0;
+  int64_t frame_key = 0;  // shared by the faces of one frame
+  absl::Time capture_time;
+  std::string activity_id;
+  std::vector<float> descriptor;
+};
+
+// Who LabelUnknownSightings names the sightings as: an enrolled person, or a
+// new one (name + role) created in the same transaction.
+struct LabelTarget {
+  std::optional<int64_t> person_id;
+  std::string name, role;
+};
+
+struct LabelOutcome {
+  PersonRecord person;
+  bool created = false;
+  int64_t relabelled = 0;
+  int64_t features_added = 0;
+  int64_t descriptors_deleted = 0;
 };
 
 struct DeleteCounts {
@@ -144,6 +175,30 @@ class FaceStore {
   // sighting's classroom.
   absl::StatusOr<RelabelOutcome> Relabel(int64_t sighting_id, std::optional<int64_t> person_id);
 
+  // ---- unknown faces (face_store_unknown.cc; docs/faces.md "Naming unknown faces") ----
+  // Rows older than `retention` are purged by the sighting writer (at most once a minute,
+  // in a batch that writes descriptors). Zero disables that purge.
+  void SetUnknownFaceRetention(absl::Duration retention) ABSL_LOCKS_EXCLUDED(mu_);
+  // Deletes descriptors captured before `before` (InfiniteFuture: all); returns the count.
+  absl::StatusOr<int64_t> PurgeUnknownFaces(absl::Time before);
+  // The classroom's most recent `max_faces` unknown descriptors of `pipeline`, oldest first.
+  absl::StatusOr<std::vector<UnknownFaceRecord>> UnknownFaces(const std::string& classroom,
+                                                              const std::string& pipeline,
+                                                              int max_faces);
+  absl::StatusOr<int64_t> CountUnknownFaces();
+  // Somebody is enrolled, an activity was recorded or a face was seen there.
+  absl::StatusOr<bool> ClassroomKnown(const std::string& classroom);
+  // One transaction: checks every sighting (NOT_FOUND; INVALID_ARGUMENT when of another
+  // classroom; FAILED_PRECONDITION when already labelled), creates the person when asked
+  // (ALREADY_EXISTS), relabels the sightings, adds up to `max_features` of their stored
+  // descriptors of `pipeline` (spread over the list) as the person's features and deletes
+  // their unknown_faces rows.
+  absl::StatusOr<LabelOutcome> LabelUnknownSightings(const std::string& classroom,
+                                                     const std::vector<int64_t>& sighting_ids,
+                                                     const LabelTarget& target,
+                                                     const std::string& pipeline, int max_features,
+                                                     absl::Time now);
+
   // Runs `fn` on the connection under the store's mutex: the classroom and
   // analytics stores (classroom_service.cc, analytics_service.cc) keep their
   // SQL next to their services but share this connection and its
@@ -158,6 +213,8 @@ class FaceStore {
       std::span<const std::vector<SightingRecord>* const> batch) ABSL_LOCKS_EXCLUDED(mu_);
   absl::StatusOr<std::vector<int64_t>> InsertSightingsLocked(
       const std::vector<SightingRecord>& rows) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // The writer's rate-limited retention purge (inside the batch's transaction).
+  absl::Status MaybePurgeUnknownLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::Status Migrate();
   absl::Status Prepare();
   absl::Status Exec(const char* sql) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
@@ -171,6 +228,8 @@ class FaceStore {
 
   absl::Mutex mu_;
   sqlite3* db_;
+  absl::Duration unknown_retention_ ABSL_GUARDED_BY(mu_) = absl::ZeroDuration();
+  absl::Time last_unknown_purge_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   int schema_version_ = 0;
   std::map<std::string, sqlite3_stmt*> stmts_ ABSL_GUARDED_BY(mu_);
   // Created at the end of Open, stopped first in the destructor (it commits

@@ -65,7 +65,10 @@ absl::StatusOr<std::vector<int64_t>> FaceStore::InsertSightingsLocked(
     q.Real(11, r.identity_confidence);
     for (int i = 0; i < 7; ++i) q.Real(12 + i, r.expressions[i]);
     q.Text(19, r.pipeline);
-    q.Floats(20, r.feature);
+    // An unknown face's descriptor is a biometric template of someone never
+    // enrolled (a parent, a visitor): not in sightings, only in unknown_faces
+    // when faces.cluster_unknown keeps it, under its retention.
+    q.Floats(20, r.person_id ? r.feature : std::vector<float>{});
     q.Blob(21, r.thumbnail);
     const int rc = q.Step();
     if (rc == SQLITE_CONSTRAINT && r.person_id) {
@@ -78,6 +81,16 @@ absl::StatusOr<std::vector<int64_t>> FaceStore::InsertSightingsLocked(
     }
     if (rc != SQLITE_DONE) return Error("inserting a sighting");
     ids.push_back(sqlite3_last_insert_rowid(db_));
+    if (r.keep_unknown_descriptor && !r.person_id && !r.feature.empty()) {
+      Bound u(Stmt("insert_unknown_face"));
+      u.Int(1, ids.back());
+      u.Text(2, r.classroom);
+      u.Int(3, ids.front());  // the frame's first sighting: the cannot-link key
+      u.Text(4, r.pipeline);
+      u.Int(5, Micros(r.capture_time));
+      u.Floats(6, r.feature);
+      if (u.Step() != SQLITE_DONE) return Error("inserting an unknown face's descriptor");
+    }
   }
   return ids;
 }
@@ -96,6 +109,7 @@ std::vector<SightingWriter::Ids> FaceStore::WriteSightingBatch(
   FaceStoreTxn txn(Stmt("begin"), Stmt("commit"), Stmt("rollback"));
   if (!txn.begun()) return fail_all(Error("beginning a transaction for sightings"));
   bool any_ok = false;
+  bool any_descriptor = false;
   for (const auto* frame : batch) {
     // A savepoint per frame: one frame's failure must not cost the others.
     if (Bound(Stmt("savepoint")).Step() != SQLITE_DONE) {
@@ -108,6 +122,7 @@ std::vector<SightingWriter::Ids> FaceStore::WriteSightingBatch(
       }
     } else {
       any_ok = true;
+      for (const SightingRecord& r : *frame) any_descriptor |= r.keep_unknown_descriptor;
     }
     if (Bound(Stmt("release")).Step() != SQLITE_DONE) {
       return fail_all(Error("releasing a frame's savepoint"));
@@ -115,6 +130,10 @@ std::vector<SightingWriter::Ids> FaceStore::WriteSightingBatch(
     results.push_back(std::move(ids));
   }
   if (!any_ok) return results;  // the transaction rolls back: nothing to keep
+  if (any_descriptor) {
+    // A failed purge must not cost the frames: it is retried in a later batch.
+    MaybePurgeUnknownLocked().IgnoreError();
+  }
   if (!txn.Commit()) {
     const absl::Status s = absl::InternalError(absl::StrFormat(
         "store: committing %d sighting(s) of %d frame(s) failed, none was stored: %s", rows,

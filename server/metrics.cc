@@ -42,6 +42,10 @@ const char* MethodName(Method method) {
       return "DeletePerson";
     case Method::kRelabel:
       return "Relabel";
+    case Method::kListUnknownClusters:
+      return "ListUnknownClusters";
+    case Method::kLabelCluster:
+      return "LabelCluster";
   }
   return "unknown";
 }

@@ -54,8 +54,10 @@ enum class Method {
   kListPeople,
   kDeletePerson,
   kRelabel,
+  kListUnknownClusters,
+  kLabelCluster,
 };
-inline constexpr int kNumMethods = 12;
+inline constexpr int kNumMethods = 14;
 const char* MethodName(Method method);
 
 enum class FrameOutcome {

@@ -110,4 +110,27 @@ grpc::ServerUnaryReactor* PeopleService::Relabel(grpc::CallbackServerContext* co
                       [engine, request, response] { return engine->Relabel(*request, response); });
 }
 
+grpc::ServerUnaryReactor* PeopleService::ListUnknownClusters(
+    grpc::CallbackServerContext* context, const v1::ListUnknownClustersRequest* request,
+    v1::ListUnknownClustersResponse* response) {
+  if (auto* r =
+          DenyUnary(*auth_, context, Audience::kTeacher, "rubi.v1.People/ListUnknownClusters"))
+    return r;
+  FaceEngine* engine = engine_;
+  return OffloadUnary(
+      context, pool_, metrics_, Method::kListUnknownClusters,
+      [engine, request, response] { return engine->ListUnknownClusters(*request, response); });
+}
+
+grpc::ServerUnaryReactor* PeopleService::LabelCluster(grpc::CallbackServerContext* context,
+                                                      const v1::LabelClusterRequest* request,
+                                                      v1::LabelClusterResponse* response) {
+  if (auto* r = DenyUnary(*auth_, context, Audience::kTeacher, "rubi.v1.People/LabelCluster"))
+    return r;
+  FaceEngine* engine = engine_;
+  return OffloadUnary(context, pool_, metrics_, Method::kLabelCluster, [engine, request, response] {
+    return engine->LabelCluster(*request, response);
+  });
+}
+
 }  // namespace rubi::server

@@ -63,6 +63,12 @@ class PeopleService final : public v1::People::CallbackService {
   grpc::ServerUnaryReactor* Relabel(grpc::CallbackServerContext* context,
                                     const v1::RelabelRequest* request,
                                     v1::RelabelResponse* response) override;
+  grpc::ServerUnaryReactor* ListUnknownClusters(grpc::CallbackServerContext* context,
+                                                const v1::ListUnknownClustersRequest* request,
+                                                v1::ListUnknownClustersResponse* response) override;
+  grpc::ServerUnaryReactor* LabelCluster(grpc::CallbackServerContext* context,
+                                         const v1::LabelClusterRequest* request,
+                                         v1::LabelClusterResponse* response) override;
 
  private:
   FaceEngine* engine_;

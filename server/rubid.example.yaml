@@ -26,6 +26,8 @@ faces:
   max_pixels: 16777216         # refuse larger images before decoding
   max_clock_skew_seconds: 300  # capture_time this far from the clock is refused
   stream_drop_policy: drop_oldest
+  cluster_unknown: false       # true keeps unknown faces' descriptors so a teacher can name clusters
+  unknown_retention_days: 14   # ...for this long (docs/faces.md, "Naming unknown faces")
 store:
   path: /var/lib/rubi/rubi.db  # SQLite (WAL): people, features, activities, sightings
 privacy:

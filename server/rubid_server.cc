@@ -122,6 +122,8 @@ absl::Status RubidServer::StartFaces() {
   options.max_pixels = config_.max_pixels;
   options.max_clock_skew = absl::Seconds(config_.max_clock_skew_seconds);
   options.store_thumbnails = config_.store_thumbnails;
+  options.cluster_unknown = config_.cluster_unknown;
+  options.unknown_retention = absl::Seconds(config_.unknown_retention_days * 86400.0);
   face_engine_ = std::make_unique<FaceEngine>(*std::move(pipeline), unavailable, face_store_.get(),
                                               &metrics_, clock_, options);
   pool_ = std::make_unique<WorkerPool>(workers);

@@ -102,7 +102,8 @@ TEST_F(PerceptionTest, DemoPhotoFacesHaveSevenChannelsSummingToOne) {
   EXPECT_FALSE(rec->person_id.has_value());
   EXPECT_FLOAT_EQ(rec->expressions[3], out.faces(0).expressions().joy());
   EXPECT_FLOAT_EQ(rec->box[2], out.faces(0).box().width());
-  EXPECT_FALSE(rec->feature.empty());
+  EXPECT_TRUE(rec->feature.empty()) << "an unknown face's descriptor is kept only with "
+                                        "faces.cluster_unknown";
   EXPECT_TRUE(rec->thumbnail.empty()) << "thumbnails are off by default";
 
   std::string metrics = server_->metrics().Scrape();

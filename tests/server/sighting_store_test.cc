@@ -489,8 +489,11 @@ TEST(FaceStoreMigrationTest, VersionThreeBackfillsThePresenceOfExistingSightings
     ASSERT_TRUE(p.ok());
     // Make the file a version-2 store holding sightings the triggers never saw.
     absl::Status st = (*store)->WithDatabase([&](sqlite3* db) {
+      // (and without v4's unknown_faces, which the reopen then adds again).
       for (const char* sql :
-           {"DROP TRIGGER sighting_presence_insert", "DROP TRIGGER sighting_presence_delete",
+           {"DROP TRIGGER unknown_faces_named", "DROP TABLE unknown_faces",
+            "DELETE FROM schema_migrations WHERE version = 4",
+            "DROP TRIGGER sighting_presence_insert", "DROP TRIGGER sighting_presence_delete",
             "DROP TRIGGER sighting_presence_update", "DROP TABLE sighting_presence",
             "DELETE FROM schema_migrations WHERE version = 3"}) {
         if (sqlite3_exec(db, sql, nullptr, nullptr, nullptr) != SQLITE_OK) {
@@ -507,8 +510,8 @@ TEST(FaceStoreMigrationTest, VersionThreeBackfillsThePresenceOfExistingSightings
   }
   auto store = FaceStore::Open(path);
   ASSERT_TRUE(store.ok()) << store.status();
-  EXPECT_EQ((*store)->schema_version(), 3);
-  EXPECT_EQ(FaceStore::latest_schema_version(), 3);
+  EXPECT_EQ((*store)->schema_version(), 4);
+  EXPECT_EQ(FaceStore::latest_schema_version(), 4);
   auto rows = Aggregate(store->get(), false);
   ASSERT_EQ(rows.size(), 1u);
   EXPECT_EQ(rows[0], std::make_tuple(std::string("a_1"), int64_t{1}, int64_t{2}, Us(5), Us(9)));
