@@ -43,3 +43,17 @@ target_link_libraries(rubi-bench-analytics PRIVATE rubi_server rubi_models rubi_
   absl::strings SQLite::SQLite3 Threads::Threads)
 # The bench execs rubid from ../server next to itself by default.
 add_dependencies(rubi-bench-analytics rubid)
+
+# rubi-loadgen: a classroom's mixed traffic against a running rubid (docs/loadtest.md). The
+# engine is a library so that tests/server/loadgen_test.cc and tests/unit/loadgen_*_test.cc
+# can drive it.
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
+add_library(rubi_loadgen STATIC loadgen.cc loadgen_engine.cc loadgen_run.cc loadgen_frames.cc
+  loadgen_histogram.cc loadgen_report.cc loadgen_schedule.cc)
+target_include_directories(rubi_loadgen PUBLIC ${PROJECT_SOURCE_DIR})
+target_include_directories(rubi_loadgen SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(rubi_loadgen PUBLIC rubi_client rubi_proto nlohmann_json::nlohmann_json
+  absl::status absl::statusor absl::strings absl::str_format absl::time Threads::Threads
+  PRIVATE yaml-cpp ${OpenCV_LIBS})
+add_executable(rubi-loadgen loadgen_main.cc)
+target_link_libraries(rubi-loadgen PRIVATE rubi_loadgen CLI11::CLI11)
