@@ -15,6 +15,16 @@ if(RUBI_WERROR)
   add_compile_options(-Werror)
 endif()
 
+# Sanitized builds for the tests (docs/testing.md), in a build directory of
+# their own: -DRUBI_SANITIZE=address,undefined (any -fsanitize= list; gcc or
+# clang). UBSan findings abort, so a test that trips one fails.
+set(RUBI_SANITIZE "" CACHE STRING "Comma-separated -fsanitize= list, e.g. address,undefined")
+if(RUBI_SANITIZE)
+  add_compile_options(-fsanitize=${RUBI_SANITIZE} -fno-omit-frame-pointer
+                      -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=${RUBI_SANITIZE})
+endif()
+
 find_package(Threads REQUIRED)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)

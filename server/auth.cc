@@ -71,7 +71,11 @@ absl::StatusOr<std::vector<Credential>> ParseCredentials(const std::string& yaml
     };
     if (!entry.IsMap()) return bad("must be a mapping with keys name, role, token_sha256");
     for (const auto& kv : entry) {
-      const std::string key = kv.first.as<std::string>();
+      // as<std::string>() throws on a key that is itself a list or mapping.
+      if (!kv.first.IsScalar()) {
+        return bad("has a key that is a list or mapping (valid keys: name, role, token_sha256)");
+      }
+      const std::string key = kv.first.Scalar();
       if (key != "name" && key != "role" && key != "token_sha256") {
         return bad(absl::StrFormat("unknown key '%s' (valid: name, role, token_sha256)", key));
       }

@@ -21,6 +21,9 @@ foreach(src ${RUBI_UNIT_TESTS})
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE ${RUBI_CORE_LIBS} GTest::gtest_main GTest::gmock)
   target_compile_definitions(${name} PRIVATE RUBI_SHARED_DIR="${RUBI_SHARED_DIR}")
+  if(name MATCHES "^loadgen_")  # the load generator's engine (loadtest/)
+    target_link_libraries(${name} PRIVATE rubi_loadgen)
+  endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES LABELS unit)
 endforeach()
 
@@ -32,8 +35,16 @@ foreach(src ${RUBI_SERVER_TESTS})
   target_compile_definitions(${name} PRIVATE RUBI_SHARED_DIR="${RUBI_SHARED_DIR}"
     RUBID_PATH="$<TARGET_FILE:rubid>" RUBICTL_PATH="$<TARGET_FILE:rubictl>")
   add_dependencies(${name} rubid rubictl)
+  if(name MATCHES "^loadgen_")
+    target_link_libraries(${name} PRIVATE rubi_loadgen)
+  endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES LABELS server)
 endforeach()
+
+# Fuzz tests (tests/fuzz, label fuzz) and fault tests against real rubid
+# processes (tests/fault, label fault); docs/testing.md.
+add_subdirectory(fuzz)
+add_subdirectory(fault)
 
 file(GLOB RUBI_PY_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/test_*.py)
 foreach(src ${RUBI_PY_TESTS})

@@ -16,6 +16,9 @@ namespace {
 
 using nlohmann::json;
 
+// Far above any image side, and small enough that x + width and width * height fit in int.
+constexpr double kMaxBoxPixels = 1 << 15;
+
 absl::Status Bad(const std::filesystem::path& file, const std::string& what) {
   return absl::InvalidArgumentError(absl::StrCat(file.string(), ": ", what));
 }
@@ -114,9 +117,22 @@ absl::StatusOr<TrackDataset> ReadTrackDataset(const std::filesystem::path& dir, 
                                  " arm's range [", range.min_angle, ", ", range.max_angle, "]"));
         }
         if (f.contains("bbox")) {
+          // Range-checked as doubles first: get<int>() of a larger number is undefined, and
+          // x + width or width * height of int-sized values overflows later.
           const auto& b = f["bbox"];
-          fr.bbox = cv::Rect(b.at(0).get<int>(), b.at(1).get<int>(), b.at(2).get<int>(),
-                             b.at(3).get<int>());
+          double v[4];
+          for (int k = 0; k < 4; ++k) v[k] = b.at(k).get<double>();
+          if (!(v[2] > 0 && v[3] > 0)) {
+            return Bad(file, absl::StrCat(where, " frame ", i, ": bbox has no area"));
+          }
+          for (int k = 0; k < 4; ++k) {
+            if (!(std::abs(v[k]) <= kMaxBoxPixels)) {
+              return Bad(file, absl::StrCat(where, " frame ", i, ": bbox value ", v[k],
+                                            " is beyond +-", kMaxBoxPixels, " pixels"));
+            }
+          }
+          fr.bbox = cv::Rect(static_cast<int>(v[0]), static_cast<int>(v[1]), static_cast<int>(v[2]),
+                             static_cast<int>(v[3]));
           if (fr.bbox->width <= 0 || fr.bbox->height <= 0) {
             return Bad(file, absl::StrCat(where, " frame ", i, ": bbox has no area"));
           }
