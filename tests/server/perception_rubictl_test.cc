@@ -15,17 +15,6 @@ namespace {
 
 using ::testing::HasSubstr;
 
-// Runs `cmd` and returns its exit status and stdout+stderr.
-std::pair<int, std::string> Shell(const std::string& cmd) {
-  std::string out;
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof(buf), p)) > 0) out.append(buf, n);
-  int status = pclose(p);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
-}
-
 TEST(RubictlFacesTest, EnrollFolderThenAnalyze) {
   RUBI_SKIP_WITHOUT_FACE_MODELS();
   if (!fs::exists(OrlDir() / "s1" / "1.pgm")) GTEST_SKIP() << "ORL not found under " << OrlDir();
@@ -56,9 +45,9 @@ TEST(RubictlFacesTest, EnrollFolderThenAnalyze) {
     RubidProcess rubid;
     rubid.Start(flags);
     ASSERT_GT(rubid.port(), 0);
-    auto [rc, out] = Shell(absl::StrCat(RUBICTL_PATH, " --target 127.0.0.1:", rubid.port(),
-                                        " --timeout 60 enroll --classroom room-ctl --folder ",
-                                        folder.string(), " --crops --role toddler"));
+    auto [rc, out] = RunCommand(absl::StrCat(RUBICTL_PATH, " --target 127.0.0.1:", rubid.port(),
+                                             " --timeout 60 enroll --classroom room-ctl --folder ",
+                                             folder.string(), " --crops --role toddler"));
     EXPECT_EQ(rc, 1) << out;  // "nobody" failed
     EXPECT_THAT(out, HasSubstr("enrolled s1 as p_1 in room-ctl (5 images)"));
     EXPECT_THAT(out, HasSubstr("enrolled s3 as p_3 in room-ctl (5 images)"));
@@ -70,9 +59,9 @@ TEST(RubictlFacesTest, EnrollFolderThenAnalyze) {
   // A restarted daemon on the same store still knows them.
   RubidProcess rubid;
   rubid.Start(flags);
-  auto [rc, out] = Shell(absl::StrCat(RUBICTL_PATH, " --target 127.0.0.1:", rubid.port(),
-                                      " --timeout 60 analyze --classroom room-ctl", held_out, " ",
-                                      (DemoDir() / "sample1.jpg").string()));
+  auto [rc, out] = RunCommand(absl::StrCat(RUBICTL_PATH, " --target 127.0.0.1:", rubid.port(),
+                                           " --timeout 60 analyze --classroom room-ctl", held_out,
+                                           " ", (DemoDir() / "sample1.jpg").string()));
   EXPECT_EQ(rc, 0) << out;
   EXPECT_THAT(out, HasSubstr("s2-held-out-6.png: 276x336, "));
   // The detector finds the face in most held-out crops; those are named.
@@ -82,8 +71,8 @@ TEST(RubictlFacesTest, EnrollFolderThenAnalyze) {
   EXPECT_THAT(out, ::testing::ContainsRegex("expressions [a-z]+ [01]\\.[0-9][0-9]"));
 
   auto [rc2, out2] =
-      Shell(absl::StrCat(RUBICTL_PATH, " --target 127.0.0.1:", rubid.port(),
-                         " analyze --classroom room-ctl ", (tmp / "nope.jpg").string()));
+      RunCommand(absl::StrCat(RUBICTL_PATH, " --target 127.0.0.1:", rubid.port(),
+                              " analyze --classroom room-ctl ", (tmp / "nope.jpg").string()));
   EXPECT_EQ(rc2, 1);
   EXPECT_THAT(out2, HasSubstr("cannot read"));
   fs::remove_all(tmp);

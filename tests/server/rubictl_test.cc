@@ -19,28 +19,15 @@
 #include "client/rubi_client.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "tests/server/rubid_test_util.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 using ::testing::HasSubstr;
 
-struct CommandResult {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr
-};
-
-CommandResult RunCommand(const std::string& cmd) {
-  CommandResult r;
-  FILE* pipe = popen((cmd + " 2>&1").c_str(), "r");
-  if (pipe == nullptr) return r;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), pipe)) > 0) r.output.append(buf.data(), n);
-  const int status = pclose(pipe);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using rubi::testing::CommandResult;
+using rubi::testing::RunCommand;
 
 // One simulated world and one rubid for the whole binary.
 class RubictlTest : public ::testing::Test {

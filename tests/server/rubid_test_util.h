@@ -14,7 +14,9 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -161,6 +163,25 @@ class RubidProcess {
   int port_ = 0;
   int metrics_port_ = 0;
 };
+
+// A command's exit status and its stdout + stderr together (the CLIs under test).
+struct CommandResult {
+  int exit_code = -1;
+  std::string output;
+};
+
+// Runs `cmd` through /bin/sh.
+inline CommandResult RunCommand(const std::string& cmd) {
+  CommandResult r;
+  FILE* pipe = popen((cmd + " 2>&1").c_str(), "r");
+  if (pipe == nullptr) return r;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), pipe)) > 0) r.output.append(buf.data(), n);
+  const int status = pclose(pipe);
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
 
 // GET http://127.0.0.1:<port><path>; returns the whole response (headers + body).
 inline std::string HttpGet(int port, const std::string& path) {

@@ -23,21 +23,10 @@ namespace {
 using ::testing::HasSubstr;
 using ::testing::UnorderedElementsAre;
 
-struct Result {
-  int exit_code = -1;
-  std::string output;
-};
+using Result = CommandResult;
 
 Result Rubictl(const std::string& args) {
-  Result r;
-  FILE* pipe = popen((std::string(RUBICTL_PATH) + " " + args + " 2>&1").c_str(), "r");
-  if (pipe == nullptr) return r;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), pipe)) > 0) r.output.append(buf.data(), n);
-  const int status = pclose(pipe);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
+  return RunCommand(std::string(RUBICTL_PATH) + " " + args);
 }
 
 std::string ReadAll(const fs::path& path) {

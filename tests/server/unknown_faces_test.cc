@@ -31,17 +31,6 @@ namespace {
 
 using ::testing::HasSubstr;
 
-// Runs `cmd` and returns its exit status and stdout+stderr.
-std::pair<int, std::string> Shell(const std::string& cmd) {
-  std::string out;
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof(buf), p)) > 0) out.append(buf, n);
-  const int status = pclose(p);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
-}
-
 bool HaveOrl() { return fs::exists(OrlDir() / "s13" / "10.pgm"); }
 
 server::SightingRecord UnknownRow(const std::string& classroom, float x, absl::Time t) {
@@ -393,26 +382,26 @@ TEST_F(UnknownFacesTest, ClusterLabelAndRecognise) {
   const v1::UnknownCluster& c12 = *largest[12];
   const std::string rubictl =
       absl::StrCat(RUBICTL_PATH, " --target 127.0.0.1:", server_->port(), " --timeout 30 ");
-  auto [rc, out] = Shell(rubictl + "unknown list --classroom " + room + " --min-size 1");
-  EXPECT_EQ(rc, 0) << out;
-  EXPECT_THAT(out, HasSubstr(absl::StrFormat("%d unknown face(s) clustered at distance 0.50: 1 "
-                                             "cluster(s)",
-                                             c12.size())));
-  EXPECT_THAT(out, HasSubstr(c12.cluster_id() + " "));
-  EXPECT_THAT(out, HasSubstr("sightings " + absl::StrJoin(c12.sighting_ids(), ",")));
-  std::tie(rc, out) =
-      Shell(rubictl + "unknown label --classroom " + room + " --sightings " +
-            absl::StrJoin(c12.sighting_ids(), ",") + " --new-name orl-s12 --role toddler");
-  EXPECT_EQ(rc, 0) << out;
-  EXPECT_THAT(out, HasSubstr(absl::StrFormat("labelled %d sighting(s) as ", c12.size())));
-  EXPECT_THAT(out, HasSubstr("(new person)"));
-  std::tie(rc, out) = Shell(rubictl + "unknown label --classroom " + room +
-                            " --sightings s_99999999 --person " + p1);
-  EXPECT_EQ(rc, 1) << out;
-  EXPECT_THAT(out, HasSubstr("s_99999999 does not exist"));
-  std::tie(rc, out) = Shell(rubictl + "unknown label --classroom " + room +
-                            " --sightings s_1 --person " + p1 + " --new-name x");
-  EXPECT_EQ(rc, 2) << out;
+  CommandResult cmd = RunCommand(rubictl + "unknown list --classroom " + room + " --min-size 1");
+  EXPECT_EQ(cmd.exit_code, 0) << cmd.output;
+  EXPECT_THAT(cmd.output,
+              HasSubstr(absl::StrFormat("%d unknown face(s) clustered at distance 0.50: 1 "
+                                        "cluster(s)",
+                                        c12.size())));
+  EXPECT_THAT(cmd.output, HasSubstr(c12.cluster_id() + " "));
+  EXPECT_THAT(cmd.output, HasSubstr("sightings " + absl::StrJoin(c12.sighting_ids(), ",")));
+  cmd = RunCommand(rubictl + "unknown label --classroom " + room + " --sightings " +
+                   absl::StrJoin(c12.sighting_ids(), ",") + " --new-name orl-s12 --role toddler");
+  EXPECT_EQ(cmd.exit_code, 0) << cmd.output;
+  EXPECT_THAT(cmd.output, HasSubstr(absl::StrFormat("labelled %d sighting(s) as ", c12.size())));
+  EXPECT_THAT(cmd.output, HasSubstr("(new person)"));
+  cmd = RunCommand(rubictl + "unknown label --classroom " + room +
+                   " --sightings s_99999999 --person " + p1);
+  EXPECT_EQ(cmd.exit_code, 1) << cmd.output;
+  EXPECT_THAT(cmd.output, HasSubstr("s_99999999 does not exist"));
+  cmd = RunCommand(rubictl + "unknown label --classroom " + room + " --sightings s_1 --person " +
+                   p1 + " --new-name x");
+  EXPECT_EQ(cmd.exit_code, 2) << cmd.output;
   v1::ListUnknownClustersResponse last;
   ASSERT_TRUE(List(lreq, &last).ok());
   EXPECT_EQ(last.faces_considered(),
