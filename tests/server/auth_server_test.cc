@@ -15,30 +15,13 @@
 #include "server/credential.h"
 #include "server/model_registry.h"
 #include "server/rubid_server.h"
+#include "tests/server/inprocess_rubid.h"
 #include "tests/server/rubid_test_util.h"
 
 namespace rubi::testing {
 namespace {
 
 using ::testing::HasSubstr;
-
-server::Config BaseConfig() {
-  server::Config c;
-  c.listen = "127.0.0.1:0";
-  c.metrics_listen = "";
-  c.log_level = "off";
-  c.faces_enabled = "false";
-  c.store_path = ":memory:";
-  c.shutdown_grace_seconds = 0.5;
-  return c;
-}
-
-absl::StatusOr<std::unique_ptr<server::RubidServer>> StartWith(const server::Config& c) {
-  aor::testing::TestModelSpec spec;
-  auto models = server::ModelRegistry::FromModels({aor::testing::MakeSharedTestModel(spec)});
-  if (!models.ok()) return models.status();
-  return server::RubidServer::Start(c, *std::move(models));
-}
 
 class AuthServerTest : public ::testing::Test {
  protected:
@@ -51,9 +34,9 @@ class AuthServerTest : public ::testing::Test {
                                                         server::HashToken("teacher-token"))
                          << server::CredentialEntryYaml("ops", server::Role::kAdmin,
                                                         server::HashToken("admin-token"));
-    server::Config c = BaseConfig();
+    server::Config c = InProcessConfig();
     c.credentials_file = creds.string();
-    auto s = StartWith(c);
+    auto s = StartInProcess(c);
     ASSERT_TRUE(s.ok()) << s.status();
     server_ = *std::move(s);
     channel_ = grpc::CreateChannel("127.0.0.1:" + std::to_string(server_->port()),
@@ -200,20 +183,20 @@ TEST_F(AuthServerTest, HealthNeedsNoTokenAndRubiClientSendsOne) {
 }
 
 TEST(AuthStartupTest, NoCredentialsOnlyOnLoopback) {
-  server::Config c = BaseConfig();
+  server::Config c = InProcessConfig();
   c.listen = "0.0.0.0:0";
-  auto s = StartWith(c);
+  auto s = StartInProcess(c);
   ASSERT_FALSE(s.ok());
   EXPECT_EQ(s.status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_THAT(s.status().message(), HasSubstr("Set auth.credentials_file"));
   c.allow_unauthenticated = true;
-  s = StartWith(c);
+  s = StartInProcess(c);
   ASSERT_TRUE(s.ok()) << s.status();
   (*s)->Shutdown();
 
-  c = BaseConfig();
+  c = InProcessConfig();
   c.credentials_file = "/nonexistent/credentials.yaml";
-  EXPECT_EQ(StartWith(c).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(StartInProcess(c).status().code(), absl::StatusCode::kNotFound);
 }
 
 }  // namespace

@@ -13,6 +13,7 @@
 #include "gtest/gtest.h"
 #include "server/model_registry.h"
 #include "server/rubid_server.h"
+#include "tests/server/inprocess_rubid.h"
 #include "tests/server/rubid_test_util.h"
 #include "tests/server/tls_test_util.h"
 
@@ -153,17 +154,10 @@ TEST_F(TlsFilesTest, GroupReadableKeyWarns) {
 }
 
 TEST_F(TlsFilesTest, RubidServerStartRefusesAMismatchedKey) {
-  server::Config c;
-  c.listen = "127.0.0.1:0";
-  c.metrics_listen = "";
-  c.log_level = "off";
-  c.faces_enabled = "false";
-  c.store_path = ":memory:";
+  server::Config c = InProcessConfig();
   c.tls_cert_file = server_.cert;
   c.tls_key_file = other_.key;
-  auto models = server::ModelRegistry::FromModels({aor::testing::MakeSharedTestModel()});
-  ASSERT_TRUE(models.ok());
-  auto s = server::RubidServer::Start(c, *std::move(models));
+  auto s = StartInProcess(c);
   ASSERT_FALSE(s.ok());
   EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(s.status().message(), HasSubstr("does not belong to the certificate"));

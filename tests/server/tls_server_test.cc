@@ -11,6 +11,7 @@
 #include "server/credential.h"
 #include "server/model_registry.h"
 #include "server/rubid_server.h"
+#include "tests/server/inprocess_rubid.h"
 #include "tests/server/rubid_test_util.h"
 #include "tests/server/tls_test_util.h"
 
@@ -46,20 +47,12 @@ class TlsServerTest : public ::testing::Test {
   }
 
   void StartRubid(bool mutual) {
-    server::Config c;
-    c.listen = "127.0.0.1:0";
-    c.metrics_listen = "";
-    c.log_level = "off";
-    c.faces_enabled = "false";
-    c.store_path = ":memory:";
-    c.shutdown_grace_seconds = 0.5;
+    server::Config c = InProcessConfig();
     c.credentials_file = credentials_file_;
     c.tls_cert_file = server_.cert;
     c.tls_key_file = server_.key;
     if (mutual) c.tls_client_ca_file = ca_file_;
-    auto models = server::ModelRegistry::FromModels({aor::testing::MakeSharedTestModel()});
-    ASSERT_TRUE(models.ok()) << models.status();
-    auto s = server::RubidServer::Start(c, *std::move(models));
+    auto s = StartInProcess(c);
     ASSERT_TRUE(s.ok()) << s.status();
     rubid_ = *std::move(s);
   }
