@@ -73,9 +73,17 @@ inline std::unique_ptr<server::RubidServer> StartFaceServer(const server::Config
 class SharedFaceServerTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
+    StartSuiteServer([](server::Config&) {});
+  }
+  // For suites whose server needs other settings: `adjust` edits the default
+  // face configuration before the start.
+  template <typename Adjust>
+  static void StartSuiteServer(Adjust adjust) {
     if (!HaveFaceModels()) return;
     tmp_ = new fs::path(MakeTempDir("rubi_faces_"));
-    server_ = StartFaceServer(FaceConfig(*tmp_, ":memory:")).release();
+    server::Config c = FaceConfig(*tmp_, ":memory:");
+    adjust(c);
+    server_ = StartFaceServer(c).release();
   }
   static void TearDownTestSuite() {
     delete server_;

@@ -141,26 +141,15 @@ TEST(UnknownFacesConfig, KeysParseAndAreValidated) {
 
 // ---- rubid, faces.cluster_unknown on ------------------------------------------------
 
-class UnknownFacesTest : public ::testing::Test {
+class UnknownFacesTest : public SharedFaceServerTest {
  protected:
   static void SetUpTestSuite() {
-    if (!HaveFaceModels()) return;
-    tmp_ = new fs::path(MakeTempDir("rubi_unknown_"));
-    server::Config c = FaceConfig(*tmp_, ":memory:");
-    c.cluster_unknown = true;
-    server_ = StartFaceServer(c).release();
-  }
-  static void TearDownTestSuite() {
-    delete server_;
-    server_ = nullptr;
-    if (tmp_) fs::remove_all(*tmp_);
-    delete tmp_;
-    tmp_ = nullptr;
+    StartSuiteServer([](server::Config& c) { c.cluster_unknown = true; });
   }
   void SetUp() override {
-    RUBI_SKIP_WITHOUT_FACE_MODELS();
+    SharedFaceServerTest::SetUp();
+    if (!Ready()) return;
     if (!HaveOrl()) GTEST_SKIP() << "ORL not found under " << OrlDir() << " (RUBI_SHARED_DIR)";
-    ASSERT_NE(server_, nullptr);
     people_ = v1::People::NewStub(Channel(server_->port()));
     perception_ = v1::Perception::NewStub(Channel(server_->port()));
   }
@@ -202,8 +191,6 @@ class UnknownFacesTest : public ::testing::Test {
     return p.person_id();
   }
 
-  static inline fs::path* tmp_ = nullptr;
-  static inline server::RubidServer* server_ = nullptr;
   std::unique_ptr<v1::People::Stub> people_;
   std::unique_ptr<v1::Perception::Stub> perception_;
 };
