@@ -12,6 +12,21 @@
 
 namespace rubi::client {
 namespace {
+// The load balancer's episode-affinity key (server/active_recognition_service.h).
+constexpr char kEpisodeIdMetadata[] = "rubi-episode-id";
+
+// Only ids that can be a header value; a malformed one goes without (rubid
+// names what is wrong with it).
+void AddEpisodeAffinity(grpc::ClientContext* ctx, const std::string& episode_id) {
+  if (episode_id.empty() || episode_id.size() > 64) return;
+  for (char c : episode_id) {
+    if (!((c >= '0' && c <= '9') || (c >= 'a' && c <= 'z') || c == '_')) return;
+  }
+  ctx->AddMetadata(kEpisodeIdMetadata, episode_id);
+}
+}  // namespace
+
+namespace {
 
 namespace gx = grpc::experimental;
 
@@ -124,6 +139,7 @@ absl::StatusOr<v1::StartEpisodeResponse> RubiClient::StartEpisode(
 absl::StatusOr<v1::ObserveResponse> RubiClient::Observe(const v1::ObserveRequest& request) {
   grpc::ClientContext ctx;
   SetDeadline(&ctx);
+  AddEpisodeAffinity(&ctx, request.episode_id());
   v1::ObserveResponse response;
   grpc::Status s = stub_->Observe(&ctx, request, &response);
   if (!s.ok()) return ToAbslStatus(s);
@@ -133,6 +149,7 @@ absl::StatusOr<v1::ObserveResponse> RubiClient::Observe(const v1::ObserveRequest
 absl::StatusOr<v1::EndEpisodeResponse> RubiClient::EndEpisode(const std::string& episode_id) {
   grpc::ClientContext ctx;
   SetDeadline(&ctx);
+  AddEpisodeAffinity(&ctx, episode_id);
   v1::EndEpisodeRequest request;
   request.set_episode_id(episode_id);
   v1::EndEpisodeResponse response;

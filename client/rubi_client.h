@@ -16,6 +16,10 @@
 // EpisodeStream drives one episode over StreamEpisode with the synchronous
 // reader-writer: Start, then Observe as often as needed, then End or Finish.
 // A StreamError answer becomes the returned Status; the stream stays usable.
+// Behind a load balancer with several rubid replicas, Observe and EndEpisode
+// send the episode id as request metadata `rubi-episode-id` (what the
+// balancer routes on, docs/deployment.md); StartEpisode's answer carries it
+// as a response header the balancer learns.
 // RubiClient is thread-safe (share one per process); an EpisodeStream is not.
 #ifndef RUBI_CLIENT_RUBI_CLIENT_H_
 #define RUBI_CLIENT_RUBI_CLIENT_H_

@@ -12,6 +12,8 @@ target_include_directories(rubi_tls PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(rubi_tls PUBLIC OpenSSL::Crypto absl::status absl::statusor
   absl::strings absl::str_format absl::time)
 
+add_subdirectory(store)
+
 # rubi_server: everything rubid is made of except main(), so tests can run the
 # service in-process. rubid: the daemon.
 add_library(rubi_server STATIC
@@ -24,19 +26,16 @@ add_library(rubi_server STATIC
   active_recognition_service.cc
   episode_stream.cc
   face_engine.cc
-  face_store.cc
-  face_store_sightings.cc
-  face_store_unknown.cc
   face_engine_unknown.cc
-  sighting_writer.cc
-  presence_query.cc
   image_decode.cc
   perception_service.cc
   perception_stream.cc
   rubid_server.cc
+  proto_time.cc
+  classroom_engine.cc
   classroom_service.cc
+  analytics_engine.cc
   analytics_service.cc)
-find_package(SQLite3 REQUIRED)
 target_include_directories(rubi_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(rubi_server PUBLIC
   rubi_proto
@@ -44,7 +43,7 @@ target_link_libraries(rubi_server PUBLIC
   rubi_aor_learn
   rubi_faces
   rubi_analytics
-  SQLite::SQLite3
+  rubi_store
   rubi_credential
   rubi_tls
   gRPC::grpc++

@@ -23,8 +23,12 @@ grpc::ServerUnaryReactor* ActiveRecognitionService::StartEpisode(
     return r;
   }
   absl::Time started = absl::Now();
-  return Finish(context, Method::kStartEpisode, started,
-                handlers_->StartEpisode(*request, Access::kUnary, response));
+  absl::Status status = handlers_->StartEpisode(*request, Access::kUnary, response);
+  // A load balancer learns which replica holds the episode from this header
+  // (deploy/haproxy/haproxy.cfg) and routes the client's later calls, which
+  // carry it as request metadata, to the same replica.
+  if (status.ok()) context->AddInitialMetadata(kEpisodeIdMetadata, response->episode_id());
+  return Finish(context, Method::kStartEpisode, started, status);
 }
 
 grpc::ServerUnaryReactor* ActiveRecognitionService::Observe(grpc::CallbackServerContext* context,

@@ -16,6 +16,11 @@
 
 namespace rubi::server {
 
+// Episode affinity behind a load balancer (docs/deployment.md): StartEpisode
+// answers with the new id in this initial-metadata header; clients send it
+// as request metadata on Observe and EndEpisode.
+inline constexpr char kEpisodeIdMetadata[] = "rubi-episode-id";
+
 class ActiveRecognitionService final : public v1::ActiveRecognition::CallbackService {
  public:
   ActiveRecognitionService(Handlers* handlers, Metrics* metrics, const Authenticator* auth)

@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "CLI/CLI.hpp"
+#include "absl/strings/match.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "models/aor/episode.h"
@@ -59,7 +60,14 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
                 "faces.", &unknown);
   }
   YAML::Node store = root["store"];
-  if (store && store.IsMap()) UnknownKeys(store, {"path"}, "store.", &unknown);
+  if (store && store.IsMap()) {
+    UnknownKeys(store, {"backend", "path", "postgres", "identity_refresh_seconds"}, "store.",
+                &unknown);
+  }
+  YAML::Node postgres = store && store.IsMap() ? store["postgres"] : YAML::Node();
+  if (postgres && postgres.IsMap()) {
+    UnknownKeys(postgres, {"dsn", "password_file", "pool_size"}, "store.postgres.", &unknown);
+  }
   YAML::Node privacy = root["privacy"];
   if (privacy && privacy.IsMap()) {
     UnknownKeys(privacy, {"store_thumbnails"}, "privacy.", &unknown);
@@ -109,7 +117,16 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
     Read(faces, "cluster_unknown", &c.cluster_unknown);
     Read(faces, "unknown_retention_days", &c.unknown_retention_days);
   }
-  if (store) Read(store, "path", &c.store_path);
+  if (store) {
+    Read(store, "backend", &c.store_backend);
+    Read(store, "path", &c.store_path);
+    Read(store, "identity_refresh_seconds", &c.identity_refresh_seconds);
+  }
+  if (postgres) {
+    Read(postgres, "dsn", &c.postgres_dsn);
+    Read(postgres, "password_file", &c.postgres_password_file);
+    Read(postgres, "pool_size", &c.postgres_pool_size);
+  }
   if (privacy) Read(privacy, "store_thumbnails", &c.store_thumbnails);
   if (auth) {
     Read(auth, "credentials_file", &c.credentials_file);
@@ -168,6 +185,15 @@ std::optional<int> ParseFlags(int argc, char** argv, Flags* flags) {
   app.add_option("--unknown-retention-days", flags->unknown_retention_days,
                  "Days an unknown face's descriptor is kept (default 14)");
   app.add_option("--store", flags->store_path, "SQLite store file (\":memory:\" for tests)");
+  app.add_option("--store-backend", flags->store_backend, "store backend: sqlite | postgres");
+  app.add_option("--postgres-dsn", flags->postgres_dsn,
+                 "PostgreSQL libpq connection string (no password: see --postgres-password-file)");
+  app.add_option("--postgres-password-file", flags->postgres_password_file,
+                 "file whose first line is the PostgreSQL password");
+  app.add_option("--postgres-pool-size", flags->postgres_pool_size,
+                 "PostgreSQL connections for queries (the sighting writer has one more)");
+  app.add_option("--identity-refresh", flags->identity_refresh_seconds,
+                 "seconds between checks for enrolments made through other replicas");
   app.add_option("--store-thumbnails", flags->store_thumbnails,
                  "Keep a small face thumbnail with each sighting (default false)");
   app.add_option("--credentials-file", flags->credentials_file,
@@ -234,6 +260,11 @@ absl::StatusOr<Config> BuildConfig(const Flags& flags) {
   if (flags.max_clock_skew) c.max_clock_skew_seconds = *flags.max_clock_skew;
   if (flags.stream_drop_policy) c.stream_drop_policy = *flags.stream_drop_policy;
   if (flags.store_path) c.store_path = *flags.store_path;
+  if (flags.store_backend) c.store_backend = *flags.store_backend;
+  if (flags.postgres_dsn) c.postgres_dsn = *flags.postgres_dsn;
+  if (flags.postgres_password_file) c.postgres_password_file = *flags.postgres_password_file;
+  if (flags.postgres_pool_size) c.postgres_pool_size = *flags.postgres_pool_size;
+  if (flags.identity_refresh_seconds) c.identity_refresh_seconds = *flags.identity_refresh_seconds;
   if (flags.cluster_unknown) c.cluster_unknown = *flags.cluster_unknown;
   if (flags.unknown_retention_days) c.unknown_retention_days = *flags.unknown_retention_days;
   if (flags.store_thumbnails) c.store_thumbnails = *flags.store_thumbnails;
@@ -317,8 +348,31 @@ absl::Status ValidateConfig(const Config& c) {
         "faces.stream_drop_policy (--stream-drop-policy) \"%s\" is not one of drop_oldest, wait",
         c.stream_drop_policy);
   }
-  if (c.store_path.empty()) {
+  if (c.store_backend != "sqlite" && c.store_backend != "postgres") {
+    return bad("store.backend (--store-backend) \"%s\" is not one of sqlite, postgres",
+               c.store_backend);
+  }
+  if (c.store_backend == "sqlite" && c.store_path.empty()) {
     return bad("store.path (--store) must be a file path or \":memory:\"");
+  }
+  if (c.store_backend == "postgres" && c.postgres_dsn.empty()) {
+    return bad(
+        "store.backend is postgres but store.postgres.dsn (--postgres-dsn) is empty; give a "
+        "libpq connection string such as \"host=db.school.lan port=5432 dbname=rubi user=rubi\"");
+  }
+  if (c.store_backend == "postgres" && absl::StrContains(c.postgres_dsn, "password")) {
+    return bad(
+        "store.postgres.dsn must not contain the password (it would reach process listings and "
+        "logs); put it in a file named by store.postgres.password_file");
+  }
+  if (c.postgres_pool_size < 1 || c.postgres_pool_size > 64) {
+    return bad("store.postgres.pool_size (--postgres-pool-size) must be in 1..64, got %d",
+               c.postgres_pool_size);
+  }
+  if (!(std::isfinite(c.identity_refresh_seconds) && c.identity_refresh_seconds > 0 &&
+        c.identity_refresh_seconds <= 3600)) {
+    return bad("store.identity_refresh_seconds (--identity-refresh) must be in (0, 3600], got %g",
+               c.identity_refresh_seconds);
   }
   static const std::set<std::string> kLevels = {"trace", "debug",    "info", "warn",
                                                 "error", "critical", "off"};
@@ -381,13 +435,14 @@ std::string ConfigSummary(const Config& c) {
       "listen=%s metrics_listen=%s models=[%s] idle_timeout=%gs capacity=%d "
       "default_max_steps=%d max_message_bytes=%d shutdown_grace=%gs log_level=%s faces=%s "
       "detector=%s identity=%s net_backend=%s faceapi_dir=%s face_workers=%d max_pixels=%d "
-      "store=%s "
-      "store_thumbnails=%s auth=%s tls=%s",
+      "store=%s store_thumbnails=%s auth=%s tls=%s",
       c.listen, c.metrics_listen.empty() ? "(disabled)" : c.metrics_listen,
       absl::StrJoin(c.model_dirs, ", "), c.idle_timeout_seconds, c.max_episodes,
       c.default_max_steps, c.max_message_bytes, c.shutdown_grace_seconds, c.log_level,
       c.faces_enabled, c.face_detector, c.face_identity, c.face_net_backend, c.faceapi_dir,
-      c.face_workers, c.max_pixels, c.store_path, c.store_thumbnails ? "true" : "false",
+      c.face_workers, c.max_pixels,
+      c.store_backend == "postgres" ? "postgres (" + c.postgres_dsn + ")" : c.store_path,
+      c.store_thumbnails ? "true" : "false",
       !c.credentials_file.empty() ? c.credentials_file
       : c.allow_unauthenticated   ? "(unauthenticated, allowed)"
                                   : "(none)",

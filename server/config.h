@@ -45,8 +45,15 @@ struct Config {
   // are biometric templates of people nobody enrolled; docs/faces.md).
   bool cluster_unknown = false;
   double unknown_retention_days = 14.0;
-  // store
+  // store (server/store/store.h): the embedded SQLite file, or a PostgreSQL
+  // database shared by replicas.
+  std::string store_backend = "sqlite";  // sqlite | postgres
   std::string store_path = "var/rubi.db";
+  std::string postgres_dsn;            // libpq connection string, without the password
+  std::string postgres_password_file;  // first line = the password
+  int postgres_pool_size = 4;
+  // How often a replica checks the store for enrolments made elsewhere.
+  double identity_refresh_seconds = 1.0;
   // privacy
   bool store_thumbnails = false;
   // auth (server/auth.h): no file means no checks, allowed only on loopback
@@ -69,7 +76,10 @@ struct Flags {
   std::optional<double> idle_timeout, shutdown_grace;
   std::optional<int64_t> max_episodes, max_message_bytes;
   std::optional<std::string> faces_enabled, faceapi_dir, face_detector, face_identity,
-      face_net_backend, yunet_model, stream_drop_policy, store_path;
+      face_net_backend, yunet_model, stream_drop_policy, store_path, store_backend, postgres_dsn,
+      postgres_password_file;
+  std::optional<int> postgres_pool_size;
+  std::optional<double> identity_refresh_seconds;
   std::optional<int> face_workers;
   std::optional<int64_t> max_pixels;
   std::optional<double> max_clock_skew;

@@ -45,11 +45,15 @@ const char* EndReasonName(EndReason reason) {
   return "ended";
 }
 
-std::string NewEpisodeId() {
+namespace {
+
+// `digits` random lowercase hex digits.
+std::string RandomHex(size_t digits) {
   unsigned char bytes[kIdHexDigits / 2];
+  const size_t want = (digits + 1) / 2;
   size_t filled = 0;
-  while (filled < sizeof(bytes)) {
-    ssize_t n = getrandom(bytes + filled, sizeof(bytes) - filled, 0);
+  while (filled < want) {
+    ssize_t n = getrandom(bytes + filled, want - filled, 0);
     if (n < 0) {
       if (errno == EINTR) continue;
       // getrandom only fails on ancient kernels; an id we cannot make
@@ -59,13 +63,24 @@ std::string NewEpisodeId() {
     filled += static_cast<size_t>(n);
   }
   static constexpr char kHex[] = "0123456789abcdef";
-  std::string id(kIdPrefix);
-  id.reserve(kIdPrefix.size() + kIdHexDigits);
-  for (unsigned char b : bytes) {
-    id.push_back(kHex[b >> 4]);
-    id.push_back(kHex[b & 0xf]);
+  std::string out;
+  out.reserve(want * 2);
+  for (size_t i = 0; i < want; ++i) {
+    out.push_back(kHex[bytes[i] >> 4]);
+    out.push_back(kHex[bytes[i] & 0xf]);
   }
-  return id;
+  out.resize(digits);
+  return out;
+}
+
+constexpr size_t kInstanceHexDigits = 8;
+
+}  // namespace
+
+std::string NewInstanceId() { return RandomHex(kInstanceHexDigits); }
+
+std::string NewEpisodeId(std::string_view instance) {
+  return std::string(kIdPrefix) + std::string(instance) + RandomHex(kIdHexDigits - instance.size());
 }
 
 bool IsWellFormedEpisodeId(std::string_view id) {
@@ -134,7 +149,7 @@ absl::StatusOr<std::string> EpisodeStore::Insert(std::unique_ptr<aor::Episode> e
         "episodes.capacity",
         options_.capacity));
   }
-  auto entry = std::make_shared<Entry>(NewEpisodeId(), std::move(episode),
+  auto entry = std::make_shared<Entry>(NewEpisodeId(instance_), std::move(episode),
                                        binding == Access::kStream, clock_->Now());
   std::string id = entry->id;
   {
@@ -253,6 +268,13 @@ absl::Status EpisodeStore::NotFound(std::string_view id) const {
   absl::MutexLock lock(&shard.mu);
   auto it = shard.tombstones.find(AV(id));
   if (it == shard.tombstones.end()) {
+    if (id.substr(kIdPrefix.size(), kInstanceHexDigits) != instance_) {
+      return absl::NotFoundError(absl::StrFormat(
+          "episode %s was lost with its replica: it was started on another rubid process, which "
+          "has stopped or restarted (episode state lives in one replica's memory); start a new "
+          "episode",
+          Printable(id)));
+    }
     return absl::NotFoundError(absl::StrFormat(
         "no episode %s; it was never started on this replica or was evicted", Printable(id)));
   }

@@ -1,7 +1,12 @@
 // EpisodeStore: the daemon's open episodes, keyed by unguessable ids.
 //
 // Contract:
-// - Ids are "ep_" + 32 lowercase hex digits (128 bits from getrandom(2)).
+// - Ids are "ep_" + 32 lowercase hex digits from getrandom(2): the first 8
+//   name this EpisodeStore (drawn once per rubid process: its instance), the
+//   other 24 (96 bits) the episode. Behind a load balancer an id therefore
+//   says which replica process held it: an id of another instance is
+//   NOT_FOUND saying the episode was lost with its replica (it died or
+//   restarted, docs/deployment.md), not a generic "no episode".
 // - The map is split into shards, each with its own mutex, so concurrent
 //   requests on different episodes rarely contend; each episode additionally
 //   has its own mutex. A request holds an episode through a Lease. A second
@@ -57,7 +62,10 @@ struct EpisodeStoreHooks {
 };
 
 // "ep_" + 32 hex digits from getrandom(2).
-std::string NewEpisodeId();
+// 8 random hex digits naming a process's EpisodeStore.
+std::string NewInstanceId();
+// "ep_" + `instance` (8 hex digits) + 24 random hex digits.
+std::string NewEpisodeId(std::string_view instance);
 bool IsWellFormedEpisodeId(std::string_view id);
 
 class EpisodeStore {
@@ -103,6 +111,7 @@ class EpisodeStore {
   size_t size() const { return count_.load(std::memory_order_relaxed); }
   size_t capacity() const { return options_.capacity; }
   absl::Duration idle_timeout() const { return options_.idle_timeout; }
+  const std::string& instance() const { return instance_; }
 
  private:
   Shard& ShardFor(std::string_view id) const;
@@ -115,6 +124,7 @@ class EpisodeStore {
   EpisodeStoreOptions options_;
   const Clock* clock_;
   EpisodeStoreHooks hooks_;
+  const std::string instance_ = NewInstanceId();
   std::vector<std::unique_ptr<Shard>> shards_;
   std::atomic<size_t> count_{0};
 };

@@ -87,7 +87,7 @@ using engine_internal::RoleName;
 using engine_internal::ToProto;
 
 FaceEngine::FaceEngine(std::unique_ptr<faces::FacePipeline> pipeline,
-                       std::string unavailable_reason, FaceStore* store, Metrics* metrics,
+                       std::string unavailable_reason, Store* store, Metrics* metrics,
                        const Clock* clock, FaceEngineOptions options)
     : pipeline_(std::move(pipeline)),
       unavailable_reason_(std::move(unavailable_reason)),
@@ -418,6 +418,28 @@ std::shared_ptr<const faces::IdentityClassifier> FaceEngine::Classifier(
   absl::MutexLock lock(&mu_);
   classifiers_[classroom] = trained;
   return trained;
+}
+
+int FaceEngine::RefreshChangedClassrooms() {
+  auto versions = store_->EnrolmentVersions();
+  if (!versions.ok()) {
+    spdlog::warn("cannot read enrolment versions (identity caches not refreshed): {}",
+                 std::string(versions.status().message()));
+    return 0;
+  }
+  std::vector<std::string> changed;
+  {
+    absl::MutexLock lock(&mu_);
+    for (const auto& [classroom, version] : *versions) {
+      int64_t& seen = enrolment_versions_[classroom];
+      if (seen == version) continue;
+      seen = version;
+      if (classifiers_.contains(classroom)) changed.push_back(classroom);
+    }
+  }
+  for (const std::string& classroom : changed) Rebuild(classroom);
+  if (!changed.empty()) UpdatePeopleGauge();
+  return static_cast<int>(changed.size());
 }
 
 void FaceEngine::Rebuild(const std::string& classroom) {

@@ -5,7 +5,7 @@
 //   AnalyzeFrame: validate ids and capture time -> DecodeImage (header limits
 //     first) -> the classroom's IdentityClassifier snapshot -> FacePipeline::
 //     Analyze -> the frame's sightings to the store's group commit
-//     (FaceStore::AddSightingsAsync); the answer is produced only after the
+//     (Store::AddSightingsAsync); the answer is produced only after the
 //     transaction holding them committed, so it is durable. The pool thread
 //     does not wait for the fsync: it returns to analyse the next frame, and
 //     frames finishing meanwhile (other streams, AnalyzeFrame calls) share
@@ -22,7 +22,12 @@
 //
 // Classifier snapshots: one shared_ptr<const IdentityClassifier> per
 // classroom, loaded from the store on first use and rebuilt after every
-// enrolment change; a frame keeps the snapshot it started with. Rebuilds are
+// enrolment change made here; a frame keeps the snapshot it started with.
+// Changes made by another rubid sharing the store (replicas on one
+// PostgreSQL) are learnt by RefreshChangedClassrooms, which RubidServer runs
+// every store.identity_refresh_seconds: it compares the store's enrolment
+// versions (bumped in the same transaction as every enrolment change) with
+// the last ones seen and rebuilds the cached classrooms whose version moved. Rebuilds are
 // serialised (rebuild_mu_) so an older snapshot never replaces a newer one.
 //
 // Without a pipeline (faces disabled, or weights missing under
@@ -31,6 +36,7 @@
 #ifndef RUBI_SERVER_FACE_ENGINE_H_
 #define RUBI_SERVER_FACE_ENGINE_H_
 
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -44,7 +50,7 @@
 #include "rubi/v1/people.pb.h"
 #include "rubi/v1/perception.pb.h"
 #include "server/clock.h"
-#include "server/face_store.h"
+#include "server/store/store.h"
 #include "server/metrics.h"
 
 namespace rubi::server {
@@ -69,7 +75,7 @@ class FaceEngine {
  public:
   // `pipeline` may be null; then `unavailable_reason` explains why.
   FaceEngine(std::unique_ptr<faces::FacePipeline> pipeline, std::string unavailable_reason,
-             FaceStore* store, Metrics* metrics, const Clock* clock, FaceEngineOptions options);
+             Store* store, Metrics* metrics, const Clock* clock, FaceEngineOptions options);
 
   bool available() const { return pipeline_ != nullptr; }
   // OK, or FAILED_PRECONDITION with the reason.
@@ -95,6 +101,11 @@ class FaceEngine {
                                    v1::ListUnknownClustersResponse* out);
   absl::Status LabelCluster(const v1::LabelClusterRequest& request, v1::LabelClusterResponse* out);
 
+  // Rebuilds the cached classifiers of classrooms whose enrolment version
+  // changed in the store since the last call; returns how many. Store errors
+  // are logged and retried on the next call.
+  int RefreshChangedClassrooms() ABSL_LOCKS_EXCLUDED(mu_);
+
   // The classroom's current snapshot; null when nobody is enrolled there.
   std::shared_ptr<const faces::IdentityClassifier> Classifier(const std::string& classroom);
 
@@ -115,7 +126,7 @@ class FaceEngine {
 
   std::unique_ptr<faces::FacePipeline> pipeline_;
   std::string unavailable_reason_;
-  FaceStore* store_;
+  Store* store_;
   Metrics* metrics_;
   const Clock* clock_;
   FaceEngineOptions options_;
@@ -124,6 +135,7 @@ class FaceEngine {
   absl::Mutex mu_;
   absl::flat_hash_map<std::string, std::shared_ptr<const faces::IdentityClassifier>> classifiers_
       ABSL_GUARDED_BY(mu_);
+  std::map<std::string, int64_t> enrolment_versions_ ABSL_GUARDED_BY(mu_);
 };
 
 }  // namespace rubi::server

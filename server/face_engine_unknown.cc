@@ -34,9 +34,9 @@ bool ActivityLess(const std::string& x, const std::string& y) {
   return x < y;
 }
 
-absl::Status CheckClassroom(FaceStore* store, const std::string& classroom) {
+absl::Status CheckClassroom(Store* store, const std::string& classroom) {
   if (classroom.empty()) return absl::InvalidArgumentError("classroom_id is required");
-  auto known = store->ClassroomKnown(classroom);
+  auto known = store->ClassroomKnown(classroom, KnownBy::kAnyRecord);
   if (!known.ok()) return known.status();
   if (!*known) {
     return absl::NotFoundError(absl::StrFormat(

@@ -46,6 +46,20 @@ const char* MethodName(Method method) {
       return "ListUnknownClusters";
     case Method::kLabelCluster:
       return "LabelCluster";
+    case Method::kStartActivity:
+      return "StartActivity";
+    case Method::kEndActivity:
+      return "EndActivity";
+    case Method::kListActivities:
+      return "ListActivities";
+    case Method::kGetRubiGram:
+      return "GetRubiGram";
+    case Method::kGetActivityPreferences:
+      return "GetActivityPreferences";
+    case Method::kCompareWithRatings:
+      return "CompareWithRatings";
+    case Method::kGetExpressionTimeline:
+      return "GetExpressionTimeline";
   }
   return "unknown";
 }

@@ -56,8 +56,15 @@ enum class Method {
   kRelabel,
   kListUnknownClusters,
   kLabelCluster,
+  kStartActivity,
+  kEndActivity,
+  kListActivities,
+  kGetRubiGram,
+  kGetActivityPreferences,
+  kCompareWithRatings,
+  kGetExpressionTimeline,
 };
-inline constexpr int kNumMethods = 14;
+inline constexpr int kNumMethods = 21;
 const char* MethodName(Method method);
 
 enum class FrameOutcome {

@@ -1,29 +1,10 @@
 #include "server/perception_service.h"
 
-#include <functional>
-
+#include "server/offload.h"
 #include "server/perception_stream.h"
 #include "server/status.h"
 
 namespace rubi::server {
-namespace {
-
-// Runs `body` on the pool and finishes the unary call from there. gRPC keeps
-// the request and response alive until Finish.
-grpc::ServerUnaryReactor* OffloadUnary(grpc::CallbackServerContext* context, WorkerPool* pool,
-                                       Metrics* metrics, Method method,
-                                       std::function<absl::Status()> body) {
-  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  const absl::Time started = absl::Now();
-  pool->Submit([reactor, metrics, method, started, body = std::move(body)] {
-    grpc::Status status = ToGrpcStatus(body());
-    metrics->RecordRpc(method, status.error_code(), absl::Now() - started);
-    reactor->Finish(status);
-  });
-  return reactor;
-}
-
-}  // namespace
 
 grpc::ServerUnaryReactor* PerceptionService::AnalyzeFrame(grpc::CallbackServerContext* context,
                                                           const v1::Frame* request,

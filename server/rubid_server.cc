@@ -101,9 +101,15 @@ absl::StatusOr<std::unique_ptr<faces::FacePipeline>> MakeFacePipeline(const Conf
 }
 
 absl::Status RubidServer::StartFaces() {
-  auto store = FaceStore::Open(config_.store_path);
+  StoreOptions so;
+  so.backend = config_.store_backend;
+  so.sqlite_path = config_.store_path;
+  so.postgres_dsn = config_.postgres_dsn;
+  so.postgres_password_file = config_.postgres_password_file;
+  so.postgres_pool_size = config_.postgres_pool_size;
+  auto store = OpenStore(so);
   if (!store.ok()) return store.status();
-  face_store_ = *std::move(store);
+  data_store_ = *std::move(store);
   std::string unavailable;
   auto pipeline = MakeFacePipeline(config_, &unavailable);
   if (!pipeline.ok()) return pipeline.status();
@@ -111,7 +117,7 @@ absl::Status RubidServer::StartFaces() {
     const auto& pc = (*pipeline)->config();
     spdlog::info("face pipeline: detector {}, identity {}, {} worker(s); store {} (schema v{})",
                  faces::DetectorName(pc.detector.kind), faces::IdentityPipelineName(pc.identity),
-                 pc.workers, config_.store_path, face_store_->schema_version());
+                 pc.workers, data_store_->Describe(), data_store_->schema_version());
   } else {
     spdlog::warn("rubi.v1.Perception / rubi.v1.People answer FAILED_PRECONDITION: {}", unavailable);
   }
@@ -124,7 +130,7 @@ absl::Status RubidServer::StartFaces() {
   options.store_thumbnails = config_.store_thumbnails;
   options.cluster_unknown = config_.cluster_unknown;
   options.unknown_retention = absl::Seconds(config_.unknown_retention_days * 86400.0);
-  face_engine_ = std::make_unique<FaceEngine>(*std::move(pipeline), unavailable, face_store_.get(),
+  face_engine_ = std::make_unique<FaceEngine>(*std::move(pipeline), unavailable, data_store_.get(),
                                               &metrics_, clock_, options);
   pool_ = std::make_unique<WorkerPool>(workers);
   perception_service_ = std::make_unique<PerceptionService>(
@@ -133,8 +139,17 @@ absl::Status RubidServer::StartFaces() {
       auth_.get());
   people_service_ =
       std::make_unique<PeopleService>(face_engine_.get(), pool_.get(), &metrics_, auth_.get());
-  classroom_service_ = std::make_unique<ClassroomService>(face_store_.get(), auth_.get());
-  analytics_service_ = std::make_unique<AnalyticsService>(face_store_.get(), auth_.get());
+  classroom_engine_ = std::make_unique<ClassroomEngine>(data_store_.get());
+  analytics_engine_ = std::make_unique<AnalyticsEngine>(data_store_.get());
+  // Store-bound calls wait on the database, not the CPU: more threads than
+  // cores, and apart from the frame pool so a dashboard query never queues
+  // behind frames. PostgreSQL: one per pooled connection.
+  query_pool_ = std::make_unique<WorkerPool>(
+      config_.store_backend == "postgres" ? config_.postgres_pool_size : 4);
+  classroom_service_ = std::make_unique<ClassroomService>(classroom_engine_.get(),
+                                                          query_pool_.get(), &metrics_, auth_.get());
+  analytics_service_ = std::make_unique<AnalyticsService>(analytics_engine_.get(),
+                                                          query_pool_.get(), &metrics_, auth_.get());
   return absl::OkStatus();
 }
 
@@ -188,9 +203,10 @@ absl::StatusOr<std::unique_ptr<RubidServer>> RubidServer::Start(
   // gRPC enables SO_REUSEPORT by default, which would let a second rubid
   // silently share a busy port; a busy port must be a startup error.
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
-  // Health and reflection are gRPC's only synchronous services here and see
-  // little traffic; one completion queue and few pollers keep their threads
-  // from competing with the callback services' for wake-ups.
+  // Health and reflection are the only synchronous services (everything of
+  // rubi's is on the callback API) and see little traffic; one completion
+  // queue and few pollers keep their threads from competing with the
+  // callback services' for wake-ups.
   builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::NUM_CQS, 1);
   builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MIN_POLLERS, 1);
   builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MAX_POLLERS, 2);
@@ -219,6 +235,7 @@ absl::StatusOr<std::unique_ptr<RubidServer>> RubidServer::Start(
   }
   RubidServer* raw = s.get();
   s->reaper_ = std::thread([raw] { raw->ReaperLoop(); });
+  s->identity_refresher_ = std::thread([raw] { raw->IdentityRefreshLoop(); });
   return s;
 }
 
@@ -226,6 +243,16 @@ void RubidServer::ReaperLoop() {
   while (!stop_reaper_.WaitForNotificationWithTimeout(absl::Seconds(1))) {
     size_t expired = store_->Sweep();
     if (expired > 0) spdlog::debug("expired {} idle episode(s)", expired);
+  }
+}
+
+// Separate from the reaper: a store query may wait for an unreachable
+// database (connect timeout) and must not delay episode expiry.
+void RubidServer::IdentityRefreshLoop() {
+  const absl::Duration every = absl::Seconds(config_.identity_refresh_seconds);
+  while (!stop_reaper_.WaitForNotificationWithTimeout(every)) {
+    const int rebuilt = face_engine_->RefreshChangedClassrooms();
+    if (rebuilt > 0) spdlog::debug("identity: rebuilt {} classroom(s) changed elsewhere", rebuilt);
   }
 }
 
@@ -242,10 +269,10 @@ void RubidServer::Shutdown() {
   // Every call has finished; the pool drains its (now empty) queue and joins
   // before the engine and store it uses go away.
   pool_.reset();
-  if (reaper_.joinable()) {
-    stop_reaper_.Notify();
-    reaper_.join();
-  }
+  query_pool_.reset();
+  stop_reaper_.Notify();
+  if (reaper_.joinable()) reaper_.join();
+  if (identity_refresher_.joinable()) identity_refresher_.join();
 }
 
 RubidServer::~RubidServer() { Shutdown(); }

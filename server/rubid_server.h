@@ -1,8 +1,11 @@
 // RubidServer: a running rubid - models, episode store, metrics, the gRPC
 // server with health checking and reflection, and the reaper thread that
 // expires idle episodes; plus the face services (rubi.v1.Perception and
-// rubi.v1.People: FaceStore, FacePipeline, FaceEngine, WorkerPool). main.cc runs one; tests run one
-// in-process (with a FakeClock) on 127.0.0.1:0.
+// rubi.v1.People: FacePipeline, FaceEngine, WorkerPool), rubi.v1.Classroom and rubi.v1.Analytics
+// (their engines on a second, store-bound WorkerPool), all over one Store (server/store/store.h:
+// SQLite or PostgreSQL, store.backend), and the thread that refreshes identity caches from
+// enrolments made through other replicas. main.cc runs one; tests run one in-process (with a
+// FakeClock) on 127.0.0.1:0.
 //
 // Start() fails (no half-started server) when the address cannot be bound,
 // the metrics port is busy, the credentials file is unreadable or invalid, or
@@ -24,16 +27,18 @@
 #include "server/active_recognition_service.h"
 #include "server/analytics_service.h"
 #include "server/auth.h"
+#include "server/analytics_engine.h"
+#include "server/classroom_engine.h"
 #include "server/classroom_service.h"
 #include "server/clock.h"
 #include "server/config.h"
 #include "server/episode_store.h"
 #include "server/face_engine.h"
-#include "server/face_store.h"
 #include "server/handlers.h"
 #include "server/metrics.h"
 #include "server/model_registry.h"
 #include "server/perception_service.h"
+#include "server/store/store.h"
 #include "server/worker_pool.h"
 
 namespace rubi::server {
@@ -49,7 +54,7 @@ class RubidServer {
   int metrics_port() const { return metrics_.port(); }
   Metrics& metrics() { return metrics_; }
   EpisodeStore& store() { return *store_; }
-  FaceStore& face_store() { return *face_store_; }
+  Store& data_store() { return *data_store_; }
   FaceEngine& face_engine() { return *face_engine_; }
   const ModelRegistry& models() const { return *models_; }
   const Authenticator& auth() const { return *auth_; }
@@ -59,6 +64,7 @@ class RubidServer {
  private:
   RubidServer(const Config& config, std::unique_ptr<ModelRegistry> models, const Clock* clock);
   void ReaperLoop();
+  void IdentityRefreshLoop();
   absl::Status StartFaces();
 
   Config config_;
@@ -69,9 +75,12 @@ class RubidServer {
   std::unique_ptr<EpisodeStore> store_;
   std::unique_ptr<Handlers> handlers_;
   std::unique_ptr<ActiveRecognitionService> service_;
-  std::unique_ptr<FaceStore> face_store_;
+  std::unique_ptr<Store> data_store_;
   std::unique_ptr<FaceEngine> face_engine_;
-  std::unique_ptr<WorkerPool> pool_;
+  std::unique_ptr<ClassroomEngine> classroom_engine_;
+  std::unique_ptr<AnalyticsEngine> analytics_engine_;
+  std::unique_ptr<WorkerPool> pool_;        // frames, enrolment (CPU-bound)
+  std::unique_ptr<WorkerPool> query_pool_;  // Classroom and Analytics (store-bound)
   std::unique_ptr<PerceptionService> perception_service_;
   std::unique_ptr<PeopleService> people_service_;
   std::unique_ptr<ClassroomService> classroom_service_;
@@ -80,6 +89,7 @@ class RubidServer {
   int port_ = 0;
   absl::Notification stop_reaper_;
   std::thread reaper_;
+  std::thread identity_refresher_;
   bool shut_down_ = false;
 };
 

@@ -22,7 +22,7 @@
 #include "gtest/gtest.h"
 #include "rubi/v1/analytics.grpc.pb.h"
 #include "rubi/v1/classroom.grpc.pb.h"
-#include "server/face_store.h"
+#include "server/store/sqlite_store.h"
 #include "tests/server/face_test_util.h"
 
 namespace rubi::testing {
@@ -175,7 +175,7 @@ TEST_F(SightingKillTest, AcknowledgedFramesSurviveSigkillAndNoFrameIsHalfWritten
   }
 
   // The store itself, opened here.
-  auto store = server::FaceStore::Open(store_);
+  auto store = server::SqliteStore::OpenFile(store_);
   ASSERT_TRUE(store.ok()) << store.status();
   for (const Acked& a : acked_) {
     for (const std::string& id : a.sighting_ids) {

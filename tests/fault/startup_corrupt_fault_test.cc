@@ -10,7 +10,7 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "models/aor/object_model.h"
-#include "server/face_store.h"
+#include "server/store/sqlite_store.h"
 #include "tests/server/rubid_test_util.h"
 
 namespace rubi::testing {
@@ -47,7 +47,7 @@ class StartupCorruptTest : public ::testing::Test {
   // A valid store with two people and a few sightings, closed.
   fs::path WriteStore() {
     fs::path p = tmp_ / "rubi.db";
-    auto store = server::FaceStore::Open(p.string());
+    auto store = server::SqliteStore::OpenFile(p.string());
     EXPECT_TRUE(store.ok()) << store.status();
     for (const char* name : {"Ann", "Bob"}) {
       EXPECT_TRUE(

@@ -83,7 +83,7 @@ class ServicesFuzz : public ::testing::Test {
 
   // Two people per room, two ended activities and one open, sightings in them.
   static void Seed() {
-    server::FaceStore& store = server_->face_store();
+    server::Store& store = server_->data_store();
     for (const std::string& room : kRooms) {
       for (const char* name : {"Ann", "Bob"}) {
         auto p = store.AddPerson(room, name, "toddler", "deep", {}, absl::Now());

@@ -11,7 +11,7 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "rubi/v1/classroom.grpc.pb.h"
-#include "server/face_store.h"
+#include "server/store/sqlite_store.h"
 #include "tests/server/rubid_test_util.h"
 
 namespace rubi {
@@ -33,7 +33,7 @@ class AnalyticsRubictlTest : public ::testing::Test {
     const std::string store_path = (rubid_.dir() / "rubi.db").string();
     std::vector<int64_t> people;
     {
-      auto store = server::FaceStore::Open(store_path);
+      auto store = server::SqliteStore::OpenFile(store_path);
       ASSERT_TRUE(store.ok()) << store.status();
       for (const char* name : {"Ann", "Bob"}) {
         auto p = (*store)->AddPerson("room", name, "toddler", "deep", {}, absl::Now());
@@ -77,7 +77,7 @@ class AnalyticsRubictlTest : public ::testing::Test {
         rows.push_back(r);
       }
     }
-    auto store = server::FaceStore::Open(store_path);
+    auto store = server::SqliteStore::OpenFile(store_path);
     ASSERT_TRUE(store.ok()) << store.status();
     ASSERT_TRUE((*store)->AddSightings(rows).ok());
   }

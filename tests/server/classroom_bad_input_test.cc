@@ -16,7 +16,7 @@
 #include "gtest/gtest.h"
 #include "rubi/v1/analytics.grpc.pb.h"
 #include "rubi/v1/classroom.grpc.pb.h"
-#include "server/face_store.h"
+#include "server/store/sqlite_store.h"
 #include "tests/server/rubid_test_util.h"
 
 namespace rubi {
@@ -39,7 +39,7 @@ class ClassroomBadInputTest : public ::testing::Test {
   void SetUp() override {
     store_path_ = (rubid_.dir() / "rubi.db").string();
     {
-      auto store = server::FaceStore::Open(store_path_);
+      auto store = server::SqliteStore::OpenFile(store_path_);
       ASSERT_TRUE(store.ok()) << store.status();
       for (const char* name : {"Ann", "Bob"}) {
         auto p = (*store)->AddPerson(kRoom, name, "toddler", "deep", {}, absl::Now());
@@ -105,7 +105,7 @@ class ClassroomBadInputTest : public ::testing::Test {
       ASSERT_TRUE(End(id, offset + 60).ok());
       ids.push_back(id);
     }
-    auto store = server::FaceStore::Open(store_path_);
+    auto store = server::SqliteStore::OpenFile(store_path_);
     ASSERT_TRUE(store.ok()) << store.status();
     std::vector<server::SightingRecord> rows;
     for (size_t a = 0; a < ids.size(); ++a) {
@@ -156,7 +156,7 @@ TEST_F(ClassroomBadInputTest, UnknownClassroomAndActivityIds) {
   EXPECT_THAT(s.error_message(), HasSubstr("activity 'a_999' not found"));
   s = End("bus-song", 10);
   EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_THAT(s.error_message(), HasSubstr("'bus-song' is not an activity id (a_<n>)"));
+  EXPECT_THAT(s.error_message(), HasSubstr("activity_id \"bus-song\" is not an activity id (a_<number>)"));
 
   v1::GetRubiGramRequest rg;
   rg.set_classroom_id("no-such-room");

@@ -36,7 +36,7 @@ EpisodeStoreOptions Options(size_t capacity = 100) {
 TEST(EpisodeIdTest, IdsAreWellFormedAndDistinct) {
   std::set<std::string> ids;
   for (int i = 0; i < 1000; ++i) {
-    std::string id = NewEpisodeId();
+    std::string id = NewEpisodeId(NewInstanceId());
     EXPECT_EQ(id.size(), 35u);
     EXPECT_TRUE(IsWellFormedEpisodeId(id)) << id;
     ids.insert(id);
@@ -114,11 +114,19 @@ TEST(EpisodeStoreTest, EndedAndStreamClosedTombstones) {
 TEST(EpisodeStoreTest, UnknownAndMalformedIds) {
   FakeClock clock;
   EpisodeStore store(Options(), &clock);
-  const std::string unknown = "ep_00000000000000000000000000000000";
+  // An id of this instance that it never handed out...
+  const std::string unknown = "ep_" + store.instance() + "000000000000000000000000";
   auto s = store.Acquire(unknown, Access::kUnary).status();
   EXPECT_EQ(s.code(), absl::StatusCode::kNotFound);
   EXPECT_EQ(s.message(),
             "no episode " + unknown + "; it was never started on this replica or was evicted");
+  // ...and one of another rubid process (a replica that died or restarted).
+  EpisodeStore other(Options(), &clock);
+  ASSERT_NE(other.instance(), store.instance());
+  const std::string lost = *other.Insert(NewEpisode(), Access::kUnary);
+  auto l = store.Acquire(lost, Access::kUnary).status();
+  EXPECT_EQ(l.code(), absl::StatusCode::kNotFound);
+  EXPECT_THAT(l.message(), HasSubstr("episode " + lost + " was lost with its replica"));
   EXPECT_EQ(store.Acquire("", Access::kUnary).status().code(), absl::StatusCode::kInvalidArgument);
   auto bad = store.Acquire("hello", Access::kUnary).status();
   EXPECT_EQ(bad.code(), absl::StatusCode::kInvalidArgument);

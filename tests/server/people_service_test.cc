@@ -221,7 +221,7 @@ TEST_F(PeopleTest, RelabelAndDeleteRemoveSightings) {
   v1::Person a, b;
   ASSERT_TRUE(Enroll(OrlRequest("del-room", 11), &a).ok());
   ASSERT_TRUE(Enroll(OrlRequest("del-room", 12), &b).ok());
-  const int64_t before = *server_->face_store().CountSightings();
+  const int64_t before = *server_->data_store().CountSightings();
 
   std::vector<std::string> sightings;
   for (int i = 1; i <= 10 && sightings.size() < 3; ++i) {
@@ -258,7 +258,7 @@ TEST_F(PeopleTest, RelabelAndDeleteRemoveSightings) {
   ASSERT_TRUE(Delete(a.person_id(), &del).ok());
   EXPECT_EQ(del.features_deleted(), 5u);
   EXPECT_EQ(del.sightings_deleted(), 3u);
-  EXPECT_EQ(*server_->face_store().CountSightings(), before);
+  EXPECT_EQ(*server_->data_store().CountSightings(), before);
   for (const std::string& sid : sightings) {
     s = Relabel(sid, "", &rel);
     EXPECT_EQ(s.error_code(), grpc::StatusCode::NOT_FOUND) << sid;
@@ -326,7 +326,7 @@ TEST(PeoplePersistenceTest, EnrolmentSurvivesRestart) {
     if (out.faces_size() == 1 && out.faces(0).identity().person_id() == person_id) ++known;
   }
   EXPECT_GE(known, 4);
-  EXPECT_EQ(server->face_store().schema_version(), server::FaceStore::latest_schema_version());
+  EXPECT_EQ(server->data_store().schema_version(), server::SqliteStore::latest_schema_version());
   server.reset();
   fs::remove_all(tmp);
 }

@@ -256,9 +256,11 @@ TEST_F(ServiceTest, BadStartRequests) {
 
 TEST_F(ServiceTest, UnknownMalformedAndExpiredEpisodes) {
   using C = grpc::StatusCode;
-  const std::string unknown = "ep_0123456789abcdef0123456789abcdef";
+  const std::string unknown = "ep_" + server_->store().instance() + "0123456789abcdef01234567";
   ExpectObserveError(unknown, {1, 1, 1}, 1.0, C::NOT_FOUND,
                      "no episode " + unknown + "; it was never started on this replica");
+  const std::string lost = "ep_0123456789abcdef0123456789abcdef";
+  ExpectObserveError(lost, {1, 1, 1}, 1.0, C::NOT_FOUND, "was lost with its replica");
   ExpectObserveError("ep_zz", {1, 1, 1}, 1.0, C::INVALID_ARGUMENT, "is malformed");
   ExpectObserveError("", {1, 1, 1}, 1.0, C::INVALID_ARGUMENT, "episode_id is required");
 

@@ -1,22 +1,17 @@
-#include "server/face_store.h"
+#include "server/store/sqlite_store.h"
 
 #include <sqlite3.h>
 
-#include <cstring>
 #include <filesystem>
 
-#include "absl/strings/numbers.h"
 #include "absl/strings/str_format.h"
-#include "server/face_store_internal.h"
+#include "server/store/sqlite_statement.h"
 
 namespace rubi::server {
 namespace {
 
-using store_internal::Bound;
-using store_internal::ColFloats;
-using store_internal::ColText;
-using store_internal::FaceStoreTxn;
-using store_internal::Micros;
+using sqlite::Stmt;
+using sqlite::Txn;
 
 // Append-only: migration i brings the schema to version i + 1.
 constexpr const char* kMigrations[] = {
@@ -155,6 +150,14 @@ BEGIN
 END;
 UPDATE sightings SET feature = NULL WHERE person_id IS NULL AND feature IS NOT NULL;
 )sql",
+    // v5: a version per classroom, bumped by every change to its people or
+    // features (in the same transaction), so identity caches of other rubid
+    // processes sharing the database learn of enrolments (store.h).
+    R"sql(
+CREATE TABLE enrolment_versions (
+  classroom TEXT PRIMARY KEY,
+  version INTEGER NOT NULL) WITHOUT ROWID;
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
@@ -200,53 +203,36 @@ const std::map<std::string, const char*>& Statements() {
        "INSERT INTO unknown_faces (sighting_id, classroom, frame_key, pipeline, capture_time, "
        "descriptor) VALUES (?1, ?2, ?3, ?4, ?5, ?6)"},
       {"purge_unknown_faces", "DELETE FROM unknown_faces WHERE capture_time < ?1"},
-      {"savepoint", "SAVEPOINT frame"},
-      {"release", "RELEASE frame"},
-      {"rollback_to", "ROLLBACK TO frame"},
-      {"begin", "BEGIN IMMEDIATE"},
-      {"commit", "COMMIT"},
-      {"rollback", "ROLLBACK"},
+      {"bump_enrolment",
+       "INSERT INTO enrolment_versions (classroom, version) VALUES (?1, 1) "
+       "ON CONFLICT (classroom) DO UPDATE SET version = version + 1"},
   };
   return *stmts;
 }
 
-PersonRecord ReadPerson(sqlite3_stmt* s) {
+PersonRecord ReadPerson(const Stmt& q) {
   PersonRecord p;
-  p.id = sqlite3_column_int64(s, 0);
-  p.classroom = ColText(s, 1);
-  p.name = ColText(s, 2);
-  p.role = ColText(s, 3);
-  p.enrolled_at = absl::FromUnixMicros(sqlite3_column_int64(s, 4));
-  p.num_features = sqlite3_column_int64(s, 5);
+  p.id = q.ColInt(0);
+  p.classroom = q.ColText(1);
+  p.name = q.ColText(2);
+  p.role = q.ColText(3);
+  p.enrolled_at = absl::FromUnixMicros(q.ColInt(4));
+  p.num_features = q.ColInt(5);
   return p;
-}
-
-absl::StatusOr<int64_t> ParseId(std::string_view s, std::string_view prefix, std::string_view field,
-                                std::string_view what) {
-  int64_t id = 0;
-  if (s.substr(0, prefix.size()) != prefix ||
-      !absl::SimpleAtoi(absl::string_view(s.data() + prefix.size(), s.size() - prefix.size()),
-                        &id) ||
-      id <= 0) {
-    return absl::InvalidArgumentError(absl::StrFormat("%s \"%s\" is not a %s id (%s<number>)",
-                                                      field, std::string(s.substr(0, 64)), what,
-                                                      prefix));
-  }
-  return id;
 }
 
 }  // namespace
 
-std::string PersonIdString(int64_t id) { return absl::StrCat("p_", id); }
-std::string SightingIdString(int64_t id) { return absl::StrCat("s_", id); }
-absl::StatusOr<int64_t> ParsePersonId(std::string_view s, std::string_view field) {
-  return ParseId(s, "p_", field, "person");
-}
-absl::StatusOr<int64_t> ParseSightingId(std::string_view s, std::string_view field) {
-  return ParseId(s, "s_", field, "sighting");
+int SqliteStore::latest_schema_version() { return kSchemaVersion; }
+
+absl::StatusOr<std::unique_ptr<Store>> SqliteStore::OpenFile(const std::string& path) {
+  StoreOptions options;
+  options.sqlite_path = path;
+  return Open(options);
 }
 
-absl::StatusOr<std::unique_ptr<FaceStore>> FaceStore::Open(const std::string& path) {
+absl::StatusOr<std::unique_ptr<Store>> SqliteStore::Open(const StoreOptions& options) {
+  const std::string& path = options.sqlite_path;
   if (path != ":memory:") {
     // A first run from a fresh checkout has no var/ yet.
     std::filesystem::path parent = std::filesystem::path(path).parent_path();
@@ -270,64 +256,51 @@ absl::StatusOr<std::unique_ptr<FaceStore>> FaceStore::Open(const std::string& pa
     return absl::UnavailableError(
         absl::StrFormat("cannot open the store %s (store.path / --store): %s", path, msg));
   }
-  auto store = std::unique_ptr<FaceStore>(new FaceStore(db));
+  auto store = std::unique_ptr<SqliteStore>(new SqliteStore(db, path));
   sqlite3_busy_timeout(db, 5000);
-  {
-    absl::MutexLock lock(&store->mu_);
-    for (const char* pragma :
-         {"PRAGMA journal_mode=WAL", "PRAGMA synchronous=FULL", "PRAGMA foreign_keys=ON"}) {
-      if (absl::Status s = store->Exec(pragma); !s.ok()) {
-        return absl::UnavailableError(absl::StrFormat("store %s: %s", path, s.message()));
-      }
+  for (const char* pragma :
+       {"PRAGMA journal_mode=WAL", "PRAGMA synchronous=FULL", "PRAGMA foreign_keys=ON"}) {
+    if (absl::Status s = sqlite::Exec(db, pragma); !s.ok()) {
+      return absl::UnavailableError(absl::StrFormat("store %s: %s", path, s.message()));
     }
   }
   if (absl::Status s = store->Migrate(); !s.ok()) return s;
   if (absl::Status s = store->Prepare(); !s.ok()) return s;
-  FaceStore* raw = store.get();
-  store->writer_ = std::make_unique<SightingWriter>(
+  SqliteStore* raw = store.get();
+  store->StartWriter(
       [raw](std::span<const std::vector<SightingRecord>* const> batch) {
         return raw->WriteSightingBatch(batch);
-      });
+      },
+      options.writer);
   return store;
 }
 
-FaceStore::~FaceStore() {
-  writer_.reset();
+SqliteStore::~SqliteStore() {
+  StopWriter();
   absl::MutexLock lock(&mu_);
-  for (auto& [name, stmt] : stmts_) sqlite3_finalize(stmt);
-  stmts_.clear();
+  for (auto& [name, stmt] : prepared_) sqlite3_finalize(stmt);
+  prepared_.clear();
   sqlite3_close(db_);
 }
 
-absl::Status FaceStore::Error(const char* what) const {
+absl::Status SqliteStore::Error(absl::string_view what) const {
   return absl::InternalError(absl::StrFormat("store: %s: %s", what, sqlite3_errmsg(db_)));
 }
 
-absl::Status FaceStore::Exec(const char* sql) {
-  char* err = nullptr;
-  if (sqlite3_exec(db_, sql, nullptr, nullptr, &err) != SQLITE_OK) {
-    std::string msg = err ? err : "unknown error";
-    sqlite3_free(err);
-    return absl::InternalError(absl::StrFormat("store: %s", msg));
-  }
-  return absl::OkStatus();
-}
-
-absl::Status FaceStore::Migrate() {
+absl::Status SqliteStore::Migrate() {
   absl::MutexLock lock(&mu_);
-  if (absl::Status s = Exec("CREATE TABLE IF NOT EXISTS schema_migrations (version INTEGER "
-                            "PRIMARY KEY, applied_at INTEGER NOT NULL)");
+  if (absl::Status s = sqlite::Exec(db_,
+                                    "CREATE TABLE IF NOT EXISTS schema_migrations (version "
+                                    "INTEGER PRIMARY KEY, applied_at INTEGER NOT NULL)");
       !s.ok()) {
     return s;
   }
-  sqlite3_stmt* q = nullptr;
-  if (sqlite3_prepare_v2(db_, "SELECT COALESCE(MAX(version), 0) FROM schema_migrations", -1, &q,
-                         nullptr) != SQLITE_OK) {
-    return Error("reading schema_migrations");
-  }
   int version = 0;
-  if (sqlite3_step(q) == SQLITE_ROW) version = sqlite3_column_int(q, 0);
-  sqlite3_finalize(q);
+  {
+    Stmt q(db_, "SELECT COALESCE(MAX(version), 0) FROM schema_migrations");
+    if (!q.ok() || q.Step() != SQLITE_ROW) return q.Error("reading schema_migrations");
+    version = static_cast<int>(q.ColInt(0));
+  }
   if (version > kSchemaVersion) {
     return absl::FailedPreconditionError(absl::StrFormat(
         "the store has schema version %d but this rubid knows only up to %d; it was written by "
@@ -338,9 +311,9 @@ absl::Status FaceStore::Migrate() {
     std::string sql = absl::StrFormat(
         "BEGIN IMMEDIATE; %s INSERT INTO schema_migrations (version, applied_at) VALUES (%d, "
         "%d); COMMIT;",
-        kMigrations[v], v + 1, Micros(absl::Now()));
-    if (absl::Status s = Exec(sql.c_str()); !s.ok()) {
-      Exec("ROLLBACK").IgnoreError();
+        kMigrations[v], v + 1, absl::ToUnixMicros(absl::Now()));
+    if (absl::Status s = sqlite::Exec(db_, sql); !s.ok()) {
+      sqlite::Exec(db_, "ROLLBACK").IgnoreError();
       return absl::InternalError(
           absl::StrFormat("store: migration to schema version %d failed: %s", v + 1, s.message()));
     }
@@ -349,25 +322,25 @@ absl::Status FaceStore::Migrate() {
   return absl::OkStatus();
 }
 
-absl::Status FaceStore::Prepare() {
+absl::Status SqliteStore::Prepare() {
   absl::MutexLock lock(&mu_);
   for (const auto& [name, sql] : Statements()) {
     sqlite3_stmt* stmt = nullptr;
     if (sqlite3_prepare_v3(db_, sql, -1, SQLITE_PREPARE_PERSISTENT, &stmt, nullptr) != SQLITE_OK) {
-      return Error(name.c_str());
+      return Error(name);
     }
-    stmts_[name] = stmt;
+    prepared_[name] = stmt;
   }
   return absl::OkStatus();
 }
 
-sqlite3_stmt* FaceStore::Stmt(const char* name) { return stmts_.at(name); }
+sqlite3_stmt* SqliteStore::Prepared(const char* name) { return prepared_.at(name); }
 
-absl::StatusOr<PersonRecord> FaceStore::GetPersonLocked(int64_t person_id) {
-  Bound q(Stmt("get_person"));
+absl::StatusOr<PersonRecord> SqliteStore::GetPersonLocked(int64_t person_id) {
+  Stmt q(db_, Prepared("get_person"));
   q.Int(1, person_id);
   int rc = q.Step();
-  if (rc == SQLITE_ROW) return ReadPerson(q.get());
+  if (rc == SQLITE_ROW) return ReadPerson(q);
   if (rc == SQLITE_DONE) {
     return absl::NotFoundError(
         absl::StrFormat("person %s is not enrolled", PersonIdString(person_id)));
@@ -375,35 +348,43 @@ absl::StatusOr<PersonRecord> FaceStore::GetPersonLocked(int64_t person_id) {
   return Error("reading a person");
 }
 
-absl::Status FaceStore::InsertFeaturesLocked(int64_t person_id, const std::string& pipeline,
-                                             const std::vector<std::vector<float>>& features,
-                                             absl::Time now) {
+absl::Status SqliteStore::InsertFeaturesLocked(int64_t person_id, const std::string& pipeline,
+                                               const std::vector<std::vector<float>>& features,
+                                               absl::Time now) {
   for (const auto& f : features) {
-    Bound q(Stmt("insert_feature"));
+    Stmt q(db_, Prepared("insert_feature"));
     q.Int(1, person_id);
     q.Text(2, pipeline);
     q.Floats(3, f);
-    q.Int(4, Micros(now));
+    q.Int(4, absl::ToUnixMicros(now));
     if (q.Step() != SQLITE_DONE) return Error("inserting a feature");
   }
   return absl::OkStatus();
 }
 
-absl::StatusOr<PersonRecord> FaceStore::AddPerson(const std::string& classroom,
-                                                  const std::string& name, const std::string& role,
-                                                  const std::string& pipeline,
-                                                  const std::vector<std::vector<float>>& features,
-                                                  absl::Time now) {
+absl::Status SqliteStore::BumpEnrolmentLocked(const std::string& classroom) {
+  Stmt q(db_, Prepared("bump_enrolment"));
+  q.Text(1, classroom);
+  if (q.Step() != SQLITE_DONE) return Error("bumping the classroom's enrolment version");
+  return absl::OkStatus();
+}
+
+absl::StatusOr<PersonRecord> SqliteStore::AddPerson(const std::string& classroom,
+                                                    const std::string& name,
+                                                    const std::string& role,
+                                                    const std::string& pipeline,
+                                                    const std::vector<std::vector<float>>& features,
+                                                    absl::Time now) {
   absl::MutexLock lock(&mu_);
-  FaceStoreTxn txn(Stmt("begin"), Stmt("commit"), Stmt("rollback"));
+  Txn txn(db_);
   if (!txn.begun()) return Error("beginning a transaction");
   int64_t id = 0;
   {
-    Bound q(Stmt("insert_person"));
+    Stmt q(db_, Prepared("insert_person"));
     q.Text(1, classroom);
     q.Text(2, name);
     q.Text(3, role);
-    q.Int(4, Micros(now));
+    q.Int(4, absl::ToUnixMicros(now));
     int rc = q.Step();
     if (rc == SQLITE_CONSTRAINT) {
       return absl::AlreadyExistsError(absl::StrFormat(
@@ -415,94 +396,106 @@ absl::StatusOr<PersonRecord> FaceStore::AddPerson(const std::string& classroom,
     id = sqlite3_last_insert_rowid(db_);
   }
   if (absl::Status s = InsertFeaturesLocked(id, pipeline, features, now); !s.ok()) return s;
+  if (absl::Status s = BumpEnrolmentLocked(classroom); !s.ok()) return s;
   auto person = GetPersonLocked(id);
   if (!person.ok()) return person.status();
-  if (!txn.Commit()) return Error("committing an enrolment");
+  if (absl::Status s = txn.Commit("an enrolment"); !s.ok()) return s;
   return person;
 }
 
-absl::StatusOr<PersonRecord> FaceStore::AddFeatures(int64_t person_id, const std::string& pipeline,
-                                                    const std::vector<std::vector<float>>& features,
-                                                    absl::Time now) {
+absl::StatusOr<PersonRecord> SqliteStore::AddFeatures(
+    int64_t person_id, const std::string& pipeline,
+    const std::vector<std::vector<float>>& features, absl::Time now) {
   absl::MutexLock lock(&mu_);
-  FaceStoreTxn txn(Stmt("begin"), Stmt("commit"), Stmt("rollback"));
+  Txn txn(db_);
   if (!txn.begun()) return Error("beginning a transaction");
-  if (auto p = GetPersonLocked(person_id); !p.ok()) return p.status();
+  auto before = GetPersonLocked(person_id);
+  if (!before.ok()) return before.status();
   if (absl::Status s = InsertFeaturesLocked(person_id, pipeline, features, now); !s.ok()) return s;
+  if (absl::Status s = BumpEnrolmentLocked(before->classroom); !s.ok()) return s;
   auto person = GetPersonLocked(person_id);
   if (!person.ok()) return person.status();
-  if (!txn.Commit()) return Error("committing added images");
+  if (absl::Status s = txn.Commit("added images"); !s.ok()) return s;
   return person;
 }
 
-absl::StatusOr<PersonRecord> FaceStore::GetPerson(int64_t person_id) {
+absl::StatusOr<PersonRecord> SqliteStore::GetPerson(int64_t person_id) {
   absl::MutexLock lock(&mu_);
   return GetPersonLocked(person_id);
 }
 
-absl::StatusOr<std::optional<PersonRecord>> FaceStore::FindPerson(const std::string& classroom,
-                                                                  const std::string& name) {
+absl::StatusOr<std::optional<PersonRecord>> SqliteStore::FindPerson(const std::string& classroom,
+                                                                    const std::string& name) {
   absl::MutexLock lock(&mu_);
-  Bound q(Stmt("find_person"));
+  Stmt q(db_, Prepared("find_person"));
   q.Text(1, classroom);
   q.Text(2, name);
   int rc = q.Step();
-  if (rc == SQLITE_ROW) return std::optional<PersonRecord>(ReadPerson(q.get()));
+  if (rc == SQLITE_ROW) return std::optional<PersonRecord>(ReadPerson(q));
   if (rc == SQLITE_DONE) return std::optional<PersonRecord>();
   return Error("finding a person");
 }
 
-absl::StatusOr<std::vector<PersonRecord>> FaceStore::ListPeople(const std::string& classroom) {
+absl::StatusOr<std::vector<PersonRecord>> SqliteStore::ListPeople(const std::string& classroom) {
   absl::MutexLock lock(&mu_);
-  Bound q(Stmt("list_people"));
+  Stmt q(db_, Prepared("list_people"));
   q.Text(1, classroom);
   std::vector<PersonRecord> out;
   int rc;
-  while ((rc = q.Step()) == SQLITE_ROW) out.push_back(ReadPerson(q.get()));
+  while ((rc = q.Step()) == SQLITE_ROW) out.push_back(ReadPerson(q));
   if (rc != SQLITE_DONE) return Error("listing people");
   return out;
 }
 
-absl::StatusOr<int64_t> FaceStore::CountPeople() {
+absl::StatusOr<int64_t> SqliteStore::CountPeople() {
   absl::MutexLock lock(&mu_);
-  Bound q(Stmt("count_people"));
+  Stmt q(db_, Prepared("count_people"));
   if (q.Step() != SQLITE_ROW) return Error("counting people");
-  return sqlite3_column_int64(q.get(), 0);
+  return q.ColInt(0);
 }
 
-absl::StatusOr<DeleteCounts> FaceStore::DeletePerson(int64_t person_id) {
+absl::StatusOr<DeleteCounts> SqliteStore::DeletePerson(int64_t person_id) {
   absl::MutexLock lock(&mu_);
-  FaceStoreTxn txn(Stmt("begin"), Stmt("commit"), Stmt("rollback"));
+  Txn txn(db_);
   if (!txn.begun()) return Error("beginning a transaction");
-  if (auto p = GetPersonLocked(person_id); !p.ok()) return p.status();
+  auto person = GetPersonLocked(person_id);
+  if (!person.ok()) return person.status();
   DeleteCounts counts;
   for (const char* name : {"delete_features", "delete_sightings", "delete_person"}) {
-    Bound q(Stmt(name));
+    Stmt q(db_, Prepared(name));
     q.Int(1, person_id);
     if (q.Step() != SQLITE_DONE) return Error(name);
-    int64_t changed = sqlite3_changes(db_);
-    if (std::strcmp(name, "delete_features") == 0) counts.features = changed;
-    if (std::strcmp(name, "delete_sightings") == 0) counts.sightings = changed;
+    const int64_t changed = sqlite3_changes(db_);
+    if (std::string_view(name) == "delete_features") counts.features = changed;
+    if (std::string_view(name) == "delete_sightings") counts.sightings = changed;
   }
-  if (!txn.Commit()) return Error("committing a deletion");
+  if (absl::Status s = BumpEnrolmentLocked(person->classroom); !s.ok()) return s;
+  if (absl::Status s = txn.Commit("a deletion"); !s.ok()) return s;
   return counts;
 }
 
-absl::StatusOr<std::vector<StoredFeature>> FaceStore::ClassroomFeatures(
+absl::StatusOr<std::vector<StoredFeature>> SqliteStore::ClassroomFeatures(
     const std::string& classroom, const std::string& pipeline) {
   absl::MutexLock lock(&mu_);
-  Bound q(Stmt("classroom_features"));
+  Stmt q(db_, Prepared("classroom_features"));
   q.Text(1, classroom);
   q.Text(2, pipeline);
   std::vector<StoredFeature> out;
   int rc;
-  while ((rc = q.Step()) == SQLITE_ROW) {
-    out.push_back({sqlite3_column_int64(q.get(), 0), ColFloats(q.get(), 1)});
-  }
+  while ((rc = q.Step()) == SQLITE_ROW) out.push_back({q.ColInt(0), q.ColFloats(1)});
   if (rc != SQLITE_DONE) return Error("reading features");
   return out;
 }
 
-int FaceStore::latest_schema_version() { return kSchemaVersion; }
+absl::StatusOr<std::map<std::string, int64_t>> SqliteStore::EnrolmentVersions() {
+  absl::MutexLock lock(&mu_);
+  Stmt q(db_, "SELECT classroom, version FROM enrolment_versions");
+  if (!q.ok()) return q.Error("reading enrolment versions");
+  std::map<std::string, int64_t> out;
+  int rc;
+  while ((rc = q.Step()) == SQLITE_ROW) out[q.ColText(0)] = q.ColInt(1);
+  if (rc != SQLITE_DONE) return q.Error("reading enrolment versions");
+  return out;
+}
 
 }  // namespace rubi::server

@@ -1,9 +1,9 @@
-#include "server/sighting_writer.h"
+#include "server/store/sighting_writer.h"
 
 #include <utility>
 
 #include "absl/synchronization/notification.h"
-#include "server/face_store.h"
+#include "server/store/records.h"
 
 namespace rubi::server {
 

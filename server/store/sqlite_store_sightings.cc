@@ -1,46 +1,37 @@
-// FaceStore's sightings: group-committed inserts, reads and relabels.
+// SqliteStore's sightings: group-committed inserts, reads and relabels.
 #include <sqlite3.h>
 
 #include "absl/strings/str_format.h"
-#include "server/face_store.h"
-#include "server/face_store_internal.h"
+#include "server/store/sqlite_statement.h"
+#include "server/store/sqlite_store.h"
 
 namespace rubi::server {
+namespace {
 
-using store_internal::Bound;
-using store_internal::ColFloats;
-using store_internal::ColText;
-using store_internal::FaceStoreTxn;
-using store_internal::Micros;
+using sqlite::Stmt;
+using sqlite::Txn;
+
+absl::Status SightingNotFound(int64_t sighting_id) {
+  return absl::NotFoundError(
+      absl::StrFormat("sighting %s does not exist (or was deleted with its person)",
+                      SightingIdString(sighting_id)));
+}
+
+}  // namespace
 
 // A frame without an activity id belongs to its robot's activity whose
 // [start, end) (open: to the future) contains the capture time, if any.
-std::string FaceStore::OpenActivityAt(const SightingRecord& r) {
+std::string SqliteStore::OpenActivityAtLocked(const SightingRecord& r) {
   if (r.robot.empty()) return "";
-  Bound q(Stmt("activity_at"));
+  Stmt q(db_, Prepared("activity_at"));
   q.Text(1, r.robot);
   q.Text(2, r.classroom);
-  q.Int(3, Micros(r.capture_time));
+  q.Int(3, absl::ToUnixMicros(r.capture_time));
   if (q.Step() != SQLITE_ROW) return "";
-  return "a_" + std::to_string(sqlite3_column_int64(q.get(), 0));
+  return ActivityIdString(q.ColInt(0));
 }
 
-absl::Status FaceStore::WithDatabase(absl::FunctionRef<absl::Status(sqlite3*)> fn) {
-  absl::MutexLock lock(&mu_);
-  return fn(db_);
-}
-
-absl::StatusOr<std::vector<int64_t>> FaceStore::AddSightings(
-    const std::vector<SightingRecord>& sightings) {
-  return writer_->Write(sightings);
-}
-
-void FaceStore::AddSightingsAsync(std::vector<SightingRecord> sightings,
-                                  SightingWriter::Done done) {
-  writer_->Submit(std::move(sightings), std::move(done));
-}
-
-absl::StatusOr<std::vector<int64_t>> FaceStore::InsertSightingsLocked(
+absl::StatusOr<std::vector<int64_t>> SqliteStore::InsertSightingsLocked(
     const std::vector<SightingRecord>& rows) {
   std::vector<int64_t> ids;
   ids.reserve(rows.size());
@@ -51,15 +42,15 @@ absl::StatusOr<std::vector<int64_t>> FaceStore::InsertSightingsLocked(
     if (r.activity_id.empty() &&
         (looked_up == nullptr || looked_up->robot != r.robot ||
          looked_up->classroom != r.classroom || looked_up->capture_time != r.capture_time)) {
-      open_activity = OpenActivityAt(r);
+      open_activity = OpenActivityAtLocked(r);
       looked_up = &r;
     }
-    Bound q(Stmt("insert_sighting"));
+    Stmt q(db_, Prepared("insert_sighting"));
     if (r.person_id) q.Int(1, *r.person_id);
     q.Text(2, r.classroom);
     q.Text(3, r.robot);
     q.Text(4, r.camera);
-    q.Int(5, Micros(r.capture_time));
+    q.Int(5, absl::ToUnixMicros(r.capture_time));
     q.Text(6, r.activity_id.empty() ? open_activity : r.activity_id);
     for (int i = 0; i < 4; ++i) q.Real(7 + i, r.box[i]);
     q.Real(11, r.identity_confidence);
@@ -82,12 +73,12 @@ absl::StatusOr<std::vector<int64_t>> FaceStore::InsertSightingsLocked(
     if (rc != SQLITE_DONE) return Error("inserting a sighting");
     ids.push_back(sqlite3_last_insert_rowid(db_));
     if (r.keep_unknown_descriptor && !r.person_id && !r.feature.empty()) {
-      Bound u(Stmt("insert_unknown_face"));
+      Stmt u(db_, Prepared("insert_unknown_face"));
       u.Int(1, ids.back());
       u.Text(2, r.classroom);
       u.Int(3, ids.front());  // the frame's first sighting: the cannot-link key
       u.Text(4, r.pipeline);
-      u.Int(5, Micros(r.capture_time));
+      u.Int(5, absl::ToUnixMicros(r.capture_time));
       u.Floats(6, r.feature);
       if (u.Step() != SQLITE_DONE) return Error("inserting an unknown face's descriptor");
     }
@@ -95,7 +86,7 @@ absl::StatusOr<std::vector<int64_t>> FaceStore::InsertSightingsLocked(
   return ids;
 }
 
-std::vector<SightingWriter::Ids> FaceStore::WriteSightingBatch(
+std::vector<SightingWriter::Ids> SqliteStore::WriteSightingBatch(
     std::span<const std::vector<SightingRecord>* const> batch) {
   std::vector<SightingWriter::Ids> results;
   results.reserve(batch.size());
@@ -106,25 +97,25 @@ std::vector<SightingWriter::Ids> FaceStore::WriteSightingBatch(
     return results;
   };
   absl::MutexLock lock(&mu_);
-  FaceStoreTxn txn(Stmt("begin"), Stmt("commit"), Stmt("rollback"));
+  Txn txn(db_);
   if (!txn.begun()) return fail_all(Error("beginning a transaction for sightings"));
   bool any_ok = false;
   bool any_descriptor = false;
   for (const auto* frame : batch) {
     // A savepoint per frame: one frame's failure must not cost the others.
-    if (Bound(Stmt("savepoint")).Step() != SQLITE_DONE) {
+    if (!sqlite::Exec(db_, "SAVEPOINT frame").ok()) {
       return fail_all(Error("opening a savepoint for a frame's sightings"));
     }
     auto ids = InsertSightingsLocked(*frame);
     if (!ids.ok()) {
-      if (Bound(Stmt("rollback_to")).Step() != SQLITE_DONE) {
+      if (!sqlite::Exec(db_, "ROLLBACK TO frame").ok()) {
         return fail_all(Error("rolling back a frame's sightings"));
       }
     } else {
       any_ok = true;
       for (const SightingRecord& r : *frame) any_descriptor |= r.keep_unknown_descriptor;
     }
-    if (Bound(Stmt("release")).Step() != SQLITE_DONE) {
+    if (!sqlite::Exec(db_, "RELEASE frame").ok()) {
       return fail_all(Error("releasing a frame's savepoint"));
     }
     results.push_back(std::move(ids));
@@ -134,7 +125,7 @@ std::vector<SightingWriter::Ids> FaceStore::WriteSightingBatch(
     // A failed purge must not cost the frames: it is retried in a later batch.
     MaybePurgeUnknownLocked().IgnoreError();
   }
-  if (!txn.Commit()) {
+  if (absl::Status c = txn.Commit("sightings"); !c.ok()) {
     const absl::Status s = absl::InternalError(absl::StrFormat(
         "store: committing %d sighting(s) of %d frame(s) failed, none was stored: %s", rows,
         batch.size(), sqlite3_errmsg(db_)));
@@ -145,71 +136,50 @@ std::vector<SightingWriter::Ids> FaceStore::WriteSightingBatch(
   return results;
 }
 
-namespace {
-
-absl::Status SightingNotFound(int64_t sighting_id) {
-  return absl::NotFoundError(
-      absl::StrFormat("sighting %s does not exist (or was deleted with its person)",
-                      SightingIdString(sighting_id)));
-}
-
-}  // namespace
-
-absl::StatusOr<SightingRecord> FaceStore::GetSighting(int64_t sighting_id) {
+absl::StatusOr<SightingRecord> SqliteStore::GetSighting(int64_t sighting_id) {
   absl::MutexLock lock(&mu_);
-  Bound q(Stmt("get_sighting"));
+  Stmt q(db_, Prepared("get_sighting"));
   q.Int(1, sighting_id);
   int rc = q.Step();
-  if (rc == SQLITE_DONE) {
-    return SightingNotFound(sighting_id);
-  }
+  if (rc == SQLITE_DONE) return SightingNotFound(sighting_id);
   if (rc != SQLITE_ROW) return Error("reading a sighting");
-  sqlite3_stmt* s = q.get();
   SightingRecord r;
-  if (sqlite3_column_type(s, 0) != SQLITE_NULL) r.person_id = sqlite3_column_int64(s, 0);
-  r.classroom = ColText(s, 1);
-  r.robot = ColText(s, 2);
-  r.camera = ColText(s, 3);
-  r.capture_time = absl::FromUnixMicros(sqlite3_column_int64(s, 4));
-  r.activity_id = ColText(s, 5);
-  for (int i = 0; i < 4; ++i) r.box[i] = static_cast<float>(sqlite3_column_double(s, 6 + i));
-  r.identity_confidence = static_cast<float>(sqlite3_column_double(s, 10));
-  for (int i = 0; i < 7; ++i) {
-    r.expressions[i] = static_cast<float>(sqlite3_column_double(s, 11 + i));
-  }
-  r.pipeline = ColText(s, 18);
-  r.feature = ColFloats(s, 19);
-  if (const void* p = sqlite3_column_blob(s, 20)) {
-    r.thumbnail.assign(static_cast<const char*>(p), sqlite3_column_bytes(s, 20));
-  }
+  if (!q.ColNull(0)) r.person_id = q.ColInt(0);
+  r.classroom = q.ColText(1);
+  r.robot = q.ColText(2);
+  r.camera = q.ColText(3);
+  r.capture_time = absl::FromUnixMicros(q.ColInt(4));
+  r.activity_id = q.ColText(5);
+  for (int i = 0; i < 4; ++i) r.box[i] = static_cast<float>(q.ColReal(6 + i));
+  r.identity_confidence = static_cast<float>(q.ColReal(10));
+  for (int i = 0; i < 7; ++i) r.expressions[i] = static_cast<float>(q.ColReal(11 + i));
+  r.pipeline = q.ColText(18);
+  r.feature = q.ColFloats(19);
+  r.thumbnail = q.ColBlob(20);
   return r;
 }
 
-absl::StatusOr<int64_t> FaceStore::CountSightings() {
+absl::StatusOr<int64_t> SqliteStore::CountSightings() {
   absl::MutexLock lock(&mu_);
-  Bound q(Stmt("count_sightings"));
+  Stmt q(db_, Prepared("count_sightings"));
   if (q.Step() != SQLITE_ROW) return Error("counting sightings");
-  return sqlite3_column_int64(q.get(), 0);
+  return q.ColInt(0);
 }
 
-absl::StatusOr<RelabelOutcome> FaceStore::Relabel(int64_t sighting_id,
-                                                  std::optional<int64_t> person_id) {
+absl::StatusOr<RelabelOutcome> SqliteStore::Relabel(int64_t sighting_id,
+                                                    std::optional<int64_t> person_id) {
   absl::MutexLock lock(&mu_);
-  FaceStoreTxn txn(Stmt("begin"), Stmt("commit"), Stmt("rollback"));
+  Txn txn(db_);
   if (!txn.begun()) return Error("beginning a transaction");
   RelabelOutcome out;
   {
-    Bound q(Stmt("get_sighting"));
+    Stmt q(db_, Prepared("get_sighting"));
     q.Int(1, sighting_id);
     int rc = q.Step();
-    if (rc == SQLITE_DONE) {
-      return SightingNotFound(sighting_id);
-    }
+    if (rc == SQLITE_DONE) return SightingNotFound(sighting_id);
     if (rc != SQLITE_ROW) return Error("reading a sighting");
-    if (sqlite3_column_type(q.get(), 0) != SQLITE_NULL) {
-      out.previous = sqlite3_column_int64(q.get(), 0);
-    }
-    out.classroom = ColText(q.get(), 1);
+    if (!q.ColNull(0)) out.previous = q.ColInt(0);
+    out.classroom = q.ColText(1);
   }
   if (person_id) {
     auto person = GetPersonLocked(*person_id);
@@ -222,12 +192,13 @@ absl::StatusOr<RelabelOutcome> FaceStore::Relabel(int64_t sighting_id,
     }
   }
   {
-    Bound q(Stmt("relabel"));
+    Stmt q(db_, Prepared("relabel"));
     q.Int(1, sighting_id);
     if (person_id) q.Int(2, *person_id);
     if (q.Step() != SQLITE_DONE) return Error("relabelling a sighting");
   }
-  if (!txn.Commit()) return Error("committing a relabel");
+  if (absl::Status s = txn.Commit("a relabel"); !s.ok()) return s;
   return out;
 }
+
 }  // namespace rubi::server

@@ -24,13 +24,13 @@
 //     (backpressure onto the analysing threads; an oversized submission is
 //     admitted once the queue is empty).
 //   - Results: `commit` returns one result per submission of the batch. The
-//     store's commit function (FaceStore) isolates each submission in a
+//     store backend's commit function isolates each submission in a
 //     savepoint, so a submission whose rows fail (e.g. a person deleted
 //     meanwhile) fails alone; a failed BEGIN or COMMIT fails every submission
 //     of the batch and writes none of it.
 //   - The destructor commits what is queued, then joins. Thread-safe.
-#ifndef RUBI_SERVER_SIGHTING_WRITER_H_
-#define RUBI_SERVER_SIGHTING_WRITER_H_
+#ifndef RUBI_SERVER_STORE_SIGHTING_WRITER_H_
+#define RUBI_SERVER_STORE_SIGHTING_WRITER_H_
 
 #include <cstdint>
 #include <deque>
@@ -96,4 +96,4 @@ class SightingWriter {
 
 }  // namespace rubi::server
 
-#endif  // RUBI_SERVER_SIGHTING_WRITER_H_
+#endif  // RUBI_SERVER_STORE_SIGHTING_WRITER_H_

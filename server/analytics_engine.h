@@ -1,0 +1,52 @@
+// AnalyticsEngine: the transport-independent body of rubi.v1.Analytics
+// (analytics.proto; definitions in docs/analytics.md). Read-only.
+//
+//   request -> validate + translate -> the classroom's trials (ended,
+//   non-idle activities counting in the range; Store::ListActivities) ->
+//   pre-aggregated facts from the store (Store::Presence for the RUBIGram,
+//   Store::ExpressionCounts for preferences and ratings,
+//   Store::ChannelSamples for timelines) -> models/analytics -> response.
+//
+// Cost grows with the number of activities and (activity, person) pairs,
+// not with stored frames. Unknown classroom: NOT_FOUND; reversed range and
+// bad parameters: INVALID_ARGUMENT naming the field; store failures as the
+// store reports them (UNAVAILABLE when the database is unreachable). Relabels
+// and deletions are followed because every read sees the store as it is now.
+// AnalyticsService calls it from a worker pool. Thread-safe.
+#ifndef RUBI_SERVER_ANALYTICS_ENGINE_H_
+#define RUBI_SERVER_ANALYTICS_ENGINE_H_
+
+#include "absl/status/status.h"
+#include "models/analytics/preferences.h"
+#include "rubi/v1/analytics.pb.h"
+#include "server/store/store.h"
+
+namespace rubi::server {
+
+class AnalyticsEngine {
+ public:
+  explicit AnalyticsEngine(Store* store) : store_(store) {}
+
+  absl::Status GetRubiGram(const v1::GetRubiGramRequest& req, v1::RubiGram* out);
+  absl::Status GetActivityPreferences(const v1::GetActivityPreferencesRequest& req,
+                                      v1::ActivityPreferences* out);
+  absl::Status CompareWithRatings(const v1::CompareWithRatingsRequest& req,
+                                  v1::RatingsComparison* out);
+  absl::Status GetExpressionTimeline(const v1::GetExpressionTimelineRequest& req,
+                                     v1::ExpressionTimeline* out);
+
+ private:
+  // Ended, non-idle activities that count in the range (the analysed trials).
+  absl::StatusOr<std::vector<analytics::Activity>> Trials(const std::string& classroom,
+                                                          const analytics::TimeRange& range,
+                                                          const std::string& name = "");
+  absl::StatusOr<std::vector<analytics::TrialCounts>> Counts(const std::string& classroom,
+                                                             const analytics::TimeRange& range,
+                                                             double threshold);
+
+  Store* store_;
+};
+
+}  // namespace rubi::server
+
+#endif  // RUBI_SERVER_ANALYTICS_ENGINE_H_

@@ -1,0 +1,524 @@
+// PostgresStore's sightings (group-committed inserts, reads, relabels) and
+// unknown-face descriptors (retention, clustering reads, labelling).
+#include <algorithm>
+#include <set>
+#include <unordered_map>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/time/clock.h"
+#include "server/store/postgres_store.h"
+#include "server/store/postgres_store_internal.h"
+
+namespace rubi::server {
+namespace {
+
+using pg::Int;
+using pg::Text;
+
+// Rows per INSERT statement (a frame with more faces takes several); each
+// row count has its own prepared statement on the writer's connection.
+constexpr size_t kRowsPerStatement = 32;
+constexpr int kSightingParams = 21;
+constexpr int kUnknownParams = 6;
+// Batches lost to a deadlock or serialisation failure are rerun this often.
+constexpr int kMaxBatchAttempts = 4;
+
+// One multi-row INSERT ... RETURNING id for `n` sightings, all parameters in
+// binary format with explicit types. An empty activity id becomes the
+// robot's activity open at the capture time (as the SQLite backend's
+// per-frame lookup); person 0 stands for unknown (ids start at 1); an empty
+// feature or thumbnail is stored as NULL.
+std::string InsertSightingsSql(size_t n) {
+  std::string sql =
+      "INSERT INTO sightings (person_id, classroom, robot, camera, capture_time, activity_id, "
+      "box_x, box_y, box_w, box_h, identity_confidence, anger, disgust, fear, joy, sadness, "
+      "surprise, neutral, pipeline, feature, thumbnail) VALUES ";
+  for (size_t i = 0; i < n; ++i) {
+    const size_t base = i * kSightingParams;
+    auto p = [base](int k) { return absl::StrCat("$", base + static_cast<size_t>(k)); };
+    const std::string classroom = absl::StrCat("COALESCE(", p(2), "::text, '')");
+    const std::string robot = absl::StrCat("COALESCE(", p(3), "::text, '')");
+    const std::string activity = absl::StrCat("COALESCE(", p(6), "::text, '')");
+    const std::string time = absl::StrCat(p(5), "::int8");
+    absl::StrAppend(&sql, i ? ", " : "", "(NULLIF(", p(1), "::int8, 0), ", classroom, ", ", robot,
+                    ", COALESCE(", p(4), "::text, ''), ", time, ", CASE WHEN ", activity,
+                    " <> '' THEN ", activity,
+                    " ELSE COALESCE((SELECT 'a_' || a.id FROM activities a WHERE a.robot = ",
+                    robot, " AND a.classroom = ", classroom, " AND a.start_time <= ", time,
+                    " AND (a.end_time IS NULL OR a.end_time > ", time,
+                    ") ORDER BY a.start_time DESC LIMIT 1), '') END");
+    for (int k = 7; k <= 18; ++k) absl::StrAppend(&sql, ", ", p(k), "::float4");
+    absl::StrAppend(&sql, ", COALESCE(", p(19), "::text, ''), NULLIF(", p(20),
+                    "::bytea, ''::bytea), NULLIF(", p(21), "::bytea, ''::bytea))");
+  }
+  absl::StrAppend(&sql, " RETURNING id");
+  return sql;
+}
+
+std::string InsertUnknownFacesSql(size_t n) {
+  std::string sql =
+      "INSERT INTO unknown_faces (sighting_id, classroom, frame_key, pipeline, capture_time, "
+      "descriptor) VALUES ";
+  for (size_t i = 0; i < n; ++i) {
+    const size_t b = i * kUnknownParams;
+    absl::StrAppendFormat(&sql,
+                          "%s($%d::int8, COALESCE($%d::text, ''), $%d::int8, "
+                          "COALESCE($%d::text, ''), $%d::int8, $%d::bytea)",
+                          i ? ", " : "", b + 1, b + 2, b + 3, b + 4, b + 5, b + 6);
+  }
+  return sql;
+}
+
+// The statements for 1..kRowsPerStatement rows, built once.
+const std::string& SightingsSql(size_t n) {
+  static const auto* sql = [] {
+    auto* v = new std::vector<std::string>(kRowsPerStatement + 1);
+    for (size_t i = 1; i <= kRowsPerStatement; ++i) (*v)[i] = InsertSightingsSql(i);
+    return v;
+  }();
+  return (*sql)[n];
+}
+
+const std::string& UnknownFacesSql(size_t n) {
+  static const auto* sql = [] {
+    auto* v = new std::vector<std::string>(kRowsPerStatement + 1);
+    for (size_t i = 1; i <= kRowsPerStatement; ++i) (*v)[i] = InsertUnknownFacesSql(i);
+    return v;
+  }();
+  return (*sql)[n];
+}
+
+absl::Status PersonDeletedMeanwhile(int64_t person_id) {
+  return absl::FailedPreconditionError(absl::StrFormat(
+      "person %s was deleted while the frame was analysed; the frame's sightings were not "
+      "stored (send the frame again)",
+      PersonIdString(person_id)));
+}
+
+absl::Status SightingNotFound(int64_t sighting_id) {
+  return absl::NotFoundError(
+      absl::StrFormat("sighting %s does not exist (or was deleted with its person)",
+                      SightingIdString(sighting_id)));
+}
+
+// A connection-level or retryable failure must end the batch, not the frame.
+bool EndsTheBatch(const pqxx::sql_error& e) {
+  const std::string& state = e.sqlstate();
+  return state.rfind("08", 0) == 0 || state.rfind("57P", 0) == 0 || state == "40001" ||
+         state == "40P01";
+}
+
+// Inserts one frame's rows (inside its savepoint); returns their ids in order.
+absl::StatusOr<std::vector<int64_t>> InsertFrame(pqxx::transaction_base& txn, pg::Conn& conn,
+                                                 const std::vector<SightingRecord>& rows) {
+  for (const SightingRecord& r : rows) {
+    // Ids start at 1: anything else is a person that cannot exist (the
+    // SQLite backend reports it through its foreign key the same way).
+    if (r.person_id && *r.person_id <= 0) return PersonDeletedMeanwhile(*r.person_id);
+  }
+  std::vector<int64_t> ids;
+  ids.reserve(rows.size());
+  pg::BinaryParams params;
+  for (size_t begin = 0; begin < rows.size(); begin += kRowsPerStatement) {
+    const size_t n = std::min(kRowsPerStatement, rows.size() - begin);
+    params.clear();
+    for (size_t i = begin; i < begin + n; ++i) {
+      const SightingRecord& r = rows[i];
+      params.Int8(r.person_id.value_or(0));
+      params.Bytes(r.classroom);
+      params.Bytes(r.robot);
+      params.Bytes(r.camera);
+      params.Int8(absl::ToUnixMicros(r.capture_time));
+      params.Bytes(r.activity_id);
+      for (float v : r.box) params.Float4(v);
+      params.Float4(r.identity_confidence);
+      for (float v : r.expressions) params.Float4(v);
+      params.Bytes(r.pipeline);
+      // An unknown face's descriptor is a biometric template of someone
+      // never enrolled: not in sightings, only in unknown_faces when
+      // faces.cluster_unknown keeps it, under its retention.
+      if (r.person_id) {
+        params.Floats(r.feature);
+      } else {
+        params.Bytes("");
+      }
+      params.Bytes(r.thumbnail);
+    }
+    const std::string name =
+        conn.Prepared(absl::StrCat("insert_sightings_", n), SightingsSql(n));
+    const pqxx::result res =
+        txn.exec_prepared(name, pqxx::prepare::make_dynamic_params(params.values()));
+    std::vector<int64_t> chunk;
+    chunk.reserve(res.size());
+    for (const pqxx::row& row : res) chunk.push_back(Int(row[0]));
+    // One statement draws its ids in row order: sorted = the rows' order.
+    std::sort(chunk.begin(), chunk.end());
+    ids.insert(ids.end(), chunk.begin(), chunk.end());
+  }
+  if (ids.size() != rows.size()) {
+    return absl::InternalError(absl::StrFormat(
+        "store: inserting a frame's sightings returned %d id(s) for %d row(s)", ids.size(),
+        rows.size()));
+  }
+  // Descriptors of unknown faces kept for clustering; frame_key = the frame's
+  // first sighting (two faces of one frame are two people).
+  std::vector<size_t> unknown;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const SightingRecord& r = rows[i];
+    if (r.keep_unknown_descriptor && !r.person_id && !r.feature.empty()) unknown.push_back(i);
+  }
+  for (size_t begin = 0; begin < unknown.size(); begin += kRowsPerStatement) {
+    const size_t n = std::min(kRowsPerStatement, unknown.size() - begin);
+    params.clear();
+    for (size_t j = begin; j < begin + n; ++j) {
+      const SightingRecord& r = rows[unknown[j]];
+      params.Int8(ids[unknown[j]]);
+      params.Bytes(r.classroom);
+      params.Int8(ids.front());
+      params.Bytes(r.pipeline);
+      params.Int8(absl::ToUnixMicros(r.capture_time));
+      params.Floats(r.feature);
+    }
+    const std::string name =
+        conn.Prepared(absl::StrCat("insert_unknown_faces_", n), UnknownFacesSql(n));
+    txn.exec_prepared(name, pqxx::prepare::make_dynamic_params(params.values()));
+  }
+  return ids;
+}
+
+// After a foreign-key failure (rolled back): the frame's first person who is
+// no longer enrolled.
+absl::Status DeletedPersonError(pqxx::transaction_base& txn,
+                                const std::vector<SightingRecord>& rows) {
+  std::vector<int64_t> people;
+  for (const SightingRecord& r : rows) {
+    if (r.person_id) people.push_back(*r.person_id);
+  }
+  if (people.empty()) {
+    return absl::InternalError("store: inserting a frame's sightings: a foreign key failed");
+  }
+  std::set<int64_t> present;
+  for (const pqxx::row& row :
+       txn.exec_params("SELECT id FROM people WHERE id = ANY($1::int8[])", pg::Int8Array(people))) {
+    present.insert(Int(row[0]));
+  }
+  for (int64_t id : people) {
+    if (present.count(id) == 0) return PersonDeletedMeanwhile(id);
+  }
+  return PersonDeletedMeanwhile(people.front());
+}
+
+}  // namespace
+
+std::vector<SightingWriter::Ids> PostgresStore::WriteSightingBatch(
+    std::span<const std::vector<SightingRecord>* const> batch) {
+  std::vector<SightingWriter::Ids> results;
+  for (int attempt = 1; attempt <= kMaxBatchAttempts; ++attempt) {
+    if (attempt > 1) absl::SleepFor(absl::Milliseconds(2 * attempt));
+    bool retry = false;
+    results = TryWriteSightingBatch(batch, &retry);
+    if (!retry) break;
+  }
+  return results;
+}
+
+std::vector<SightingWriter::Ids> PostgresStore::TryWriteSightingBatch(
+    std::span<const std::vector<SightingRecord>* const> batch, bool* retry) {
+  *retry = false;
+  std::vector<SightingWriter::Ids> results;
+  results.reserve(batch.size());
+  size_t rows = 0;
+  for (const auto* b : batch) rows += b->size();
+  auto fail_all = [&](const absl::Status& s) {
+    results.assign(batch.size(), s);
+    return results;
+  };
+  if (writer_conn_ == nullptr || writer_conn_->broken()) {
+    writer_conn_.reset();
+    std::string error;
+    writer_conn_ = pg::Conn::Connect(*info_, &error);
+    if (writer_conn_ == nullptr) return fail_all(pg::Unreachable(*info_, error));
+  }
+  pg::Conn& conn = *writer_conn_;
+  bool committing = false;
+  try {
+    pqxx::work txn(conn.get());
+    bool any_ok = false;
+    bool any_descriptor = false;
+    for (size_t f = 0; f < batch.size(); ++f) {
+      const std::vector<SightingRecord>& frame = *batch[f];
+      // A savepoint per frame: one frame's failure must not cost the others.
+      txn.exec(f == 0 ? "SAVEPOINT frame" : "RELEASE SAVEPOINT frame; SAVEPOINT frame");
+      SightingWriter::Ids ids = absl::UnknownError("store: the frame was not written");
+      try {
+        ids = InsertFrame(txn, conn, frame);
+      } catch (const pqxx::sql_error& e) {
+        if (EndsTheBatch(e)) throw;
+        txn.exec("ROLLBACK TO SAVEPOINT frame");
+        // The only foreign key a sighting can break: its person was deleted
+        // after the frame was classified.
+        ids = pg::IsForeignKeyViolation(e)
+                  ? DeletedPersonError(txn, frame)
+                  : absl::InternalError(
+                        absl::StrFormat("store: inserting a frame's sightings: %s",
+                                        pg::CleanMessage(e.what(), *info_)));
+      }
+      if (ids.ok()) {
+        any_ok = true;
+        for (const SightingRecord& r : frame) any_descriptor |= r.keep_unknown_descriptor;
+      }
+      results.push_back(std::move(ids));
+    }
+    if (!any_ok) return results;  // rolled back: nothing to keep
+    if (any_descriptor) {
+      const absl::Time now = absl::Now();
+      if (std::optional<int64_t> cutoff = UnknownPurgeDue(now)) {
+        // A failed purge must not cost the frames: a later batch retries it.
+        txn.exec("RELEASE SAVEPOINT frame; SAVEPOINT purge");
+        try {
+          txn.exec_prepared("purge_unknown_faces", *cutoff);
+          UnknownPurged(now);
+        } catch (const pqxx::sql_error& e) {
+          if (EndsTheBatch(e)) throw;
+          txn.exec("ROLLBACK TO SAVEPOINT purge");
+        }
+      }
+    }
+    committing = true;
+    txn.commit();
+  } catch (...) {
+    bool again = false;
+    const absl::Status s = pg::FromCurrentException("writing sightings", *info_, conn, &again);
+    if (again) {
+      *retry = true;
+      return fail_all(s);
+    }
+    // Unreachable (or the commit's outcome unknown): every frame of the
+    // batch gets UNAVAILABLE; the next batch reconnects.
+    if (conn.broken() || !committing) return fail_all(s);
+    const absl::Status c = absl::InternalError(absl::StrFormat(
+        "store: committing %d sighting(s) of %d frame(s) failed, none was stored: %s", rows,
+        batch.size(), s.message()));
+    for (auto& r : results) {
+      if (r.ok()) r = c;
+    }
+  }
+  return results;
+}
+
+std::optional<int64_t> PostgresStore::UnknownPurgeDue(absl::Time now) {
+  absl::MutexLock lock(&purge_mu_);
+  if (unknown_retention_ <= absl::ZeroDuration()) return std::nullopt;
+  if (now - last_unknown_purge_ < absl::Minutes(1)) return std::nullopt;
+  return absl::ToUnixMicros(now - unknown_retention_);
+}
+
+void PostgresStore::UnknownPurged(absl::Time now) {
+  absl::MutexLock lock(&purge_mu_);
+  last_unknown_purge_ = now;
+}
+
+absl::StatusOr<SightingRecord> PostgresStore::GetSighting(int64_t sighting_id) {
+  return Call(Mode::kStatement, "reading a sighting",
+              [&](pqxx::transaction_base& txn) -> absl::StatusOr<SightingRecord> {
+                const pqxx::result res = txn.exec_prepared("get_sighting", sighting_id);
+                if (res.empty()) return SightingNotFound(sighting_id);
+                const pqxx::row q = res[0];
+                SightingRecord r;
+                if (!q[0].is_null()) r.person_id = Int(q[0]);
+                r.classroom = Text(q[1]);
+                r.robot = Text(q[2]);
+                r.camera = Text(q[3]);
+                r.capture_time = absl::FromUnixMicros(Int(q[4]));
+                r.activity_id = Text(q[5]);
+                for (int i = 0; i < 4; ++i) r.box[i] = pg::Float(q[6 + i]);
+                r.identity_confidence = pg::Float(q[10]);
+                for (int i = 0; i < 7; ++i) r.expressions[i] = pg::Float(q[11 + i]);
+                r.pipeline = Text(q[18]);
+                r.feature = pg::Floats(q[19]);
+                r.thumbnail = pg::Bytes(q[20]);
+                return r;
+              });
+}
+
+absl::StatusOr<int64_t> PostgresStore::CountSightings() {
+  return Call(Mode::kStatement, "counting sightings",
+              [&](pqxx::transaction_base& txn) -> absl::StatusOr<int64_t> {
+                return Int(txn.exec_prepared1("count_sightings")[0]);
+              });
+}
+
+absl::StatusOr<RelabelOutcome> PostgresStore::Relabel(int64_t sighting_id,
+                                                      std::optional<int64_t> person_id) {
+  return Call(Mode::kWrite, "relabelling a sighting",
+              [&](pqxx::transaction_base& txn) -> absl::StatusOr<RelabelOutcome> {
+                RelabelOutcome out;
+                const pqxx::result s = txn.exec_prepared("lock_sighting", sighting_id);
+                if (s.empty()) return SightingNotFound(sighting_id);
+                if (!s[0][0].is_null()) out.previous = Int(s[0][0]);
+                out.classroom = Text(s[0][1]);
+                if (person_id) {
+                  auto person = pg::GetPersonIn(txn, *person_id, true);
+                  if (!person.ok()) return person.status();
+                  if (person->classroom != out.classroom) {
+                    return absl::InvalidArgumentError(absl::StrFormat(
+                        "person %s is enrolled in classroom \"%s\" but sighting %s is from "
+                        "classroom \"%s\"",
+                        PersonIdString(*person_id), person->classroom,
+                        SightingIdString(sighting_id), out.classroom));
+                  }
+                  txn.exec_prepared("relabel", sighting_id, *person_id);
+                } else {
+                  txn.exec_prepared("relabel", sighting_id, nullptr);
+                }
+                return out;
+              });
+}
+
+// ---- unknown faces ----
+
+absl::StatusOr<int64_t> PostgresStore::PurgeUnknownFaces(absl::Time before) {
+  const int64_t cutoff = before == absl::InfiniteFuture() ? INT64_MAX : absl::ToUnixMicros(before);
+  return Call(Mode::kStatement, "purging unknown-face descriptors",
+              [&](pqxx::transaction_base& txn) -> absl::StatusOr<int64_t> {
+                return static_cast<int64_t>(
+                    txn.exec_prepared("purge_unknown_faces", cutoff).affected_rows());
+              });
+}
+
+absl::StatusOr<int64_t> PostgresStore::CountUnknownFaces() {
+  return Call(Mode::kStatement, "counting unknown faces",
+              [&](pqxx::transaction_base& txn) -> absl::StatusOr<int64_t> {
+                return Int(txn.exec1("SELECT COUNT(*) FROM unknown_faces")[0]);
+              });
+}
+
+absl::StatusOr<std::vector<UnknownFaceRecord>> PostgresStore::UnknownFaces(
+    const std::string& classroom, const std::string& pipeline, int max_faces) {
+  return Call(
+      Mode::kStatement, "reading unknown faces",
+      [&](pqxx::transaction_base& txn) -> absl::StatusOr<std::vector<UnknownFaceRecord>> {
+        constexpr char kSql[] =
+            "SELECT u.sighting_id, u.frame_key, u.capture_time, s.activity_id, u.descriptor "
+            "FROM unknown_faces u JOIN sightings s ON s.id = u.sighting_id "
+            "WHERE u.classroom = $1 AND u.pipeline = $2 AND s.person_id IS NULL "
+            "ORDER BY u.sighting_id DESC LIMIT $3";
+        // A negative limit is no limit (as SQLite's LIMIT -1).
+        const pqxx::result res =
+            max_faces < 0 ? txn.exec_params(kSql, classroom, pipeline, nullptr)
+                          : txn.exec_params(kSql, classroom, pipeline, max_faces);
+        std::vector<UnknownFaceRecord> out;
+        out.reserve(res.size());
+        for (const pqxx::row& q : res) {
+          UnknownFaceRecord r;
+          r.sighting_id = Int(q[0]);
+          r.frame_key = Int(q[1]);
+          r.capture_time = absl::FromUnixMicros(Int(q[2]));
+          r.activity_id = Text(q[3]);
+          r.descriptor = pg::Floats(q[4]);
+          out.push_back(std::move(r));
+        }
+        std::reverse(out.begin(), out.end());
+        return out;
+      });
+}
+
+absl::StatusOr<LabelOutcome> PostgresStore::LabelUnknownSightings(
+    const std::string& classroom, const std::vector<int64_t>& sighting_ids,
+    const LabelTarget& target, const std::string& pipeline, int max_features, absl::Time now) {
+  return Call(
+      Mode::kWrite, "labelling a cluster",
+      [&](pqxx::transaction_base& txn) -> absl::StatusOr<LabelOutcome> {
+        // The sightings, locked against a concurrent labelling or relabel.
+        struct Seen {
+          std::optional<int64_t> person;
+          std::string classroom;
+          bool has_descriptor = false;
+          std::string pipeline;
+          std::vector<float> descriptor;
+        };
+        std::unordered_map<int64_t, Seen> seen;
+        for (const pqxx::row& q : txn.exec_params(
+                 "SELECT s.id, s.person_id, s.classroom, u.pipeline, u.descriptor "
+                 "FROM sightings s LEFT JOIN unknown_faces u ON u.sighting_id = s.id "
+                 "WHERE s.id = ANY($1::int8[]) ORDER BY s.id FOR UPDATE OF s",
+                 pg::Int8Array(sighting_ids))) {
+          Seen s;
+          if (!q[1].is_null()) s.person = Int(q[1]);
+          s.classroom = Text(q[2]);
+          s.has_descriptor = !q[4].is_null();
+          s.pipeline = Text(q[3]);
+          if (s.has_descriptor) s.descriptor = pg::Floats(q[4]);
+          seen.emplace(Int(q[0]), std::move(s));
+        }
+        // Every check before any change, so a refusal names the first bad
+        // sighting of the list.
+        std::vector<std::vector<float>> descriptors;
+        for (int64_t id : sighting_ids) {
+          auto it = seen.find(id);
+          if (it == seen.end()) {
+            return absl::NotFoundError(absl::StrFormat(
+                "sighting %s does not exist (deleted with its person or by retention)",
+                SightingIdString(id)));
+          }
+          const Seen& s = it->second;
+          if (s.classroom != classroom) {
+            return absl::InvalidArgumentError(
+                absl::StrFormat("sighting %s is from classroom \"%s\", not \"%s\"",
+                                SightingIdString(id), s.classroom, classroom));
+          }
+          if (s.person) {
+            return absl::FailedPreconditionError(absl::StrFormat(
+                "sighting %s is already labelled as %s; list the clusters again (or use "
+                "Relabel)",
+                SightingIdString(id), PersonIdString(*s.person)));
+          }
+          if (s.has_descriptor && s.pipeline == pipeline) descriptors.push_back(s.descriptor);
+        }
+        LabelOutcome out;
+        int64_t person_id = 0;
+        if (target.person_id) {
+          auto person = pg::GetPersonIn(txn, *target.person_id, true);
+          if (!person.ok()) return person.status();
+          if (person->classroom != classroom) {
+            return absl::InvalidArgumentError(
+                absl::StrFormat("person %s is enrolled in classroom \"%s\", not \"%s\"",
+                                PersonIdString(*target.person_id), person->classroom, classroom));
+          }
+          person_id = *target.person_id;
+        } else {
+          try {
+            person_id = Int(txn.exec_prepared1("insert_person", classroom, target.name,
+                                               target.role, absl::ToUnixMicros(now))[0]);
+          } catch (const pqxx::unique_violation&) {
+            return absl::AlreadyExistsError(absl::StrFormat(
+                "a person with that name is already enrolled in classroom \"%s\"; label the "
+                "cluster with their person_id instead",
+                classroom));
+          }
+          out.created = true;
+        }
+        // Each descriptor row counts once (a repeated id finds it gone).
+        for (const auto& [id, s] : seen) out.descriptors_deleted += s.has_descriptor ? 1 : 0;
+        // The unknown_faces_named trigger deletes the descriptor rows.
+        txn.exec_params("UPDATE sightings SET person_id = $2 WHERE id = ANY($1::int8[])",
+                        pg::Int8Array(sighting_ids), person_id);
+        out.relabelled = static_cast<int64_t>(sighting_ids.size());
+        // Spread over the list (ordered as the teacher's cluster, usually by
+        // time) rather than the first few, for more varied poses.
+        std::vector<std::vector<float>> chosen;
+        const size_t n = descriptors.size();
+        const size_t k = std::min(n, static_cast<size_t>(max_features));
+        for (size_t i = 0; i < k; ++i) chosen.push_back(descriptors[i * n / k]);
+        pg::InsertFeaturesIn(txn, person_id, pipeline, chosen, now);
+        pg::BumpEnrolmentIn(txn, classroom);
+        out.features_added = static_cast<int64_t>(chosen.size());
+        auto person = pg::GetPersonIn(txn, person_id, false);
+        if (!person.ok()) return person.status();
+        out.person = *std::move(person);
+        return out;
+      });
+}
+
+}  // namespace rubi::server

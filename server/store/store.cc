@@ -1,0 +1,76 @@
+#include "server/store/store.h"
+
+#include <algorithm>
+
+#include "absl/strings/escaping.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "server/store/postgres_store.h"
+#include "server/store/sqlite_store.h"
+
+namespace rubi::server {
+namespace {
+
+absl::StatusOr<int64_t> ParseId(std::string_view s, std::string_view prefix, std::string_view field,
+                                std::string_view what) {
+  int64_t id = 0;
+  if (s.substr(0, prefix.size()) != prefix ||
+      !absl::SimpleAtoi(absl::string_view(s.data() + prefix.size(), s.size() - prefix.size()),
+                        &id) ||
+      id <= 0) {
+    return absl::InvalidArgumentError(absl::StrFormat("%s \"%s\" is not %s id (%s<number>)",
+                                                      field, absl::CHexEscape(absl::string_view(s.data(), std::min<size_t>(s.size(), 64))),
+                                                      what, prefix));
+  }
+  return id;
+}
+
+}  // namespace
+
+std::string PersonIdString(int64_t id) { return absl::StrCat("p_", id); }
+std::string SightingIdString(int64_t id) { return absl::StrCat("s_", id); }
+std::string ActivityIdString(int64_t id) { return absl::StrCat("a_", id); }
+absl::StatusOr<int64_t> ParsePersonId(std::string_view s, std::string_view field) {
+  return ParseId(s, "p_", field, "a person");
+}
+absl::StatusOr<int64_t> ParseSightingId(std::string_view s, std::string_view field) {
+  return ParseId(s, "s_", field, "a sighting");
+}
+absl::StatusOr<int64_t> ParseActivityId(std::string_view s, std::string_view field) {
+  return ParseId(s, "a_", field, "an activity");
+}
+
+int64_t StoreMicros(absl::Time t) {
+  if (t == absl::InfinitePast()) return -(int64_t{1} << 62);
+  if (t == absl::InfiniteFuture()) return int64_t{1} << 62;
+  return absl::ToUnixMicros(t);
+}
+
+Store::~Store() = default;
+
+void Store::StartWriter(SightingWriter::CommitFn commit, SightingWriterOptions options) {
+  writer_ = std::make_unique<SightingWriter>(std::move(commit), options);
+}
+
+void Store::StopWriter() { writer_.reset(); }
+
+absl::StatusOr<std::vector<int64_t>> Store::AddSightings(
+    const std::vector<SightingRecord>& sightings) {
+  return writer_->Write(sightings);
+}
+
+void Store::AddSightingsAsync(std::vector<SightingRecord> sightings, SightingWriter::Done done) {
+  writer_->Submit(std::move(sightings), std::move(done));
+}
+
+int64_t Store::sighting_batches() const { return writer_ ? writer_->batches() : 0; }
+
+absl::StatusOr<std::unique_ptr<Store>> OpenStore(const StoreOptions& options) {
+  if (options.backend == "sqlite") return SqliteStore::Open(options);
+  if (options.backend == "postgres") return PostgresStore::Open(options);
+  return absl::InvalidArgumentError(absl::StrFormat(
+      "store.backend \"%s\" is not sqlite or postgres", absl::CHexEscape(options.backend)));
+}
+
+}  // namespace rubi::server
