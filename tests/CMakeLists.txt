@@ -15,6 +15,29 @@ foreach(lib rubi_faces rubi_aor_learn rubi_analytics)
   endif()
 endforeach()
 
+# ---- test support library (tests/support) ----
+# Harnesses that start real servers on 127.0.0.1 for tests: a private
+# PostgreSQL 15 (postgres_server.h) and HAProxy with deploy/haproxy/haproxy.cfg
+# (haproxy_server.h). GoogleTest-independent; link rubi_test_support from any
+# test that needs them. harness_test (label `support`) tests the harnesses.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(RUBI_LIBPQ REQUIRED IMPORTED_TARGET libpq)
+add_library(rubi_test_support STATIC
+  support/postgres_server.cc
+  support/haproxy_server.cc)
+target_include_directories(rubi_test_support PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(rubi_test_support PUBLIC PkgConfig::RUBI_LIBPQ
+  absl::status absl::statusor absl::strings absl::str_format absl::time)
+add_executable(harness_test support/harness_test.cc)
+target_link_libraries(harness_test PRIVATE rubi_test_support gRPC::grpc++ GTest::gtest_main)
+target_compile_definitions(harness_test PRIVATE RUBI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+gtest_discover_tests(harness_test DISCOVERY_TIMEOUT 30 PROPERTIES LABELS support TIMEOUT 120)
+# ---- end test support library ----
+# The store suite's backends (support/store_backends.h): SQLite files and
+# databases on the shared test PostgreSQL.
+add_library(rubi_store_test_support STATIC support/store_backends.cc)
+target_link_libraries(rubi_store_test_support PUBLIC rubi_test_support rubi_store)
+
 file(GLOB RUBI_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*_test.cc)
 foreach(src ${RUBI_UNIT_TESTS})
   get_filename_component(name ${src} NAME_WE)
@@ -31,9 +54,11 @@ file(GLOB RUBI_SERVER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server
 foreach(src ${RUBI_SERVER_TESTS})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE rubi_server rubi_client GTest::gtest_main GTest::gmock)
+  target_link_libraries(${name} PRIVATE rubi_server rubi_client rubi_store_test_support
+    GTest::gtest_main GTest::gmock)
   target_compile_definitions(${name} PRIVATE RUBI_SHARED_DIR="${RUBI_SHARED_DIR}"
-    RUBID_PATH="$<TARGET_FILE:rubid>" RUBICTL_PATH="$<TARGET_FILE:rubictl>")
+    RUBID_PATH="$<TARGET_FILE:rubid>" RUBICTL_PATH="$<TARGET_FILE:rubictl>"
+    RUBI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_dependencies(${name} rubid rubictl)
   if(name MATCHES "^loadgen_")
     target_link_libraries(${name} PRIVATE rubi_loadgen)

@@ -147,8 +147,7 @@ absl::StatusOr<ConnInfo> ParseConnInfo(const std::string& dsn, const std::string
   }
   if (password) given["password"] = *password;
   given.erase("connect_timeout");
-  const int64_t timeout_s =
-      static_cast<int64_t>(std::ceil(absl::ToDoubleSeconds(connect_timeout)));
+  const int64_t timeout_s = static_cast<int64_t>(std::ceil(absl::ToDoubleSeconds(connect_timeout)));
   if (timeout_s > 0) given["connect_timeout"] = absl::StrCat(std::max<int64_t>(timeout_s, 2));
   given["options"] = given.count("options") != 0
                          ? absl::StrCat(kSessionOptions, " ", given["options"])
@@ -291,11 +290,16 @@ absl::Status FromCurrentException(absl::string_view what, const ConnInfo& info, 
     throw;
   } catch (const pqxx::broken_connection& e) {
     conn.MarkBroken();
-    return Unreachable(info, CleanMessage(e.what(), info));
+    std::string cause = CleanMessage(e.what(), info);
+    // libpqxx's words for a connection libpq already found closed.
+    if (absl::StrContains(cause, "not connected")) {
+      cause = "the connection was closed (PostgreSQL restarted, or the network failed)";
+    }
+    return Unreachable(info, cause);
   } catch (const pqxx::in_doubt_error& e) {
     conn.MarkBroken();
     return absl::UnavailableError(absl::StrFormat(
-        "PostgreSQL at %s: the connection was lost while committing %s, which may or may not "
+        "PostgreSQL at %s: the connection was lost during the commit (%s), which may or may not "
         "have been applied: %s",
         info.where(), what, CleanMessage(e.what(), info)));
   } catch (const pqxx::transaction_rollback& e) {
@@ -306,8 +310,8 @@ absl::Status FromCurrentException(absl::string_view what, const ConnInfo& info, 
   } catch (const pqxx::sql_error& e) {
     const std::string& state = e.sqlstate();
     const std::string msg = CleanMessage(e.what(), info);
-    if (absl::StartsWith(state, "08") || state == "57P01" || state == "57P02" ||
-        state == "57P03" || !conn.get().is_open()) {
+    if (absl::StartsWith(state, "08") || state == "57P01" || state == "57P02" || state == "57P03" ||
+        !conn.get().is_open()) {
       conn.MarkBroken();
       return Unreachable(info, msg);
     }
@@ -598,10 +602,10 @@ void Backoff(int attempt) {
 
 absl::Status OpenError(const pg::ConnInfo& info, const std::string& cause) {
   if (pg::IsAuthFailure(cause)) {
-    return absl::PermissionDeniedError(absl::StrFormat(
-        "PostgreSQL at %s refused user \"%s\" (store.postgres.dsn / "
-        "store.postgres.password_file): %s",
-        info.where(), info.user, cause));
+    return absl::PermissionDeniedError(
+        absl::StrFormat("PostgreSQL at %s refused user \"%s\" (store.postgres.dsn / "
+                        "store.postgres.password_file): %s",
+                        info.where(), info.user, cause));
   }
   return absl::UnavailableError(absl::StrFormat(
       "cannot connect to PostgreSQL at %s (store.postgres.dsn): %s", info.where(), cause));
@@ -719,9 +723,9 @@ absl::Status PostgresStore::Migrate(pg::Conn& conn) {
           *info_, conn, &retry);
       if (retry) continue;  // lost a deadlock against another replica: again
       if (absl::IsUnavailable(s)) {
-        return absl::UnavailableError(absl::StrFormat(
-            "cannot connect to PostgreSQL at %s (store.postgres.dsn): %s", info_->where(),
-            s.message()));
+        return absl::UnavailableError(
+            absl::StrFormat("cannot connect to PostgreSQL at %s (store.postgres.dsn): %s",
+                            info_->where(), s.message()));
       }
       return absl::InternalError(s.message());
     }
@@ -771,8 +775,7 @@ absl::Status PostgresStore::Run(Mode mode, absl::string_view what,
 
 absl::StatusOr<PersonRecord> PostgresStore::AddPerson(
     const std::string& classroom, const std::string& name, const std::string& role,
-    const std::string& pipeline, const std::vector<std::vector<float>>& features,
-    absl::Time now) {
+    const std::string& pipeline, const std::vector<std::vector<float>>& features, absl::Time now) {
   return Call(Mode::kWrite, "enrolling a person",
               [&](pqxx::transaction_base& txn) -> absl::StatusOr<PersonRecord> {
                 int64_t id = 0;
@@ -792,8 +795,8 @@ absl::StatusOr<PersonRecord> PostgresStore::AddPerson(
 }
 
 absl::StatusOr<PersonRecord> PostgresStore::AddFeatures(
-    int64_t person_id, const std::string& pipeline,
-    const std::vector<std::vector<float>>& features, absl::Time now) {
+    int64_t person_id, const std::string& pipeline, const std::vector<std::vector<float>>& features,
+    absl::Time now) {
   return Call(Mode::kWrite, "adding images",
               [&](pqxx::transaction_base& txn) -> absl::StatusOr<PersonRecord> {
                 auto before = pg::GetPersonIn(txn, person_id, true);
@@ -805,9 +808,8 @@ absl::StatusOr<PersonRecord> PostgresStore::AddFeatures(
 }
 
 absl::StatusOr<PersonRecord> PostgresStore::GetPerson(int64_t person_id) {
-  return Call(Mode::kStatement, "reading a person", [&](pqxx::transaction_base& txn) {
-    return pg::GetPersonIn(txn, person_id, false);
-  });
+  return Call(Mode::kStatement, "reading a person",
+              [&](pqxx::transaction_base& txn) { return pg::GetPersonIn(txn, person_id, false); });
 }
 
 absl::StatusOr<std::optional<PersonRecord>> PostgresStore::FindPerson(const std::string& classroom,
@@ -839,34 +841,35 @@ absl::StatusOr<int64_t> PostgresStore::CountPeople() {
 }
 
 absl::StatusOr<DeleteCounts> PostgresStore::DeletePerson(int64_t person_id) {
-  return Call(Mode::kWrite, "deleting a person",
-              [&](pqxx::transaction_base& txn) -> absl::StatusOr<DeleteCounts> {
-                // FOR UPDATE first: frames of this person being committed by
-                // any replica finish before, later ones fail their foreign key.
-                const pqxx::result who = txn.exec_prepared("lock_person", person_id);
-                if (who.empty()) return pg::PersonNotEnrolled(person_id);
-                DeleteCounts counts;
-                counts.features = static_cast<int64_t>(
-                    txn.exec_prepared("delete_features", person_id).affected_rows());
-                counts.sightings = static_cast<int64_t>(
-                    txn.exec_prepared("delete_sightings", person_id).affected_rows());
-                txn.exec_prepared("delete_person", person_id);
-                pg::BumpEnrolmentIn(txn, Text(who[0][0]));
-                return counts;
-              });
+  return Call(
+      Mode::kWrite, "deleting a person",
+      [&](pqxx::transaction_base& txn) -> absl::StatusOr<DeleteCounts> {
+        // FOR UPDATE first: frames of this person being committed by
+        // any replica finish before, later ones fail their foreign key.
+        const pqxx::result who = txn.exec_prepared("lock_person", person_id);
+        if (who.empty()) return pg::PersonNotEnrolled(person_id);
+        DeleteCounts counts;
+        counts.features =
+            static_cast<int64_t>(txn.exec_prepared("delete_features", person_id).affected_rows());
+        counts.sightings =
+            static_cast<int64_t>(txn.exec_prepared("delete_sightings", person_id).affected_rows());
+        txn.exec_prepared("delete_person", person_id);
+        pg::BumpEnrolmentIn(txn, Text(who[0][0]));
+        return counts;
+      });
 }
 
 absl::StatusOr<std::vector<StoredFeature>> PostgresStore::ClassroomFeatures(
     const std::string& classroom, const std::string& pipeline) {
-  return Call(Mode::kStatement, "reading features",
-              [&](pqxx::transaction_base& txn) -> absl::StatusOr<std::vector<StoredFeature>> {
-                std::vector<StoredFeature> out;
-                for (const pqxx::row& row :
-                     txn.exec_prepared("classroom_features", classroom, pipeline)) {
-                  out.push_back({Int(row[0]), pg::Floats(row[1])});
-                }
-                return out;
-              });
+  return Call(
+      Mode::kStatement, "reading features",
+      [&](pqxx::transaction_base& txn) -> absl::StatusOr<std::vector<StoredFeature>> {
+        std::vector<StoredFeature> out;
+        for (const pqxx::row& row : txn.exec_prepared("classroom_features", classroom, pipeline)) {
+          out.push_back({Int(row[0]), pg::Floats(row[1])});
+        }
+        return out;
+      });
 }
 
 absl::StatusOr<std::map<std::string, int64_t>> PostgresStore::EnrolmentVersions() {

@@ -117,31 +117,71 @@ absl::Status FromCurrentException(absl::string_view what, const ConnInfo& info, 
 inline bool IsUniqueViolation(const pqxx::sql_error& e) { return e.sqlstate() == "23505"; }
 inline bool IsForeignKeyViolation(const pqxx::sql_error& e) { return e.sqlstate() == "23503"; }
 
-// Binary-format parameters (int8, float4, text, bytea) for the hot insert:
-// no text conversion of floats, exact values.
-class BinaryParams {
+// A one-dimensional array parameter in PostgreSQL's binary format
+// (array_recv: ndim, has-null flag, element type, size, lower bound, then
+// length-prefixed elements, all big-endian), so the hot insert sends any
+// number of rows as one statement with a fixed parameter list
+// (unnest($1::int8[], ...)) and exact float values, no text conversion.
+class ArrayParam {
  public:
+  static constexpr uint32_t kInt8 = 20, kFloat4 = 700, kText = 25, kBytea = 17;
+  explicit ArrayParam(uint32_t element_oid) : oid_(element_oid) {}
   void Int8(int64_t v) {
-    const uint64_t be = ToBigEndian(static_cast<uint64_t>(v));
-    values_.emplace_back(&be, sizeof(be));
+    Length(8);
+    Put64(static_cast<uint64_t>(v));
   }
   void Float4(float v) {
-    const uint32_t be = ToBigEndian32(std::bit_cast<uint32_t>(v));
-    values_.emplace_back(&be, sizeof(be));
+    Length(4);
+    Put32(std::bit_cast<uint32_t>(v));
   }
-  // Text and bytea: the bytes as they are (an empty value may arrive as
-  // NULL: the statements COALESCE / NULLIF it).
-  void Bytes(absl::string_view v) { values_.emplace_back(v.data(), v.size()); }
+  // text or bytea: the bytes as they are.
+  void Bytes(absl::string_view v) {
+    Length(static_cast<uint32_t>(v.size()));
+    body_.append(v.data(), v.size());
+  }
   void Floats(const std::vector<float>& v) {
-    values_.emplace_back(v.data(), v.size() * sizeof(float));
+    Bytes(absl::string_view(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(float)));
   }
-  const std::vector<pqxx::binarystring>& values() const { return values_; }
-  void clear() { values_.clear(); }
+  void Null() {
+    has_null_ = true;
+    ++size_;
+    Put32(0xffffffffu);
+  }
+  // The parameter, to be passed in binary format.
+  pqxx::binarystring Finish() const {
+    std::string out;
+    out.reserve(20 + body_.size());
+    auto put = [&out](uint32_t v) {
+      const uint32_t be = __builtin_bswap32(v);
+      out.append(reinterpret_cast<const char*>(&be), sizeof(be));
+    };
+    put(1);  // ndim
+    put(has_null_ ? 1 : 0);
+    put(oid_);
+    put(size_);
+    put(1);  // lower bound
+    out += body_;
+    return pqxx::binarystring(out.data(), out.size());
+  }
 
  private:
-  static uint64_t ToBigEndian(uint64_t v) { return __builtin_bswap64(v); }
-  static uint32_t ToBigEndian32(uint32_t v) { return __builtin_bswap32(v); }
-  std::vector<pqxx::binarystring> values_;
+  void Length(uint32_t n) {
+    ++size_;
+    Put32(n);
+  }
+  void Put32(uint32_t v) {
+    const uint32_t be = __builtin_bswap32(v);
+    body_.append(reinterpret_cast<const char*>(&be), sizeof(be));
+  }
+  void Put64(uint64_t v) {
+    const uint64_t be = __builtin_bswap64(v);
+    body_.append(reinterpret_cast<const char*>(&be), sizeof(be));
+  }
+
+  uint32_t oid_;
+  uint32_t size_ = 0;
+  bool has_null_ = false;
+  std::string body_;
 };
 
 // A bytea parameter (binary format) of little-endian float32; an empty

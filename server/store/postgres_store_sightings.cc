@@ -2,6 +2,7 @@
 // unknown-face descriptors (retention, clustering reads, labelling).
 #include <algorithm>
 #include <set>
+#include <stdexcept>
 #include <unordered_map>
 
 #include "absl/strings/str_cat.h"
@@ -16,78 +17,45 @@ namespace {
 using pg::Int;
 using pg::Text;
 
-// Rows per INSERT statement (a frame with more faces takes several); each
-// row count has its own prepared statement on the writer's connection.
-constexpr size_t kRowsPerStatement = 32;
-constexpr int kSightingParams = 21;
-constexpr int kUnknownParams = 6;
 // Batches lost to a deadlock or serialisation failure are rerun this often.
 constexpr int kMaxBatchAttempts = 4;
 
-// One multi-row INSERT ... RETURNING id for `n` sightings, all parameters in
-// binary format with explicit types. An empty activity id becomes the
-// robot's activity open at the capture time (as the SQLite backend's
-// per-frame lookup); person 0 stands for unknown (ids start at 1); an empty
-// feature or thumbnail is stored as NULL.
-std::string InsertSightingsSql(size_t n) {
-  std::string sql =
-      "INSERT INTO sightings (person_id, classroom, robot, camera, capture_time, activity_id, "
-      "box_x, box_y, box_w, box_h, identity_confidence, anger, disgust, fear, joy, sadness, "
-      "surprise, neutral, pipeline, feature, thumbnail) VALUES ";
-  for (size_t i = 0; i < n; ++i) {
-    const size_t base = i * kSightingParams;
-    auto p = [base](int k) { return absl::StrCat("$", base + static_cast<size_t>(k)); };
-    const std::string classroom = absl::StrCat("COALESCE(", p(2), "::text, '')");
-    const std::string robot = absl::StrCat("COALESCE(", p(3), "::text, '')");
-    const std::string activity = absl::StrCat("COALESCE(", p(6), "::text, '')");
-    const std::string time = absl::StrCat(p(5), "::int8");
-    absl::StrAppend(&sql, i ? ", " : "", "(NULLIF(", p(1), "::int8, 0), ", classroom, ", ", robot,
-                    ", COALESCE(", p(4), "::text, ''), ", time, ", CASE WHEN ", activity,
-                    " <> '' THEN ", activity,
-                    " ELSE COALESCE((SELECT 'a_' || a.id FROM activities a WHERE a.robot = ",
-                    robot, " AND a.classroom = ", classroom, " AND a.start_time <= ", time,
-                    " AND (a.end_time IS NULL OR a.end_time > ", time,
-                    ") ORDER BY a.start_time DESC LIMIT 1), '') END");
-    for (int k = 7; k <= 18; ++k) absl::StrAppend(&sql, ", ", p(k), "::float4");
-    absl::StrAppend(&sql, ", COALESCE(", p(19), "::text, ''), NULLIF(", p(20),
-                    "::bytea, ''::bytea), NULLIF(", p(21), "::bytea, ''::bytea))");
-  }
-  absl::StrAppend(&sql, " RETURNING id");
-  return sql;
-}
+// Any number of sightings in one statement: one array per column, unnested
+// in order (WITH ORDINALITY ... ORDER BY), so the ids are drawn in row order.
+// An empty activity id becomes the robot's activity open at the capture time
+// (the SQLite backend's per-frame lookup); an empty feature or thumbnail is
+// stored as NULL.
+constexpr char kInsertSightings[] =
+    "INSERT INTO sightings (person_id, classroom, robot, camera, capture_time, activity_id, "
+    "box_x, box_y, box_w, box_h, identity_confidence, anger, disgust, fear, joy, sadness, "
+    "surprise, neutral, pipeline, feature, thumbnail) "
+    "SELECT t.person_id, t.classroom, t.robot, t.camera, t.capture_time, "
+    "CASE WHEN t.activity_id <> '' THEN t.activity_id ELSE COALESCE((SELECT 'a_' || a.id "
+    "FROM activities a WHERE a.robot = t.robot AND a.classroom = t.classroom AND "
+    "a.start_time <= t.capture_time AND (a.end_time IS NULL OR a.end_time > t.capture_time) "
+    "ORDER BY a.start_time DESC LIMIT 1), '') END, "
+    "t.box_x, t.box_y, t.box_w, t.box_h, t.identity_confidence, t.anger, t.disgust, t.fear, "
+    "t.joy, t.sadness, t.surprise, t.neutral, t.pipeline, NULLIF(t.feature, ''::bytea), "
+    "NULLIF(t.thumbnail, ''::bytea) "
+    "FROM unnest($1::int8[], $2::text[], $3::text[], $4::text[], $5::int8[], $6::text[], "
+    "$7::float4[], $8::float4[], $9::float4[], $10::float4[], $11::float4[], $12::float4[], "
+    "$13::float4[], $14::float4[], $15::float4[], $16::float4[], $17::float4[], $18::float4[], "
+    "$19::text[], $20::bytea[], $21::bytea[]) WITH ORDINALITY AS t(person_id, classroom, robot, "
+    "camera, capture_time, activity_id, box_x, box_y, box_w, box_h, identity_confidence, anger, "
+    "disgust, fear, joy, sadness, surprise, neutral, pipeline, feature, thumbnail, ord) "
+    "ORDER BY t.ord RETURNING id";
 
-std::string InsertUnknownFacesSql(size_t n) {
-  std::string sql =
-      "INSERT INTO unknown_faces (sighting_id, classroom, frame_key, pipeline, capture_time, "
-      "descriptor) VALUES ";
-  for (size_t i = 0; i < n; ++i) {
-    const size_t b = i * kUnknownParams;
-    absl::StrAppendFormat(&sql,
-                          "%s($%d::int8, COALESCE($%d::text, ''), $%d::int8, "
-                          "COALESCE($%d::text, ''), $%d::int8, $%d::bytea)",
-                          i ? ", " : "", b + 1, b + 2, b + 3, b + 4, b + 5, b + 6);
-  }
-  return sql;
-}
+constexpr char kInsertUnknownFaces[] =
+    "INSERT INTO unknown_faces (sighting_id, classroom, frame_key, pipeline, capture_time, "
+    "descriptor) SELECT * FROM unnest($1::int8[], $2::text[], $3::int8[], $4::text[], "
+    "$5::int8[], $6::bytea[])";
 
-// The statements for 1..kRowsPerStatement rows, built once.
-const std::string& SightingsSql(size_t n) {
-  static const auto* sql = [] {
-    auto* v = new std::vector<std::string>(kRowsPerStatement + 1);
-    for (size_t i = 1; i <= kRowsPerStatement; ++i) (*v)[i] = InsertSightingsSql(i);
-    return v;
-  }();
-  return (*sql)[n];
-}
-
-const std::string& UnknownFacesSql(size_t n) {
-  static const auto* sql = [] {
-    auto* v = new std::vector<std::string>(kRowsPerStatement + 1);
-    for (size_t i = 1; i <= kRowsPerStatement; ++i) (*v)[i] = InsertUnknownFacesSql(i);
-    return v;
-  }();
-  return (*sql)[n];
-}
+// Who of `people` is still enrolled, held (FOR KEY SHARE) until the batch
+// commits: a deletion (FOR UPDATE first) waits for the batch, and a person
+// deleted before it is missing here, so the batch's inserts cannot break
+// their foreign key.
+constexpr char kLockPeople[] =
+    "SELECT id FROM people WHERE id = ANY($1::int8[]) ORDER BY id FOR KEY SHARE";
 
 absl::Status PersonDeletedMeanwhile(int64_t person_id) {
   return absl::FailedPreconditionError(absl::StrFormat(
@@ -109,104 +77,101 @@ bool EndsTheBatch(const pqxx::sql_error& e) {
          state == "40P01";
 }
 
-// Inserts one frame's rows (inside its savepoint); returns their ids in order.
-absl::StatusOr<std::vector<int64_t>> InsertFrame(pqxx::transaction_base& txn, pg::Conn& conn,
-                                                 const std::vector<SightingRecord>& rows) {
-  for (const SightingRecord& r : rows) {
-    // Ids start at 1: anything else is a person that cannot exist (the
-    // SQLite backend reports it through its foreign key the same way).
-    if (r.person_id && *r.person_id <= 0) return PersonDeletedMeanwhile(*r.person_id);
+// Inserts the rows of `frames` (indexes into `batch`), in order, with one
+// statement, and their unknown faces' descriptors with a second; returns
+// each frame's ids. Throws what libpqxx throws.
+std::vector<std::vector<int64_t>> InsertFrames(
+    pqxx::transaction_base& txn, pg::Conn& conn,
+    std::span<const std::vector<SightingRecord>* const> batch, const std::vector<size_t>& frames) {
+  using pg::ArrayParam;
+  std::vector<ArrayParam> cols;
+  cols.reserve(21);
+  for (uint32_t oid : {ArrayParam::kInt8, ArrayParam::kText, ArrayParam::kText, ArrayParam::kText,
+                       ArrayParam::kInt8, ArrayParam::kText}) {
+    cols.emplace_back(oid);
   }
-  std::vector<int64_t> ids;
-  ids.reserve(rows.size());
-  pg::BinaryParams params;
-  for (size_t begin = 0; begin < rows.size(); begin += kRowsPerStatement) {
-    const size_t n = std::min(kRowsPerStatement, rows.size() - begin);
-    params.clear();
-    for (size_t i = begin; i < begin + n; ++i) {
-      const SightingRecord& r = rows[i];
-      params.Int8(r.person_id.value_or(0));
-      params.Bytes(r.classroom);
-      params.Bytes(r.robot);
-      params.Bytes(r.camera);
-      params.Int8(absl::ToUnixMicros(r.capture_time));
-      params.Bytes(r.activity_id);
-      for (float v : r.box) params.Float4(v);
-      params.Float4(r.identity_confidence);
-      for (float v : r.expressions) params.Float4(v);
-      params.Bytes(r.pipeline);
+  for (int i = 0; i < 12; ++i) cols.emplace_back(ArrayParam::kFloat4);
+  for (uint32_t oid : {ArrayParam::kText, ArrayParam::kBytea, ArrayParam::kBytea}) {
+    cols.emplace_back(oid);
+  }
+  size_t rows = 0;
+  bool any_unknown = false;
+  for (size_t f : frames) {
+    for (const SightingRecord& r : *batch[f]) {
+      ++rows;
+      if (r.person_id) {
+        cols[0].Int8(*r.person_id);
+      } else {
+        cols[0].Null();
+      }
+      cols[1].Bytes(r.classroom);
+      cols[2].Bytes(r.robot);
+      cols[3].Bytes(r.camera);
+      cols[4].Int8(absl::ToUnixMicros(r.capture_time));
+      cols[5].Bytes(r.activity_id);
+      for (int i = 0; i < 4; ++i) cols[6 + i].Float4(r.box[i]);
+      cols[10].Float4(r.identity_confidence);
+      for (int i = 0; i < 7; ++i) cols[11 + i].Float4(r.expressions[i]);
+      cols[18].Bytes(r.pipeline);
       // An unknown face's descriptor is a biometric template of someone
       // never enrolled: not in sightings, only in unknown_faces when
       // faces.cluster_unknown keeps it, under its retention.
       if (r.person_id) {
-        params.Floats(r.feature);
+        cols[19].Floats(r.feature);
       } else {
-        params.Bytes("");
+        cols[19].Null();
       }
-      params.Bytes(r.thumbnail);
+      cols[20].Bytes(r.thumbnail);
+      any_unknown |= r.keep_unknown_descriptor && !r.person_id && !r.feature.empty();
     }
-    const std::string name =
-        conn.Prepared(absl::StrCat("insert_sightings_", n), SightingsSql(n));
-    const pqxx::result res =
-        txn.exec_prepared(name, pqxx::prepare::make_dynamic_params(params.values()));
-    std::vector<int64_t> chunk;
-    chunk.reserve(res.size());
-    for (const pqxx::row& row : res) chunk.push_back(Int(row[0]));
-    // One statement draws its ids in row order: sorted = the rows' order.
-    std::sort(chunk.begin(), chunk.end());
-    ids.insert(ids.end(), chunk.begin(), chunk.end());
   }
-  if (ids.size() != rows.size()) {
-    return absl::InternalError(absl::StrFormat(
-        "store: inserting a frame's sightings returned %d id(s) for %d row(s)", ids.size(),
-        rows.size()));
+  std::vector<pqxx::binarystring> params;
+  params.reserve(cols.size());
+  for (const ArrayParam& c : cols) params.push_back(c.Finish());
+  const pqxx::result res = txn.exec_prepared(conn.Prepared("insert_sightings", kInsertSightings),
+                                             pqxx::prepare::make_dynamic_params(params));
+  std::vector<int64_t> ids;
+  ids.reserve(res.size());
+  for (const pqxx::row& row : res) ids.push_back(Int(row[0]));
+  if (ids.size() != rows) {
+    throw std::runtime_error(
+        absl::StrFormat("the insert returned %d id(s) for %d sighting(s)", ids.size(), rows));
   }
-  // Descriptors of unknown faces kept for clustering; frame_key = the frame's
-  // first sighting (two faces of one frame are two people).
-  std::vector<size_t> unknown;
-  for (size_t i = 0; i < rows.size(); ++i) {
-    const SightingRecord& r = rows[i];
-    if (r.keep_unknown_descriptor && !r.person_id && !r.feature.empty()) unknown.push_back(i);
+  // One statement draws its ids in row order: sorted = the rows' order.
+  std::sort(ids.begin(), ids.end());
+  std::vector<std::vector<int64_t>> out;
+  out.reserve(frames.size());
+  size_t next = 0;
+  for (size_t f : frames) {
+    out.emplace_back(ids.begin() + next, ids.begin() + next + batch[f]->size());
+    next += batch[f]->size();
   }
-  for (size_t begin = 0; begin < unknown.size(); begin += kRowsPerStatement) {
-    const size_t n = std::min(kRowsPerStatement, unknown.size() - begin);
-    params.clear();
-    for (size_t j = begin; j < begin + n; ++j) {
-      const SightingRecord& r = rows[unknown[j]];
-      params.Int8(ids[unknown[j]]);
-      params.Bytes(r.classroom);
-      params.Int8(ids.front());
-      params.Bytes(r.pipeline);
-      params.Int8(absl::ToUnixMicros(r.capture_time));
-      params.Floats(r.feature);
+  if (!any_unknown) return out;
+  // Descriptors of unknown faces kept for clustering; frame_key = the
+  // frame's first sighting (two faces of one frame are two people).
+  std::vector<ArrayParam> u;
+  for (uint32_t oid : {ArrayParam::kInt8, ArrayParam::kText, ArrayParam::kInt8, ArrayParam::kText,
+                       ArrayParam::kInt8, ArrayParam::kBytea}) {
+    u.emplace_back(oid);
+  }
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const std::vector<SightingRecord>& frame = *batch[frames[i]];
+    for (size_t j = 0; j < frame.size(); ++j) {
+      const SightingRecord& r = frame[j];
+      if (!r.keep_unknown_descriptor || r.person_id || r.feature.empty()) continue;
+      u[0].Int8(out[i][j]);
+      u[1].Bytes(r.classroom);
+      u[2].Int8(out[i].front());
+      u[3].Bytes(r.pipeline);
+      u[4].Int8(absl::ToUnixMicros(r.capture_time));
+      u[5].Floats(r.feature);
     }
-    const std::string name =
-        conn.Prepared(absl::StrCat("insert_unknown_faces_", n), UnknownFacesSql(n));
-    txn.exec_prepared(name, pqxx::prepare::make_dynamic_params(params.values()));
   }
-  return ids;
-}
-
-// After a foreign-key failure (rolled back): the frame's first person who is
-// no longer enrolled.
-absl::Status DeletedPersonError(pqxx::transaction_base& txn,
-                                const std::vector<SightingRecord>& rows) {
-  std::vector<int64_t> people;
-  for (const SightingRecord& r : rows) {
-    if (r.person_id) people.push_back(*r.person_id);
-  }
-  if (people.empty()) {
-    return absl::InternalError("store: inserting a frame's sightings: a foreign key failed");
-  }
-  std::set<int64_t> present;
-  for (const pqxx::row& row :
-       txn.exec_params("SELECT id FROM people WHERE id = ANY($1::int8[])", pg::Int8Array(people))) {
-    present.insert(Int(row[0]));
-  }
-  for (int64_t id : people) {
-    if (present.count(id) == 0) return PersonDeletedMeanwhile(id);
-  }
-  return PersonDeletedMeanwhile(people.front());
+  params.clear();
+  for (const ArrayParam& c : u) params.push_back(c.Finish());
+  txn.exec_prepared(conn.Prepared("insert_unknown_faces", kInsertUnknownFaces),
+                    pqxx::prepare::make_dynamic_params(params));
+  return out;
 }
 
 }  // namespace
@@ -226,8 +191,8 @@ std::vector<SightingWriter::Ids> PostgresStore::WriteSightingBatch(
 std::vector<SightingWriter::Ids> PostgresStore::TryWriteSightingBatch(
     std::span<const std::vector<SightingRecord>* const> batch, bool* retry) {
   *retry = false;
-  std::vector<SightingWriter::Ids> results;
-  results.reserve(batch.size());
+  std::vector<SightingWriter::Ids> results(batch.size(),
+                                           absl::UnknownError("store: the frame was not written"));
   size_t rows = 0;
   for (const auto* b : batch) rows += b->size();
   auto fail_all = [&](const absl::Status& s) {
@@ -244,38 +209,77 @@ std::vector<SightingWriter::Ids> PostgresStore::TryWriteSightingBatch(
   bool committing = false;
   try {
     pqxx::work txn(conn.get());
-    bool any_ok = false;
-    bool any_descriptor = false;
+    // A frame whose person was deleted after it was classified fails alone,
+    // before anything is written.
+    std::vector<int64_t> people;
+    for (const auto* frame : batch) {
+      for (const SightingRecord& r : *frame) {
+        if (r.person_id) people.push_back(*r.person_id);
+      }
+    }
+    std::sort(people.begin(), people.end());
+    people.erase(std::unique(people.begin(), people.end()), people.end());
+    std::set<int64_t> enrolled;
+    if (!people.empty()) {
+      for (const pqxx::row& row :
+           txn.exec_prepared(conn.Prepared("lock_people", kLockPeople), pg::Int8Array(people))) {
+        enrolled.insert(Int(row[0]));
+      }
+    }
+    std::vector<size_t> todo;
     for (size_t f = 0; f < batch.size(); ++f) {
-      const std::vector<SightingRecord>& frame = *batch[f];
-      // A savepoint per frame: one frame's failure must not cost the others.
-      txn.exec(f == 0 ? "SAVEPOINT frame" : "RELEASE SAVEPOINT frame; SAVEPOINT frame");
-      SightingWriter::Ids ids = absl::UnknownError("store: the frame was not written");
-      try {
-        ids = InsertFrame(txn, conn, frame);
-      } catch (const pqxx::sql_error& e) {
-        if (EndsTheBatch(e)) throw;
-        txn.exec("ROLLBACK TO SAVEPOINT frame");
-        // The only foreign key a sighting can break: its person was deleted
-        // after the frame was classified.
-        ids = pg::IsForeignKeyViolation(e)
-                  ? DeletedPersonError(txn, frame)
-                  : absl::InternalError(
-                        absl::StrFormat("store: inserting a frame's sightings: %s",
-                                        pg::CleanMessage(e.what(), *info_)));
+      const SightingRecord* gone = nullptr;
+      for (const SightingRecord& r : *batch[f]) {
+        if (r.person_id && enrolled.count(*r.person_id) == 0) {
+          gone = &r;
+          break;
+        }
       }
-      if (ids.ok()) {
-        any_ok = true;
-        for (const SightingRecord& r : frame) any_descriptor |= r.keep_unknown_descriptor;
+      if (gone != nullptr) {
+        results[f] = PersonDeletedMeanwhile(*gone->person_id);
+      } else {
+        todo.push_back(f);
       }
-      results.push_back(std::move(ids));
+    }
+    if (todo.empty()) return results;  // rolled back: nothing to keep
+    // All frames in one statement; should it fail, each frame again in its
+    // own savepoint, so one frame's failure does not cost the others.
+    txn.exec("SAVEPOINT batch");
+    bool written = false;
+    try {
+      std::vector<std::vector<int64_t>> ids = InsertFrames(txn, conn, batch, todo);
+      for (size_t i = 0; i < todo.size(); ++i) results[todo[i]] = std::move(ids[i]);
+      written = true;
+    } catch (const pqxx::sql_error& e) {
+      if (EndsTheBatch(e)) throw;
+      txn.exec("ROLLBACK TO SAVEPOINT batch");
+    }
+    if (!written) {
+      for (size_t i = 0; i < todo.size(); ++i) {
+        const size_t f = todo[i];
+        txn.exec(i == 0 ? "SAVEPOINT frame" : "RELEASE SAVEPOINT frame; SAVEPOINT frame");
+        try {
+          results[f] = std::move(InsertFrames(txn, conn, batch, {f}).front());
+        } catch (const pqxx::sql_error& e) {
+          if (EndsTheBatch(e)) throw;
+          txn.exec("ROLLBACK TO SAVEPOINT frame");
+          results[f] = absl::InternalError(absl::StrFormat(
+              "store: inserting a frame's sightings: %s", pg::CleanMessage(e.what(), *info_)));
+        }
+      }
+    }
+    bool any_ok = false, any_descriptor = false;
+    for (size_t f = 0; f < batch.size(); ++f) {
+      if (!results[f].ok()) continue;
+      any_ok = true;
+      for (const SightingRecord& r : *batch[f]) any_descriptor |= r.keep_unknown_descriptor;
     }
     if (!any_ok) return results;  // rolled back: nothing to keep
     if (any_descriptor) {
       const absl::Time now = absl::Now();
       if (std::optional<int64_t> cutoff = UnknownPurgeDue(now)) {
         // A failed purge must not cost the frames: a later batch retries it.
-        txn.exec("RELEASE SAVEPOINT frame; SAVEPOINT purge");
+        txn.exec("SAVEPOINT purge");
         try {
           txn.exec_prepared("purge_unknown_faces", *cutoff);
           UnknownPurged(now);
@@ -405,9 +409,9 @@ absl::StatusOr<std::vector<UnknownFaceRecord>> PostgresStore::UnknownFaces(
             "WHERE u.classroom = $1 AND u.pipeline = $2 AND s.person_id IS NULL "
             "ORDER BY u.sighting_id DESC LIMIT $3";
         // A negative limit is no limit (as SQLite's LIMIT -1).
-        const pqxx::result res =
-            max_faces < 0 ? txn.exec_params(kSql, classroom, pipeline, nullptr)
-                          : txn.exec_params(kSql, classroom, pipeline, max_faces);
+        const pqxx::result res = max_faces < 0
+                                     ? txn.exec_params(kSql, classroom, pipeline, nullptr)
+                                     : txn.exec_params(kSql, classroom, pipeline, max_faces);
         std::vector<UnknownFaceRecord> out;
         out.reserve(res.size());
         for (const pqxx::row& q : res) {
@@ -439,11 +443,11 @@ absl::StatusOr<LabelOutcome> PostgresStore::LabelUnknownSightings(
           std::vector<float> descriptor;
         };
         std::unordered_map<int64_t, Seen> seen;
-        for (const pqxx::row& q : txn.exec_params(
-                 "SELECT s.id, s.person_id, s.classroom, u.pipeline, u.descriptor "
-                 "FROM sightings s LEFT JOIN unknown_faces u ON u.sighting_id = s.id "
-                 "WHERE s.id = ANY($1::int8[]) ORDER BY s.id FOR UPDATE OF s",
-                 pg::Int8Array(sighting_ids))) {
+        for (const pqxx::row& q :
+             txn.exec_params("SELECT s.id, s.person_id, s.classroom, u.pipeline, u.descriptor "
+                             "FROM sightings s LEFT JOIN unknown_faces u ON u.sighting_id = s.id "
+                             "WHERE s.id = ANY($1::int8[]) ORDER BY s.id FOR UPDATE OF s",
+                             pg::Int8Array(sighting_ids))) {
           Seen s;
           if (!q[1].is_null()) s.person = Int(q[1]);
           s.classroom = Text(q[2]);
@@ -489,8 +493,8 @@ absl::StatusOr<LabelOutcome> PostgresStore::LabelUnknownSightings(
           person_id = *target.person_id;
         } else {
           try {
-            person_id = Int(txn.exec_prepared1("insert_person", classroom, target.name,
-                                               target.role, absl::ToUnixMicros(now))[0]);
+            person_id = Int(txn.exec_prepared1("insert_person", classroom, target.name, target.role,
+                                               absl::ToUnixMicros(now))[0]);
           } catch (const pqxx::unique_violation&) {
             return absl::AlreadyExistsError(absl::StrFormat(
                 "a person with that name is already enrolled in classroom \"%s\"; label the "

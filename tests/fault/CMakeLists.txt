@@ -5,7 +5,8 @@ file(GLOB RUBI_FAULT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_fault
 foreach(src ${RUBI_FAULT_TESTS})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE rubi_server rubi_client GTest::gtest_main GTest::gmock)
+  target_link_libraries(${name} PRIVATE rubi_server rubi_client rubi_store_test_support
+    GTest::gtest_main GTest::gmock)
   target_compile_definitions(${name} PRIVATE RUBI_SHARED_DIR="${RUBI_SHARED_DIR}"
     RUBID_PATH="$<TARGET_FILE:rubid>" RUBI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_dependencies(${name} rubid)

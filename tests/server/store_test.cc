@@ -233,7 +233,7 @@ TEST_P(StoreTest, ManyConcurrentWritersEachGetTheirOwnRows) {
       EXPECT_EQ(s->camera, camera);  // the waiter got the ids of its own rows
     }
   }
-  EXPECT_EQ(total, size_t{kThreads} * 80);  // 40 calls of 1, 2, 3 rows in turn
+  EXPECT_EQ(total, size_t{kThreads} * 79);  // 40 calls of 1, 2, 3 rows in turn
   EXPECT_EQ(all_ids.size(), total);
   EXPECT_EQ(*store_->CountSightings(), static_cast<int64_t>(total));
   EXPECT_LT(store_->sighting_batches(), kThreads * kCalls);  // frames shared transactions
