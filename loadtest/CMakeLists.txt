@@ -36,11 +36,12 @@ target_link_libraries(rubi-bench-faces PRIVATE rubi_client rubi_faces rubi_model
 add_dependencies(rubi-bench-faces rubid)
 
 # rubi-bench-analytics: GetRubiGram over 1,000,000 sightings via a real rubid, and durable ingest.
-find_package(SQLite3 REQUIRED)
+# --backend postgres starts a private PostgreSQL with the tests' harness
+# (tests/support/postgres_server.h).
 add_executable(rubi-bench-analytics bench_analytics.cc)
 target_include_directories(rubi-bench-analytics PRIVATE ${PROJECT_SOURCE_DIR})
-target_link_libraries(rubi-bench-analytics PRIVATE rubi_server rubi_models rubi_proto CLI11::CLI11
-  absl::strings SQLite::SQLite3 Threads::Threads)
+target_link_libraries(rubi-bench-analytics PRIVATE rubi_server rubi_models rubi_proto
+  rubi_test_support CLI11::CLI11 absl::strings Threads::Threads)
 # The bench execs rubid from ../server next to itself by default.
 add_dependencies(rubi-bench-analytics rubid)
 

@@ -1,27 +1,34 @@
 // rubi-bench-analytics: the two speed goals of the analytics issue.
 //
+// --backend sqlite (default) or postgres: the embedded file, or a PostgreSQL
+// database - the one --postgres-dsn names, or else a private PostgreSQL 15
+// this program starts itself (tests/support/postgres_server.h) and stops.
+//
 // (1) GetRubiGram over --sightings sightings (default 1,000,000) of --people
 //     children (28) in --activities ended activities (10,000), through a
 //     real rubid exec'd on the store; goal <= 200 ms. The store is filled
-//     through FaceStore::AddSightings (the code rubid's Perception uses) in
-//     large batches, activities with the same INSERT the Classroom service
-//     runs.
-// (2) Sustained durable ingest through FaceStore::AddSightings (the group
-//     commit rubid's Perception uses) on a fresh file store (WAL,
-//     synchronous=FULL), each call returning once its rows committed: one
-//     writer with one sighting per call (one single-face stream), --writers
-//     (8 and 16) concurrent writers with one sighting per call (several robots; they
-//     share transactions), and one writer with --batch sightings per call;
-//     goal >= 5,000 sightings/s.
+//     through Store::AddSightings (the code rubid's Perception uses) in
+//     large batches, activities through Store::StartActivity/EndActivity
+//     (what the Classroom service calls).
+// (2) Sustained durable ingest through Store::AddSightings (the group
+//     commit rubid's Perception uses) on a fresh store (SQLite: WAL,
+//     synchronous=FULL; PostgreSQL: synchronous_commit on), each call
+//     returning once its rows committed: one writer with one sighting per
+//     call (one single-face stream), --writers (8 and 16) concurrent writers
+//     with one sighting per call (several robots; they share transactions),
+//     and one writer with --batch sightings per call; goal >= 5,000
+//     sightings/s. With --replicas 2 the writers are spread over two Store
+//     instances on the same database (two rubid replicas' stores, each with
+//     its own committer connection), as in a district deployment.
 // Prints one line per figure; the store lives in --work-dir (default a temp
 // folder, removed at the end unless --keep).
 #include <fcntl.h>
 #include <signal.h>
-#include <sqlite3.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -39,9 +46,8 @@
 #include "models/aor/object_model.h"
 #include "models/aor/sim.h"
 #include "rubi/v1/analytics.grpc.pb.h"
-#include "server/face_store.h"
-#include "server/presence_query.h"
-#include "server/sql_util.h"
+#include "server/store/store.h"
+#include "tests/support/postgres_server.h"
 
 namespace {
 
@@ -71,7 +77,7 @@ rubi::server::SightingRecord Sighting(int64_t person, const std::string& activit
 }
 
 // Enrols `people` toddlers "child0".. in classroom "bench"; their ids in order.
-absl::StatusOr<std::vector<int64_t>> AddChildren(rubi::server::FaceStore& store, int people) {
+absl::StatusOr<std::vector<int64_t>> AddChildren(rubi::server::Store& store, int people) {
   std::vector<int64_t> ids;
   for (int p = 0; p < people; ++p) {
     auto rec =
@@ -97,6 +103,16 @@ int main(int argc, char** argv) {
   std::vector<int> writers = {8, 16};
   double ingest_seconds = 5.0;
   bool keep = false;
+  std::string backend = "sqlite";
+  int replicas = 1;
+  app.add_option("--backend", backend, "Store backend: sqlite | postgres (a private PostgreSQL 15)")
+      ->check(CLI::IsMember({"sqlite", "postgres"}))
+      ->capture_default_str();
+  app.add_option("--replicas", replicas,
+                 "Store instances the ingest writers are spread over (rubid replicas' stores; "
+                 "postgres only)")
+      ->check(CLI::Range(1, 4))
+      ->capture_default_str();
   app.add_option("--rubid", rubid, "rubid binary (default: ../server/rubid next to this binary)");
   app.add_option("--work-dir", work_dir, "Where the stores go (default: a temp folder)");
   app.add_option("--sightings", sightings)->capture_default_str();
@@ -122,6 +138,34 @@ int main(int argc, char** argv) {
   }
   fs::create_directories(work_dir);
   std::mt19937 rng(1);
+  if (backend == "sqlite" && replicas != 1) {
+    return Fail(absl::InvalidArgumentError("--replicas > 1 needs --backend postgres"));
+  }
+  std::unique_ptr<rubi::testing::PostgresServer> pg;
+  if (backend == "postgres") {
+    auto started = rubi::testing::PostgresServer::Start();
+    if (!started.ok()) return Fail(started.status());
+    pg = *std::move(started);
+    std::printf("PostgreSQL 15 on 127.0.0.1:%d (data in %s)\n", pg->port(), pg->dir().c_str());
+  }
+  // A fresh, empty store named `tag`: a file in the work folder, or a new
+  // database on the private server.
+  auto fresh = [&](const std::string& tag) -> absl::StatusOr<rubi::server::StoreOptions> {
+    rubi::server::StoreOptions o;
+    o.backend = backend;
+    if (backend == "sqlite") {
+      o.sqlite_path = absl::StrCat(work_dir, "/", tag, ".db");
+      return o;
+    }
+    std::string db = tag;
+    for (char& c : db) {
+      if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+    }
+    if (absl::Status st = pg->CreateDatabase(db); !st.ok()) return st;
+    o.postgres_dsn = pg->dsn(db);
+    o.postgres_password_file = pg->password_file();
+    return o;
+  };
 
   // ---- (2) durable ingest, first: a fresh store, no big tables yet. Each
   // writer thread stands for one robot's stream: it sends a frame (1 or
@@ -136,14 +180,23 @@ int main(int argc, char** argv) {
   for (int w : writers) runs.push_back({std::max(1, w), 1});
   runs.push_back({1, batch});
   for (IngestRun run : runs) {
-    const std::string path =
-        absl::StrCat(work_dir, "/ingest-", run.writers, "x", run.per_call, ".db");
-    auto store = rubi::server::FaceStore::Open(path);
-    if (!store.ok()) return Fail(store.status());
-    auto enrolled = AddChildren(**store, people);
+    auto options = fresh(absl::StrCat("ingest_", run.writers, "x", run.per_call));
+    if (!options.ok()) return Fail(options.status());
+    std::vector<std::unique_ptr<rubi::server::Store>> stores;
+    for (int r = 0; r < replicas; ++r) {
+      auto store = rubi::server::OpenStore(*options);
+      if (!store.ok()) return Fail(store.status());
+      stores.push_back(*std::move(store));
+    }
+    auto enrolled = AddChildren(*stores[0], people);
     if (!enrolled.ok()) return Fail(enrolled.status());
     const std::vector<int64_t>& ids = *enrolled;
-    const int64_t batches_before = (*store)->sighting_batches();
+    auto batches = [&] {
+      int64_t n = 0;
+      for (const auto& st : stores) n += st->sighting_batches();
+      return n;
+    };
+    const int64_t batches_before = batches();
     std::atomic<int64_t> total{0};
     std::atomic<bool> failed{false};
     const auto t0 = Clock::now();
@@ -159,7 +212,7 @@ int main(int argc, char** argv) {
                                     kT0 * 1000000 + (n * run.writers + w) * 1000, wrng));
             rows.back().robot = absl::StrCat("r", w);
           }
-          auto added = (*store)->AddSightings(rows);
+          auto added = stores[w % stores.size()]->AddSightings(rows);
           if (!added.ok()) {
             std::fprintf(stderr, "ingest: %s\n", added.status().ToString().c_str());
             failed = true;
@@ -171,42 +224,42 @@ int main(int argc, char** argv) {
     for (auto& t : threads) t.join();
     if (failed) return 1;
     const double secs = Seconds(t0, Clock::now());
-    const int64_t txns = (*store)->sighting_batches() - batches_before;
+    const int64_t txns = batches() - batches_before;
     std::printf(
-        "ingest: %d writer(s) x %d sighting(s) per call: %lld sightings in %.2f s = %.0f /s "
-        "(%lld transactions, %.1f sightings each)\n",
-        run.writers, run.per_call, static_cast<long long>(total.load()), secs, total / secs,
+        "ingest (%s, %d store instance(s)): %d writer(s) x %d sighting(s) per call: %lld "
+        "sightings in %.2f s = %.0f /s (%lld transactions, %.1f sightings each)\n",
+        backend.c_str(), replicas, run.writers, run.per_call, static_cast<long long>(total.load()),
+        secs, total / secs,
         static_cast<long long>(txns), txns > 0 ? static_cast<double>(total) / txns : 0.0);
   }
 
   // ---- (1) fill the big store.
-  const std::string path = work_dir + "/rubi.db";
+  auto big = fresh("rubigram");
+  if (!big.ok()) return Fail(big.status());
   {
-    auto store = rubi::server::FaceStore::Open(path);
+    auto store = rubi::server::OpenStore(*big);
     if (!store.ok()) return Fail(store.status());
     auto enrolled = AddChildren(**store, people);
     if (!enrolled.ok()) return Fail(enrolled.status());
     const std::vector<int64_t>& ids = *enrolled;
-    // Activities of 60 s with 10 s gaps, like the scripted study.
+    // Activities of 60 s with 10 s gaps, like the scripted study, through
+    // the Classroom service's store calls; spread over 50 robots so each
+    // start's overlap check reads a robot's few hundred, not all.
     const auto f0 = Clock::now();
-    absl::Status st = (*store)->WithDatabase([&](sqlite3* db) -> absl::Status {
-      rubi::server::sql::Txn txn(db);
-      for (int64_t a = 0; a < activities; ++a) {
-        rubi::server::sql::Stmt ins(db,
-                                    "INSERT INTO activities (classroom, robot, name, kind, "
-                                    "start_time, end_time) VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
-        ins.Text(1, "bench");
-        ins.Text(2, "r1");
-        ins.Text(3, absl::StrCat("Activity ", a % 8));
-        ins.Int(4, 1 + a % 3);
-        ins.Int(5, (kT0 + a * 70) * 1000000);
-        ins.Int(6, (kT0 + a * 70 + 60) * 1000000);
-        if (ins.Step() != SQLITE_DONE) return ins.Error("inserting an activity");
-      }
-      if (!txn.Commit()) return absl::InternalError("commit of the activities failed");
-      return absl::OkStatus();
-    });
-    if (!st.ok()) return Fail(st);
+    for (int64_t a = 0; a < activities; ++a) {
+      rubi::analytics::Activity act;
+      act.classroom = "bench";
+      act.robot = absl::StrCat("r", a % 50);
+      act.name = absl::StrCat("Activity ", a % 8);
+      act.kind = static_cast<rubi::analytics::ActivityKind>(1 + a % 3);
+      act.start = absl::FromUnixSeconds(kT0 + a * 70);
+      auto started = (*store)->StartActivity(act);
+      if (!started.ok()) return Fail(started.status());
+      auto n = rubi::server::ParseActivityId(started->id);
+      if (!n.ok()) return Fail(n.status());
+      auto ended = (*store)->EndActivity(*n, absl::FromUnixSeconds(kT0 + a * 70 + 60));
+      if (!ended.ok()) return Fail(ended.status());
+    }
     const int64_t per_activity = sightings / activities;
     std::vector<rubi::server::SightingRecord> rows;
     for (int64_t a = 0; a < activities; ++a) {
@@ -222,7 +275,8 @@ int main(int argc, char** argv) {
         rows.clear();
       }
     }
-    std::printf("filled %s: %lld sightings, %lld activities, %d people in %.1f s\n", path.c_str(),
+    std::printf("filled %s: %lld sightings, %lld activities, %d people in %.1f s\n",
+                (*store)->Describe().c_str(),
                 static_cast<long long>(per_activity * activities),
                 static_cast<long long>(activities), people, Seconds(f0, Clock::now()));
   }
@@ -250,10 +304,15 @@ int main(int argc, char** argv) {
     int log = open((work_dir + "/rubid.log").c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     dup2(log, 1);
     dup2(log, 2);
-    std::vector<std::string> args = {rubid,     "--listen",    "127.0.0.1:0", "--port-file",
-                                     port_file, "--model-dir", model_dir,     "--store",
-                                     path,      "--faces",     "false",       "--log-level",
-                                     "warn"};
+    std::vector<std::string> args = {rubid,       "--listen",  "127.0.0.1:0", "--port-file",
+                                     port_file,   "--model-dir", model_dir,   "--faces",
+                                     "false",     "--log-level", "warn"};
+    if (backend == "sqlite") {
+      args.insert(args.end(), {"--store", big->sqlite_path});
+    } else {
+      args.insert(args.end(), {"--store-backend", "postgres", "--postgres-dsn", big->postgres_dsn,
+                               "--postgres-password-file", big->postgres_password_file});
+    }
     std::vector<char*> argv_c;
     for (auto& a : args) argv_c.push_back(a.data());
     argv_c.push_back(nullptr);
@@ -317,43 +376,31 @@ int main(int argc, char** argv) {
     kill(pid, SIGTERM);
     waitpid(pid, nullptr, 0);
   }
-  // The presence step alone, in-process on the same file: the v3 aggregate
-  // (what GetRubiGram now reads) against the GROUP BY over the raw sightings
-  // (what it read before), in one run so the ratio is fair.
+  // The presence step alone, in-process on the same store: the aggregate
+  // (what GetRubiGram reads) against the GROUP BY over the raw sightings
+  // (what it read before the aggregate), in one run so the ratio is fair.
   if (rc == 0) {
-    auto store = rubi::server::FaceStore::Open(path);
+    auto store = rubi::server::OpenStore(*big);
     if (!store.ok()) return Fail(store.status());
-    absl::flat_hash_map<std::string, size_t> rows;
-    absl::flat_hash_map<int64_t, size_t> people_index;
-    std::vector<std::string> names;
-    for (int p = 0; p < people; ++p) {
-      people_index[p + 1] = names.size();
-      names.push_back(rubi::server::PersonIdString(p + 1));
-    }
     for (const auto source :
          {rubi::server::PresenceSource::kAggregate, rubi::server::PresenceSource::kSightings}) {
       std::vector<double> ms;
+      size_t pairs = 0;
       for (int q = 0; q < 5; ++q) {
-        auto table = rubi::analytics::PresenceTable::Create(names);
-        if (!table.ok()) return Fail(table.status());
-        rows.clear();
-        for (int64_t a = 0; a < activities; ++a) {
-          rows[absl::StrCat("a_", a + 1)] = *table->AddInterval(60);
-        }
         const auto t0 = Clock::now();
-        absl::Status st = (*store)->WithDatabase([&](sqlite3* db) {
-          return rubi::server::MarkPresence(db, "bench", -(int64_t{1} << 62), int64_t{1} << 62,
-                                            rows, people_index, &*table, source);
-        });
-        if (!st.ok()) return Fail(st);
+        auto presence = (*store)->Presence("bench", rubi::analytics::TimeRange{}, source);
+        if (!presence.ok()) return Fail(presence.status());
         ms.push_back(Seconds(t0, Clock::now()) * 1000);
+        pairs = presence->size();
       }
       std::sort(ms.begin(), ms.end());
-      std::printf("presence step in-process, %s: median %.1f ms (5 calls)\n",
+      std::printf("presence step in-process (%s), %s: %zu (activity, person) pairs, median %.1f "
+                  "ms (5 calls)\n",
+                  backend.c_str(),
                   source == rubi::server::PresenceSource::kAggregate
                       ? "sighting_presence aggregate"
                       : "GROUP BY over the sightings (before)",
-                  ms[2]);
+                  pairs, ms[2]);
     }
   }
   if (!keep) fs::remove_all(work_dir);

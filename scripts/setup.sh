@@ -19,6 +19,11 @@ packages=(
   opencv-doc
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
+  # PostgreSQL store backend: the server the tests start themselves
+  # (tests/support/postgres_server.h) and the libpq / libpqxx client libraries
+  postgresql-15 libpq-dev libpqxx-dev
+  # gRPC load balancer in front of rubid replicas (deploy/haproxy)
+  haproxy
   # foreign client test (Python grpcio)
   python3 python3-grpcio python3-grpc-tools
   # teacher dashboard (cpp-httplib) and its headless-browser test

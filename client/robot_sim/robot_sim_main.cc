@@ -21,6 +21,7 @@
 // (robot-facing), so a run that enrols needs an admin credential.
 // --tls-ca/--tls-cert/--tls-key/--tls-server-name (client/tls_flags.h) dial
 // rubid over TLS.
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -138,6 +139,7 @@ struct ReplayOptions {
   double speed = 1.0;
   std::string start;  // RFC 3339, "now", or empty (auto)
   bool tag_activity = false;
+  bool stream_per_activity = false;
 };
 
 int Replay(const Rpc& rpc, const SessionScript& script, const ReplayOptions& o) {
@@ -158,24 +160,44 @@ int Replay(const Rpc& rpc, const SessionScript& script, const ReplayOptions& o) 
     std::this_thread::sleep_until(wall0 + std::chrono::duration<double>(t / o.speed));
   };
 
-  grpc::ClientContext stream_ctx;
-  stream_ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::hours(24));
-  auto stream = rpc.perception->StreamFrames(&stream_ctx);
-  size_t frames_ok = 0, frames_bad = 0, faces = 0, known = 0;
-  std::thread reader([&] {
-    v1::FrameAnalysis a;
-    while (stream->Read(&a)) {
-      if (a.has_error() && a.error().code() != 0) {
-        ++frames_bad;
-        std::fprintf(stderr, "rubi-robot-sim: frame %llu: %s\n",
-                     static_cast<unsigned long long>(a.sequence()), a.error().message().c_str());
-        continue;
+  // One StreamFrames stream for the session, or one per activity
+  // (--stream-per-activity: behind a load balancer each stream may go to
+  // another replica, so one robot's work spreads over them).
+  std::atomic<size_t> frames_ok{0}, frames_bad{0}, faces{0}, known{0};
+  struct FrameStream {
+    grpc::ClientContext ctx;
+    std::unique_ptr<grpc::ClientReaderWriter<v1::Frame, v1::FrameAnalysis>> rw;
+    std::thread reader;
+  };
+  std::unique_ptr<FrameStream> stream;
+  auto open_stream = [&] {
+    auto fs = std::make_unique<FrameStream>();
+    fs->ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::hours(24));
+    fs->rw = rpc.perception->StreamFrames(&fs->ctx);
+    auto* rw = fs->rw.get();
+    fs->reader = std::thread([&, rw] {
+      v1::FrameAnalysis a;
+      while (rw->Read(&a)) {
+        if (a.has_error() && a.error().code() != 0) {
+          ++frames_bad;
+          std::fprintf(stderr, "rubi-robot-sim: frame %llu: %s\n",
+                       static_cast<unsigned long long>(a.sequence()), a.error().message().c_str());
+          continue;
+        }
+        ++frames_ok;
+        faces += a.faces_size();
+        for (const auto& f : a.faces()) known += f.identity().known() ? 1 : 0;
       }
-      ++frames_ok;
-      faces += a.faces_size();
-      for (const auto& f : a.faces()) known += f.identity().known() ? 1 : 0;
-    }
-  });
+    });
+    return fs;
+  };
+  // Half-closes, waits for the last answers; the stream's status.
+  auto close_stream = [](std::unique_ptr<FrameStream> fs) {
+    fs->rw->WritesDone();
+    fs->reader.join();
+    return fs->rw->Finish();
+  };
+  stream = open_stream();
 
   std::vector<std::string> ids(script.activities.size());
   uint64_t sequence = 0;
@@ -185,6 +207,14 @@ int Replay(const Rpc& rpc, const SessionScript& script, const ReplayOptions& o) 
     const auto& act = script.activities[ev.activity];
     const absl::Time when = start + absl::Seconds(ev.time);
     if (ev.type == rubi::robot_sim::TimelineEvent::kStart) {
+      if (o.stream_per_activity && sequence > 0) {
+        grpc::Status s = close_stream(std::move(stream));
+        if (!s.ok()) {
+          rc = Fail("StreamFrames", s);
+          break;
+        }
+        stream = open_stream();
+      }
       v1::StartActivityRequest req;
       req.set_classroom_id(script.classroom);
       req.set_robot_id(script.robot);
@@ -229,21 +259,19 @@ int Replay(const Rpc& rpc, const SessionScript& script, const ReplayOptions& o) 
       if (o.tag_activity) frame.set_activity_id(ids[ev.activity]);
       frame.set_sequence(++sequence);
       frame.set_drop_policy(v1::DROP_POLICY_WAIT);
-      if (!stream->Write(frame)) {
+      if (!stream->rw->Write(frame)) {
         std::fprintf(stderr, "rubi-robot-sim: the frame stream closed early\n");
         rc = 1;
         break;
       }
     }
   }
-  stream->WritesDone();
-  reader.join();
-  grpc::Status s = stream->Finish();
+  grpc::Status s = close_stream(std::move(stream));
   if (!s.ok() && rc == 0) rc = Fail("StreamFrames", s);
   std::printf(
       "replayed %zu activities, %llu frames: %zu analysed (%zu faces, %zu known), %zu bad\n",
-      script.activities.size(), static_cast<unsigned long long>(sequence), frames_ok, faces, known,
-      frames_bad);
+      script.activities.size(), static_cast<unsigned long long>(sequence), frames_ok.load(),
+      faces.load(), known.load(), frames_bad.load());
   if (frames_ok != sequence && rc == 0) rc = 1;
   return rc;
 }
@@ -299,10 +327,16 @@ int main(int argc, char** argv) {
     cmd->add_option("--start", ro.start, "session start time (RFC 3339 or 'now')");
     cmd->add_flag("--tag-activity", ro.tag_activity,
                   "frames carry their activity id (default: rubid assigns them by time)");
+    cmd->add_flag("--stream-per-activity", ro.stream_per_activity,
+                  "a StreamFrames stream per activity instead of one for the session (behind a "
+                  "load balancer the streams spread over the replicas)");
   };
   std::string script_path;
+  bool enroll_only = false;
   auto* run = app.add_subcommand("run", "replay a session script");
   run->add_option("--script", script_path, "session script (YAML)")->required();
+  run->add_flag("--enroll-only", enroll_only,
+                "enrol the script's people and stop (the replay can follow later)");
   add_replay(run);
 
   std::string demo_dir = "var/models/face-api-demo", classroom = "demo-classroom",
@@ -368,6 +402,7 @@ int main(int argc, char** argv) {
       return 2;
     }
     if (int rc = Enroll(rpc, *script)) return rc;
+    if (enroll_only) return 0;
     return Replay(rpc, *script, ro);
   }
   std::vector<std::string> photos;

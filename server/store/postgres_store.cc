@@ -631,13 +631,13 @@ absl::StatusOr<PersonRecord> GetPersonIn(pqxx::transaction_base& txn, int64_t pe
 void InsertFeaturesIn(pqxx::transaction_base& txn, int64_t person_id, const std::string& pipeline,
                       const std::vector<std::vector<float>>& features, absl::Time now) {
   for (const auto& f : features) {
-    txn.exec_prepared("insert_feature", person_id, pipeline, pg::FloatsParam(f),
+    txn.exec_prepared("insert_feature", person_id, pg::Str(pipeline), pg::FloatsParam(f),
                       absl::ToUnixMicros(now));
   }
 }
 
 void BumpEnrolmentIn(pqxx::transaction_base& txn, const std::string& classroom) {
-  txn.exec_prepared("bump_enrolment", classroom);
+  txn.exec_prepared("bump_enrolment", pg::Str(classroom));
 }
 
 }  // namespace pg
@@ -689,7 +689,7 @@ absl::StatusOr<std::unique_ptr<Store>> PostgresStore::Open(const StoreOptions& o
 
 absl::Status PostgresStore::Migrate(pg::Conn& conn) {
   int applied = 0;
-  for (;;) {
+  for (int conflicts = 0;;) {
     try {
       pqxx::work txn(conn.get());
       // Under the lock: create the table, read the version, apply the next
@@ -721,7 +721,7 @@ absl::Status PostgresStore::Migrate(pg::Conn& conn) {
           applied > 0 ? absl::StrFormat("migration to schema version %d failed", applied)
                       : std::string("reading schema_migrations"),
           *info_, conn, &retry);
-      if (retry) continue;  // lost a deadlock against another replica: again
+      if (retry && ++conflicts < kMaxAttempts) continue;  // lost a deadlock: again
       if (absl::IsUnavailable(s)) {
         return absl::UnavailableError(
             absl::StrFormat("cannot connect to PostgreSQL at %s (store.postgres.dsn): %s",
@@ -780,8 +780,8 @@ absl::StatusOr<PersonRecord> PostgresStore::AddPerson(
               [&](pqxx::transaction_base& txn) -> absl::StatusOr<PersonRecord> {
                 int64_t id = 0;
                 try {
-                  id = Int(txn.exec_prepared1("insert_person", classroom, name, role,
-                                              absl::ToUnixMicros(now))[0]);
+                  id = Int(txn.exec_prepared1("insert_person", pg::Str(classroom), pg::Str(name),
+                                              pg::Str(role), absl::ToUnixMicros(now))[0]);
                 } catch (const pqxx::unique_violation&) {
                   return absl::AlreadyExistsError(absl::StrFormat(
                       "a person with that name is already enrolled in classroom \"%s\"; use "
@@ -816,7 +816,8 @@ absl::StatusOr<std::optional<PersonRecord>> PostgresStore::FindPerson(const std:
                                                                       const std::string& name) {
   return Call(Mode::kStatement, "finding a person",
               [&](pqxx::transaction_base& txn) -> absl::StatusOr<std::optional<PersonRecord>> {
-                const pqxx::result r = txn.exec_prepared("find_person", classroom, name);
+                const pqxx::result r =
+                    txn.exec_prepared("find_person", pg::Str(classroom), pg::Str(name));
                 if (r.empty()) return std::optional<PersonRecord>();
                 return std::optional<PersonRecord>(ReadPerson(r[0]));
               });
@@ -826,7 +827,7 @@ absl::StatusOr<std::vector<PersonRecord>> PostgresStore::ListPeople(const std::s
   return Call(Mode::kStatement, "listing people",
               [&](pqxx::transaction_base& txn) -> absl::StatusOr<std::vector<PersonRecord>> {
                 std::vector<PersonRecord> out;
-                for (const pqxx::row& row : txn.exec_prepared("list_people", classroom)) {
+                for (const pqxx::row& row : txn.exec_prepared("list_people", pg::Str(classroom))) {
                   out.push_back(ReadPerson(row));
                 }
                 return out;
@@ -861,15 +862,15 @@ absl::StatusOr<DeleteCounts> PostgresStore::DeletePerson(int64_t person_id) {
 
 absl::StatusOr<std::vector<StoredFeature>> PostgresStore::ClassroomFeatures(
     const std::string& classroom, const std::string& pipeline) {
-  return Call(
-      Mode::kStatement, "reading features",
-      [&](pqxx::transaction_base& txn) -> absl::StatusOr<std::vector<StoredFeature>> {
-        std::vector<StoredFeature> out;
-        for (const pqxx::row& row : txn.exec_prepared("classroom_features", classroom, pipeline)) {
-          out.push_back({Int(row[0]), pg::Floats(row[1])});
-        }
-        return out;
-      });
+  return Call(Mode::kStatement, "reading features",
+              [&](pqxx::transaction_base& txn) -> absl::StatusOr<std::vector<StoredFeature>> {
+                std::vector<StoredFeature> out;
+                for (const pqxx::row& row : txn.exec_prepared(
+                         "classroom_features", pg::Str(classroom), pg::Str(pipeline))) {
+                  out.push_back({Int(row[0]), pg::Floats(row[1])});
+                }
+                return out;
+              });
 }
 
 absl::StatusOr<std::map<std::string, int64_t>> PostgresStore::EnrolmentVersions() {

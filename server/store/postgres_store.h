@@ -12,7 +12,8 @@
 //     (store.postgres.dsn): <cause>" (unreachable, no such database, the
 //     password file unreadable), PERMISSION_DENIED naming host, port and user
 //     (authentication or authorisation refused), FAILED_PRECONDITION (a schema
-//     written by a newer rubid), INTERNAL (a failed migration).
+//     written by a newer rubid), INVALID_ARGUMENT (a DSN libpq cannot parse),
+//     INTERNAL (a failed migration).
 //   - A pool of store.postgres.pool_size connections (callers wait for a free
 //     one) plus one connection for the sighting writer. A broken connection
 //     (PostgreSQL restarted, network cut) fails the operation that met it with
@@ -32,10 +33,20 @@
 //     advisory lock, so replicas starting together apply each exactly once.
 //     The presence aggregate is kept by PL/pgSQL triggers on sightings.
 //     Text columns use the "C" collation (byte order, as SQLite's BINARY).
-//   - Sighting batches: one transaction, a savepoint per frame, one multi-row
-//     INSERT ... RETURNING per frame (binary parameters, prepared once per
-//     row count); a broken connection fails every frame of the batch with
-//     UNAVAILABLE. synchronous_commit stays on (raised from off at connect).
+//   - Sighting batches: one transaction. The batch first locks the people
+//     its frames name (FOR KEY SHARE, held to the commit): a frame naming one
+//     deleted meanwhile fails alone (FAILED_PRECONDITION) and the others
+//     cannot break their foreign key. Then all frames go in one INSERT ...
+//     SELECT FROM unnest(<one binary array per column>) RETURNING id (and one
+//     for the kept unknown descriptors) inside SAVEPOINT batch; should that
+//     fail, each frame is written again in its own savepoint, so one frame's
+//     failure never costs the others. (A savepoint per frame on the common
+//     path costs PostgreSQL a subtransaction per frame and makes repeated
+//     upserts of one aggregate row quadratic in the batch: measured 2.4 ms a
+//     frame at 3,000 frames; docs/store-postgres.md.) A failed commit fails
+//     every frame; a broken connection fails every frame with UNAVAILABLE
+//     and the writer reconnects for the next batch. synchronous_commit stays
+//     on (raised from off at connect).
 //   - Error mapping: unique violation -> ALREADY_EXISTS, foreign key ->
 //     FAILED_PRECONDITION, invalid data (SQLSTATE class 22) ->
 //     INVALID_ARGUMENT, connection loss or a server shutting down ->

@@ -45,13 +45,13 @@ bool ClassroomKnownIn(pqxx::transaction_base& txn, const std::string& classroom,
                                   "EXISTS(SELECT 1 FROM sightings WHERE classroom = $1)"
                                 : "SELECT EXISTS(SELECT 1 FROM people WHERE classroom = $1) OR "
                                   "EXISTS(SELECT 1 FROM activities WHERE classroom = $1)",
-      classroom);
+      pg::Str(classroom));
   return r[0].as<bool>();
 }
 
 uint64_t CountActivitySightingsIn(pqxx::transaction_base& txn, const std::string& activity_id) {
-  return static_cast<uint64_t>(Int(
-      txn.exec_params1("SELECT COUNT(*) FROM sightings WHERE activity_id = $1", activity_id)[0]));
+  return static_cast<uint64_t>(Int(txn.exec_params1(
+      "SELECT COUNT(*) FROM sightings WHERE activity_id = $1", pg::Str(activity_id))[0]));
 }
 
 }  // namespace
@@ -73,22 +73,23 @@ absl::StatusOr<Activity> PostgresStore::StartActivity(const Activity& activity) 
                 // One robot's StartActivity at a time across every replica: the
                 // overlap check and the insert cannot interleave with another's.
                 txn.exec_params("SELECT pg_advisory_xact_lock($1::int4, hashtext($2))",
-                                kRobotLockSpace, activity.robot);
+                                kRobotLockSpace, pg::Str(activity.robot));
                 if (!ClassroomKnownIn(txn, activity.classroom, KnownBy::kPeopleOrActivities)) {
                   return UnknownClassroom(activity.classroom);
                 }
                 std::vector<Activity> mine;
                 for (const pqxx::row& q : txn.exec_params(
                          absl::StrCat(kActivityColumns, "WHERE robot = $1 ORDER BY start_time, id"),
-                         activity.robot)) {
+                         pg::Str(activity.robot))) {
                   mine.push_back(ReadActivity(q));
                 }
-                if (absl::Status s = analytics::ValidateNewActivity(activity, mine); !s.ok())
+                if (absl::Status s = analytics::ValidateNewActivity(activity, mine); !s.ok()) {
                   return s;
+                }
                 const pqxx::row id = txn.exec_params1(
                     "INSERT INTO activities (classroom, robot, name, kind, start_time) "
                     "VALUES ($1, $2, $3, $4, $5) RETURNING id",
-                    activity.classroom, activity.robot, activity.name,
+                    pg::Str(activity.classroom), pg::Str(activity.robot), pg::Str(activity.name),
                     static_cast<int>(activity.kind), absl::ToUnixMicros(activity.start));
                 Activity out = activity;
                 out.id = ActivityIdString(Int(id[0]));
@@ -122,43 +123,44 @@ absl::StatusOr<ActivityRecord> PostgresStore::EndActivity(int64_t activity_id, a
 absl::StatusOr<std::vector<ActivityRecord>> PostgresStore::ListActivities(
     const std::string& classroom, const analytics::TimeRange& range, const std::string& name,
     bool count_sightings) {
-  return Call(Mode::kStatement, "listing activities",
-              [&](pqxx::transaction_base& txn) -> absl::StatusOr<std::vector<ActivityRecord>> {
-                // Overlap of [start, end) with [from, to); a zero-length activity
-                // counts when its start is in the range. The counts come from the
-                // same statement (one snapshot).
-                const std::string sql = absl::StrCat(
-                    "SELECT a.id, a.classroom, a.robot, a.name, a.kind, a.start_time, a.end_time",
-                    count_sightings
-                        ? ", (SELECT COUNT(*) FROM sightings s WHERE s.activity_id = 'a_' || a.id)"
-                        : "",
-                    " FROM activities a WHERE a.classroom = $1 AND a.start_time < $3 AND "
-                    "(a.end_time IS NULL OR a.end_time > $2 OR (a.end_time = a.start_time AND "
-                    "a.start_time >= $2)) AND ($4::text = '' OR a.name = $4::text) "
-                    "ORDER BY a.start_time, a.id");
-                std::vector<ActivityRecord> out;
-                for (const pqxx::row& q : txn.exec_params(sql, classroom, StoreMicros(range.from),
-                                                          StoreMicros(range.to), name)) {
-                  ActivityRecord a{ReadActivity(q), 0};
-                  if (count_sightings) a.sightings = static_cast<uint64_t>(Int(q[7]));
-                  out.push_back(std::move(a));
-                }
-                return out;
-              });
+  return Call(
+      Mode::kStatement, "listing activities",
+      [&](pqxx::transaction_base& txn) -> absl::StatusOr<std::vector<ActivityRecord>> {
+        // Overlap of [start, end) with [from, to); a zero-length activity
+        // counts when its start is in the range. The counts come from the
+        // same statement (one snapshot).
+        const std::string sql = absl::StrCat(
+            "SELECT a.id, a.classroom, a.robot, a.name, a.kind, a.start_time, a.end_time",
+            count_sightings
+                ? ", (SELECT COUNT(*) FROM sightings s WHERE s.activity_id = 'a_' || a.id)"
+                : "",
+            " FROM activities a WHERE a.classroom = $1 AND a.start_time < $3 AND "
+            "(a.end_time IS NULL OR a.end_time > $2 OR (a.end_time = a.start_time AND "
+            "a.start_time >= $2)) AND ($4::text = '' OR a.name = $4::text) "
+            "ORDER BY a.start_time, a.id");
+        std::vector<ActivityRecord> out;
+        for (const pqxx::row& q : txn.exec_params(sql, pg::Str(classroom), StoreMicros(range.from),
+                                                  StoreMicros(range.to), pg::Str(name))) {
+          ActivityRecord a{ReadActivity(q), 0};
+          if (count_sightings) a.sightings = static_cast<uint64_t>(Int(q[7]));
+          out.push_back(std::move(a));
+        }
+        return out;
+      });
 }
 
 absl::StatusOr<std::vector<PersonName>> PostgresStore::ClassroomPeople(
     const std::string& classroom) {
-  return Call(
-      Mode::kStatement, "reading the classroom's people",
-      [&](pqxx::transaction_base& txn) -> absl::StatusOr<std::vector<PersonName>> {
-        std::vector<PersonName> out;
-        for (const pqxx::row& q : txn.exec_params(
-                 "SELECT id, name FROM people WHERE classroom = $1 ORDER BY id", classroom)) {
-          out.push_back({Int(q[0]), Text(q[1])});
-        }
-        return out;
-      });
+  return Call(Mode::kStatement, "reading the classroom's people",
+              [&](pqxx::transaction_base& txn) -> absl::StatusOr<std::vector<PersonName>> {
+                std::vector<PersonName> out;
+                for (const pqxx::row& q :
+                     txn.exec_params("SELECT id, name FROM people WHERE classroom = $1 ORDER BY id",
+                                     pg::Str(classroom))) {
+                  out.push_back({Int(q[0]), Text(q[1])});
+                }
+                return out;
+              });
 }
 
 // kAggregate reads sighting_presence (about people-per-activity rows instead
@@ -180,33 +182,33 @@ absl::StatusOr<std::vector<std::pair<std::string, int64_t>>> PostgresStore::Pres
                            "AND activity_id <> '' AND person_id IS NOT NULL AND "
                            "capture_time >= $2 AND capture_time < $3 "
                            "GROUP BY activity_id, person_id ORDER BY activity_id, person_id",
-                           classroom, lo, hi)) {
+                           pg::Str(classroom), lo, hi)) {
                     out.emplace_back(Text(q[0]), Int(q[1]));
                   }
                   return out;
                 });
   }
-  return Call(
-      Mode::kSnapshot, "reading who was seen in each activity",
-      [&](pqxx::transaction_base& txn) -> absl::StatusOr<Cells> {
-        Cells out;
-        const pqxx::result rows = txn.exec_params(
-            "SELECT activity_id, person_id, first_time, last_time FROM "
-            "sighting_presence WHERE classroom = $1 ORDER BY activity_id, person_id",
-            classroom);
-        for (const pqxx::row& q : rows) {
-          const int64_t person = Int(q[1]);
-          const int64_t first = Int(q[2]), last = Int(q[3]);
-          if (last < lo || first >= hi) continue;
-          bool seen = first >= lo && last < hi;
-          if (!seen) {
-            seen =
-                !txn.exec_prepared("presence_probe", classroom, Text(q[0]), person, lo, hi).empty();
-          }
-          if (seen) out.emplace_back(Text(q[0]), person);
-        }
-        return out;
-      });
+  return Call(Mode::kSnapshot, "reading who was seen in each activity",
+              [&](pqxx::transaction_base& txn) -> absl::StatusOr<Cells> {
+                Cells out;
+                const pqxx::result rows = txn.exec_params(
+                    "SELECT activity_id, person_id, first_time, last_time FROM "
+                    "sighting_presence WHERE classroom = $1 ORDER BY activity_id, person_id",
+                    pg::Str(classroom));
+                for (const pqxx::row& q : rows) {
+                  const int64_t person = Int(q[1]);
+                  const int64_t first = Int(q[2]), last = Int(q[3]);
+                  if (last < lo || first >= hi) continue;
+                  bool seen = first >= lo && last < hi;
+                  if (!seen) {
+                    seen = !txn.exec_prepared("presence_probe", pg::Str(classroom),
+                                              pg::Str(Text(q[0])), person, lo, hi)
+                                .empty();
+                  }
+                  if (seen) out.emplace_back(Text(q[0]), person);
+                }
+                return out;
+              });
 }
 
 absl::StatusOr<std::vector<PresenceRow>> PostgresStore::PresenceAggregate(
@@ -217,7 +219,7 @@ absl::StatusOr<std::vector<PresenceRow>> PostgresStore::PresenceAggregate(
                 for (const pqxx::row& q : txn.exec_params(
                          "SELECT activity_id, person_id, sightings, first_time, last_time FROM "
                          "sighting_presence WHERE classroom = $1 ORDER BY activity_id, person_id",
-                         classroom)) {
+                         pg::Str(classroom))) {
                   out.push_back({Text(q[0]), Int(q[1]), Int(q[2]), Int(q[3]), Int(q[4])});
                 }
                 return out;
@@ -243,8 +245,8 @@ absl::StatusOr<std::vector<ActivityExpressionCounts>> PostgresStore::ExpressionC
                         "ORDER BY activity_id");
         std::vector<ActivityExpressionCounts> out;
         for (const pqxx::row& q :
-             txn.exec_params(sql, classroom, StoreMicros(range.from), StoreMicros(range.to),
-                             absl::StrFormat("%.17g", threshold))) {
+             txn.exec_params(sql, pg::Str(classroom), StoreMicros(range.from),
+                             StoreMicros(range.to), absl::StrFormat("%.17g", threshold))) {
           ActivityExpressionCounts c;
           c.activity_id = Text(q[0]);
           c.faces = static_cast<uint64_t>(Int(q[1]));
@@ -270,7 +272,7 @@ absl::StatusOr<std::vector<ChannelSample>> PostgresStore::ChannelSamples(
                          " FROM sightings WHERE classroom = $1 AND activity_id = $2 AND "
                          "capture_time >= $3 AND capture_time < $4 ORDER BY capture_time, id");
         std::vector<ChannelSample> out;
-        for (const pqxx::row& q : txn.exec_params(sql, classroom, activity_id,
+        for (const pqxx::row& q : txn.exec_params(sql, pg::Str(classroom), pg::Str(activity_id),
                                                   StoreMicros(range.from), StoreMicros(range.to))) {
           out.push_back({absl::FromUnixMicros(Int(q[0])), pg::Float(q[1])});
         }

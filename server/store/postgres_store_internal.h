@@ -113,10 +113,6 @@ absl::Status Unreachable(const ConnInfo& info, absl::string_view cause);
 absl::Status FromCurrentException(absl::string_view what, const ConnInfo& info, Conn& conn,
                                   bool* retry);
 
-// SQLSTATE of a pqxx::sql_error inside a catch block.
-inline bool IsUniqueViolation(const pqxx::sql_error& e) { return e.sqlstate() == "23505"; }
-inline bool IsForeignKeyViolation(const pqxx::sql_error& e) { return e.sqlstate() == "23503"; }
-
 // A one-dimensional array parameter in PostgreSQL's binary format
 // (array_recv: ndim, has-null flag, element type, size, lower bound, then
 // length-prefixed elements, all big-endian), so the hot insert sends any
@@ -183,6 +179,14 @@ class ArrayParam {
   bool has_null_ = false;
   std::string body_;
 };
+
+// A text parameter in binary format: the exact bytes (libpq's text format
+// would end the value at a NUL byte; PostgreSQL refuses NUL and invalid
+// UTF-8 in binary text with SQLSTATE 22021 -> INVALID_ARGUMENT instead of
+// storing or looking up a truncated value).
+inline pqxx::binarystring Str(absl::string_view v) {
+  return pqxx::binarystring(v.data(), v.size());
+}
 
 // A bytea parameter (binary format) of little-endian float32; an empty
 // vector is bound as an empty bytea.

@@ -263,8 +263,11 @@ std::vector<SightingWriter::Ids> PostgresStore::TryWriteSightingBatch(
         } catch (const pqxx::sql_error& e) {
           if (EndsTheBatch(e)) throw;
           txn.exec("ROLLBACK TO SAVEPOINT frame");
-          results[f] = absl::InternalError(absl::StrFormat(
-              "store: inserting a frame's sightings: %s", pg::CleanMessage(e.what(), *info_)));
+          const std::string msg = absl::StrFormat("store: inserting a frame's sightings: %s",
+                                                  pg::CleanMessage(e.what(), *info_));
+          // Invalid data (a NUL byte or invalid UTF-8 in a text field).
+          results[f] = e.sqlstate().rfind("22", 0) == 0 ? absl::InvalidArgumentError(msg)
+                                                        : absl::InternalError(msg);
         }
       }
     }
@@ -409,9 +412,9 @@ absl::StatusOr<std::vector<UnknownFaceRecord>> PostgresStore::UnknownFaces(
             "WHERE u.classroom = $1 AND u.pipeline = $2 AND s.person_id IS NULL "
             "ORDER BY u.sighting_id DESC LIMIT $3";
         // A negative limit is no limit (as SQLite's LIMIT -1).
-        const pqxx::result res = max_faces < 0
-                                     ? txn.exec_params(kSql, classroom, pipeline, nullptr)
-                                     : txn.exec_params(kSql, classroom, pipeline, max_faces);
+        const pqxx::result res =
+            max_faces < 0 ? txn.exec_params(kSql, pg::Str(classroom), pg::Str(pipeline), nullptr)
+                          : txn.exec_params(kSql, pg::Str(classroom), pg::Str(pipeline), max_faces);
         std::vector<UnknownFaceRecord> out;
         out.reserve(res.size());
         for (const pqxx::row& q : res) {
@@ -493,8 +496,9 @@ absl::StatusOr<LabelOutcome> PostgresStore::LabelUnknownSightings(
           person_id = *target.person_id;
         } else {
           try {
-            person_id = Int(txn.exec_prepared1("insert_person", classroom, target.name, target.role,
-                                               absl::ToUnixMicros(now))[0]);
+            person_id =
+                Int(txn.exec_prepared1("insert_person", pg::Str(classroom), pg::Str(target.name),
+                                       pg::Str(target.role), absl::ToUnixMicros(now))[0]);
           } catch (const pqxx::unique_violation&) {
             return absl::AlreadyExistsError(absl::StrFormat(
                 "a person with that name is already enrolled in classroom \"%s\"; label the "

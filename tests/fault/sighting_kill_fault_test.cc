@@ -1,6 +1,7 @@
-// rubid SIGKILLed during durable sighting ingest (server/face_store.h,
-// server/sighting_writer.h; docs/analytics.md): three clients stream
-// AnalyzeFrame calls of a demo photo into a file store, each frame under its
+// rubid SIGKILLed during durable sighting ingest (server/store/store.h,
+// server/store/sighting_writer.h; docs/analytics.md), on both store
+// backends (an SQLite file, and a real PostgreSQL the test starts): three
+// clients stream AnalyzeFrame calls of a demo photo, each frame under its
 // own camera id, while rubid is killed; this runs for two kill rounds on the
 // same store. Then:
 //   - rubid restarts on the store (it opens, migrations and all);
@@ -11,8 +12,6 @@
 //   - ListActivities and the analytics queries answer on the restarted
 //     daemon, and ListActivities counts those sightings.
 // Skipped without the face-api weights (scripts/fetch-face-models.sh).
-#include <sqlite3.h>
-
 #include <atomic>
 #include <map>
 #include <mutex>
@@ -22,7 +21,8 @@
 #include "gtest/gtest.h"
 #include "rubi/v1/analytics.grpc.pb.h"
 #include "rubi/v1/classroom.grpc.pb.h"
-#include "server/store/sqlite_store.h"
+#include "server/store/store.h"
+#include "tests/support/store_backends.h"
 #include "tests/server/face_test_util.h"
 
 namespace rubi::testing {
@@ -35,12 +35,14 @@ struct Acked {
   std::vector<std::string> sighting_ids;
 };
 
-class SightingKillTest : public ::testing::Test {
+class SightingKillTest : public ::testing::TestWithParam<std::string> {
  protected:
   void SetUp() override {
     RUBI_SKIP_WITHOUT_FACE_MODELS();
     tmp_ = MakeTempDir("rubi_fault_kill_");
-    store_ = (tmp_ / "store" / "rubi.db").string();
+    auto options = FreshStoreOptions(GetParam(), "kill");
+    ASSERT_TRUE(options.ok()) << options.status();
+    store_ = *options;
     model_ = WriteTestModel(tmp_).string();
     photo_ = ReadFile(DemoDir() / "sample1.jpg");
   }
@@ -49,8 +51,11 @@ class SightingKillTest : public ::testing::Test {
   }
 
   void StartRubid(RubidProcess& p) {
-    p.Start({"--model-dir", model_, "--store", store_, "--faces", "true", "--faceapi-dir",
-             FaceApiDir().string(), "--face-workers", "2", "--log-level", "warn"});
+    std::vector<std::string> flags = {"--model-dir",   model_, "--faces", "true", "--faceapi-dir",
+                                      FaceApiDir().string(), "--face-workers", "2", "--log-level",
+                                      "warn"};
+    for (const std::string& f : RubidStoreFlags(store_)) flags.push_back(f);
+    p.Start(flags);
   }
 
   // Runs `clients` AnalyzeFrame loops until `min_acked` new frames were
@@ -92,12 +97,16 @@ class SightingKillTest : public ::testing::Test {
   }
 
   fs::path tmp_;
-  std::string store_, model_, photo_;
+  server::StoreOptions store_;
+  std::string model_, photo_;
   std::mutex mu_;
   std::vector<Acked> acked_;
 };
 
-TEST_F(SightingKillTest, AcknowledgedFramesSurviveSigkillAndNoFrameIsHalfWritten) {
+INSTANTIATE_TEST_SUITE_P(Backends, SightingKillTest, ::testing::ValuesIn(StoreBackendsUnderTest()),
+                         [](const auto& info) { return info.param; });
+
+TEST_P(SightingKillTest, AcknowledgedFramesSurviveSigkillAndNoFrameIsHalfWritten) {
   // An activity, so the sightings are attributed and analytics can count them.
   {
     RubidProcess rubid;
@@ -175,7 +184,7 @@ TEST_F(SightingKillTest, AcknowledgedFramesSurviveSigkillAndNoFrameIsHalfWritten
   }
 
   // The store itself, opened here.
-  auto store = server::SqliteStore::OpenFile(store_);
+  auto store = server::OpenStore(store_);
   ASSERT_TRUE(store.ok()) << store.status();
   for (const Acked& a : acked_) {
     for (const std::string& id : a.sighting_ids) {
@@ -187,31 +196,25 @@ TEST_F(SightingKillTest, AcknowledgedFramesSurviveSigkillAndNoFrameIsHalfWritten
       EXPECT_EQ(rec->camera, a.camera);
     }
   }
-  std::map<std::string, int64_t> per_camera;
-  absl::Status s = (*store)->WithDatabase([&](sqlite3* db) {
-    sqlite3_stmt* q = nullptr;
-    sqlite3_prepare_v2(db, "SELECT camera, COUNT(*) FROM sightings GROUP BY camera", -1, &q,
-                       nullptr);
-    while (sqlite3_step(q) == SQLITE_ROW) {
-      per_camera[reinterpret_cast<const char*>(sqlite3_column_text(q, 0))] =
-          sqlite3_column_int64(q, 1);
-    }
-    sqlite3_finalize(q);
-    return absl::OkStatus();
-  });
-  ASSERT_TRUE(s.ok()) << s;
-  EXPECT_GE(per_camera.size(), acked_.size());
-  int64_t total = 0;
-  for (const auto& [camera, count] : per_camera) {
-    EXPECT_EQ(count, static_cast<int64_t>(faces_per_frame)) << "frame " << camera << " is partial";
-    total += count;
-  }
+  // Frames stored (acknowledged or not) and frames stored partially, read
+  // from the database directly.
+  auto stored_frames = QueryRawInt(store_, "SELECT COUNT(DISTINCT camera) FROM sightings");
+  ASSERT_TRUE(stored_frames.ok()) << stored_frames.status();
+  EXPECT_GE(*stored_frames, static_cast<int64_t>(acked_.size()));
+  auto partial = QueryRawInt(
+      store_, absl::StrCat("SELECT COUNT(*) FROM (SELECT camera FROM sightings GROUP BY camera "
+                           "HAVING COUNT(*) <> ",
+                           faces_per_frame, ") partial_frames"));
+  ASSERT_TRUE(partial.ok()) << partial.status();
+  EXPECT_EQ(*partial, 0) << "frames stored partially";
+  const int64_t total = *stored_frames * static_cast<int64_t>(faces_per_frame);
   EXPECT_EQ(total, listed_sightings);
   auto counted = (*store)->CountSightings();
   ASSERT_TRUE(counted.ok());
   EXPECT_EQ(*counted, total);
-  std::printf("%zu frames acknowledged, %zu frames stored, %zu faces each\n", acked_.size(),
-              per_camera.size(), faces_per_frame);
+  std::printf("%s: %zu frames acknowledged, %lld frames stored, %zu faces each\n",
+              GetParam().c_str(), acked_.size(), static_cast<long long>(*stored_frames),
+              faces_per_frame);
 }
 
 }  // namespace

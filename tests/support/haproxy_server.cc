@@ -4,6 +4,7 @@
 #include <fcntl.h>
 #include <netinet/in.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/time.h>
@@ -133,6 +134,7 @@ absl::StatusOr<pid_t> Spawn(const std::vector<std::string>& argv,
     close(out);
     return s;
   }
+  const pid_t parent = getpid();
   const pid_t pid = fork();
   if (pid < 0) {
     absl::Status s = ErrnoError("fork");
@@ -142,6 +144,9 @@ absl::StatusOr<pid_t> Spawn(const std::vector<std::string>& argv,
   }
   if (pid == 0) {
     setpgid(0, 0);
+    // A test process that dies (crash, ctest timeout) takes haproxy along.
+    prctl(PR_SET_PDEATHSIG, SIGTERM);
+    if (getppid() != parent) _exit(125);
     // A test thread may block signals (gRPC ignores SIGPIPE): haproxy must
     // see SIGTERM and start with default dispositions.
     sigset_t none;

@@ -19,6 +19,9 @@
 //     gRPC health check); WaitForServerState() waits for its verdict.
 //   - The destructor (or Stop()) sends SIGTERM, then SIGKILL after
 //     options.stop_timeout, reaps the process and removes its temp dir.
+//     haproxy also gets SIGTERM when the thread that started it exits
+//     (PR_SET_PDEATHSIG: a crashed or timed-out test leaves no proxy
+//     behind), so start it from the test's own thread, not a short-lived one.
 //   - Not thread-safe; GoogleTest-independent; errors are absl::Status.
 //
 //   auto lb = rubi::testing::HaproxyServer::Start(

@@ -233,6 +233,47 @@ std::string TrimmedError(const char* msg) {
   return s;
 }
 
+// Processes whose working directory is `dir`. Zombies and other users'
+// processes have no readable cwd and are skipped.
+std::vector<pid_t> ProcessesInDirectory(const std::string& dir) {
+  std::vector<pid_t> out;
+  std::error_code ec;
+  const fs::path wanted = fs::weakly_canonical(dir, ec);
+  if (ec) return out;
+  for (const fs::directory_entry& e : fs::directory_iterator("/proc", ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.empty() || name.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::error_code link_ec;
+    const fs::path cwd = fs::read_symlink(e.path() / "cwd", link_ec);
+    if (!link_ec && cwd == wanted) out.push_back(static_cast<pid_t>(std::stol(name)));
+  }
+  return out;
+}
+
+// Clusters left behind in `parent` by test processes that died without
+// running the destructor (crash, ctest timeout): their owner.pid names a
+// process that no longer exists. Their servers are killed and their
+// directories removed, so crashed runs do not pile up servers.
+void ReapOrphanClusters(const fs::path& parent) {
+  std::error_code ec;
+  for (const fs::directory_entry& e : fs::directory_iterator(parent, ec)) {
+    if (!absl::StartsWith(e.path().filename().string(), "rubi_pg_")) continue;
+    std::ifstream in(e.path() / "owner.pid");
+    long owner = 0;
+    if (!(in >> owner) || owner <= 0) continue;  // being set up, or not ours
+    if (kill(static_cast<pid_t>(owner), 0) == 0 || errno != ESRCH) continue;  // owner alive
+    const std::string data = (e.path() / "data").string();
+    for (int i = 0; i < 50; ++i) {
+      const std::vector<pid_t> left = ProcessesInDirectory(data);
+      if (left.empty()) break;
+      for (pid_t pid : left) kill(pid, SIGKILL);
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    std::error_code rm_ec;
+    fs::remove_all(e.path(), rm_ec);
+  }
+}
+
 bool IsAliveNonZombie(pid_t pid) {
   std::ifstream stat("/proc/" + std::to_string(pid) + "/stat");
   std::string content((std::istreambuf_iterator<char>(stat)), {});
@@ -325,9 +366,14 @@ absl::Status PostgresServer::Init() {
   const fs::path parent =
       options_.parent_dir.empty() ? fs::temp_directory_path(ec) : fs::path(options_.parent_dir);
   if (ec) return absl::InternalError(absl::StrCat("temp_directory_path: ", ec.message()));
+  ReapOrphanClusters(parent);
   std::string tmpl = (parent / "rubi_pg_XXXXXX").string();
   if (mkdtemp(tmpl.data()) == nullptr) return ErrnoError("mkdtemp " + tmpl);
   dir_ = tmpl;
+  {
+    std::ofstream owner(dir_ + "/owner.pid");
+    owner << getpid() << "\n";
+  }
   data_dir_ = dir_ + "/data";
   socket_dir_ = dir_ + "/sock";
   log_path_ = dir_ + "/postgres.log";
@@ -552,6 +598,9 @@ absl::Status PostgresServer::DropDatabase(const std::string& name) {
 
 absl::Status PostgresServer::Restart() {
   if (stopped_) return absl::FailedPreconditionError("PostgresServer was stopped");
+  // Stopped or killed: a plain start (which also clears a killed server's
+  // stale lock files).
+  if (!running_) return StartServer();
   const int64_t secs = std::max<int64_t>(1, absl::ToInt64Seconds(options_.start_timeout));
   absl::StatusOr<CommandResult> r =
       RunAsServerUser("pg_ctl",
@@ -633,19 +682,7 @@ pid_t PostgresServer::PostmasterPid() const {
 }
 
 std::vector<pid_t> PostgresServer::ClusterProcesses() const {
-  std::vector<pid_t> out;
-  std::error_code ec;
-  const fs::path data = fs::weakly_canonical(data_dir_, ec);
-  if (ec) return out;
-  for (const fs::directory_entry& e : fs::directory_iterator("/proc", ec)) {
-    const std::string name = e.path().filename().string();
-    if (name.empty() || name.find_first_not_of("0123456789") != std::string::npos) continue;
-    std::error_code link_ec;
-    // Zombies and other users' processes have no readable cwd: skipped.
-    const fs::path cwd = fs::read_symlink(e.path() / "cwd", link_ec);
-    if (!link_ec && cwd == data) out.push_back(static_cast<pid_t>(std::stol(name)));
-  }
-  return out;
+  return ProcessesInDirectory(data_dir_);
 }
 
 std::string PostgresServer::LogTail(size_t max_bytes) const {

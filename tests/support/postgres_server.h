@@ -23,9 +23,15 @@
 //     bounded in time (options) and returns an error instead of hanging.
 //     Errors carry the tail of the server log.
 //   - The destructor (or Stop()) stops the server (pg_ctl stop -m fast,
-//     escalating to immediate and SIGKILL) and removes the directory.
-//   - Not thread-safe: one test thread drives it. GoogleTest-independent;
-//     errors are absl::Status values, no exceptions.
+//     escalating to immediate and SIGKILL) and removes the directory. A
+//     test process that dies without it leaves the server running; the next
+//     Start() in the same parent directory kills such orphans (their
+//     <dir>/owner.pid names a dead process) and removes their directories.
+//   - Threads: the lifecycle calls (Start, Restart, StopServer, StartServer,
+//     Kill, Stop) come from one thread; CreateDatabase, DropDatabase,
+//     Execute and the accessors may run concurrently with each other (each
+//     opens its own connection). GoogleTest-independent; errors are
+//     absl::Status values, no exceptions.
 //
 // Tests that need PostgreSQL must FAIL, not skip, when Start() fails: CI
 // installs postgresql-15 (scripts/setup.sh), so a server that cannot start is
@@ -120,8 +126,9 @@ class PostgresServer {
   absl::StatusOr<std::vector<std::vector<std::string>>> Execute(const std::string& dbname,
                                                                 const std::string& sql);
 
-  // pg_ctl restart -m fast; returns once connections succeed again. Open
-  // connections are closed by the server.
+  // pg_ctl restart -m fast (a plain start when stopped or killed); returns
+  // once connections succeed again. Open connections are closed by the
+  // server.
   absl::Status Restart();
   // pg_ctl stop -m fast (data kept); connections then fail until
   // StartServer().
