@@ -28,8 +28,8 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <cctype>
 #include <atomic>
+#include <cctype>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -229,8 +229,8 @@ int main(int argc, char** argv) {
         "ingest (%s, %d store instance(s)): %d writer(s) x %d sighting(s) per call: %lld "
         "sightings in %.2f s = %.0f /s (%lld transactions, %.1f sightings each)\n",
         backend.c_str(), replicas, run.writers, run.per_call, static_cast<long long>(total.load()),
-        secs, total / secs,
-        static_cast<long long>(txns), txns > 0 ? static_cast<double>(total) / txns : 0.0);
+        secs, total / secs, static_cast<long long>(txns),
+        txns > 0 ? static_cast<double>(total) / txns : 0.0);
   }
 
   // ---- (1) fill the big store.
@@ -276,8 +276,7 @@ int main(int argc, char** argv) {
       }
     }
     std::printf("filled %s: %lld sightings, %lld activities, %d people in %.1f s\n",
-                (*store)->Describe().c_str(),
-                static_cast<long long>(per_activity * activities),
+                (*store)->Describe().c_str(), static_cast<long long>(per_activity * activities),
                 static_cast<long long>(activities), people, Seconds(f0, Clock::now()));
   }
 
@@ -304,9 +303,9 @@ int main(int argc, char** argv) {
     int log = open((work_dir + "/rubid.log").c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     dup2(log, 1);
     dup2(log, 2);
-    std::vector<std::string> args = {rubid,       "--listen",  "127.0.0.1:0", "--port-file",
-                                     port_file,   "--model-dir", model_dir,   "--faces",
-                                     "false",     "--log-level", "warn"};
+    std::vector<std::string> args = {rubid,     "--listen",    "127.0.0.1:0", "--port-file",
+                                     port_file, "--model-dir", model_dir,     "--faces",
+                                     "false",   "--log-level", "warn"};
     if (backend == "sqlite") {
       args.insert(args.end(), {"--store", big->sqlite_path});
     } else {
@@ -394,13 +393,14 @@ int main(int argc, char** argv) {
         pairs = presence->size();
       }
       std::sort(ms.begin(), ms.end());
-      std::printf("presence step in-process (%s), %s: %zu (activity, person) pairs, median %.1f "
-                  "ms (5 calls)\n",
-                  backend.c_str(),
-                  source == rubi::server::PresenceSource::kAggregate
-                      ? "sighting_presence aggregate"
-                      : "GROUP BY over the sightings (before)",
-                  pairs, ms[2]);
+      std::printf(
+          "presence step in-process (%s), %s: %zu (activity, person) pairs, median %.1f "
+          "ms (5 calls)\n",
+          backend.c_str(),
+          source == rubi::server::PresenceSource::kAggregate
+              ? "sighting_presence aggregate"
+              : "GROUP BY over the sightings (before)",
+          pairs, ms[2]);
     }
   }
   if (!keep) fs::remove_all(work_dir);

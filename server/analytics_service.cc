@@ -24,10 +24,9 @@ grpc::ServerUnaryReactor* AnalyticsService::GetActivityPreferences(
     return r;
   }
   AnalyticsEngine* engine = engine_;
-  return OffloadUnary(context, pool_, metrics_, Method::kGetActivityPreferences,
-                      [engine, request, response] {
-                        return engine->GetActivityPreferences(*request, response);
-                      });
+  return OffloadUnary(
+      context, pool_, metrics_, Method::kGetActivityPreferences,
+      [engine, request, response] { return engine->GetActivityPreferences(*request, response); });
 }
 
 grpc::ServerUnaryReactor* AnalyticsService::CompareWithRatings(
@@ -38,10 +37,9 @@ grpc::ServerUnaryReactor* AnalyticsService::CompareWithRatings(
     return r;
   }
   AnalyticsEngine* engine = engine_;
-  return OffloadUnary(context, pool_, metrics_, Method::kCompareWithRatings,
-                      [engine, request, response] {
-                        return engine->CompareWithRatings(*request, response);
-                      });
+  return OffloadUnary(
+      context, pool_, metrics_, Method::kCompareWithRatings,
+      [engine, request, response] { return engine->CompareWithRatings(*request, response); });
 }
 
 grpc::ServerUnaryReactor* AnalyticsService::GetExpressionTimeline(
@@ -52,10 +50,9 @@ grpc::ServerUnaryReactor* AnalyticsService::GetExpressionTimeline(
     return r;
   }
   AnalyticsEngine* engine = engine_;
-  return OffloadUnary(context, pool_, metrics_, Method::kGetExpressionTimeline,
-                      [engine, request, response] {
-                        return engine->GetExpressionTimeline(*request, response);
-                      });
+  return OffloadUnary(
+      context, pool_, metrics_, Method::kGetExpressionTimeline,
+      [engine, request, response] { return engine->GetExpressionTimeline(*request, response); });
 }
 
 }  // namespace rubi::server

@@ -22,9 +22,9 @@ class AnalyticsService final : public v1::Analytics::CallbackService {
   grpc::ServerUnaryReactor* GetRubiGram(grpc::CallbackServerContext* context,
                                         const v1::GetRubiGramRequest* request,
                                         v1::RubiGram* response) override;
-  grpc::ServerUnaryReactor* GetActivityPreferences(
-      grpc::CallbackServerContext* context, const v1::GetActivityPreferencesRequest* request,
-      v1::ActivityPreferences* response) override;
+  grpc::ServerUnaryReactor* GetActivityPreferences(grpc::CallbackServerContext* context,
+                                                   const v1::GetActivityPreferencesRequest* request,
+                                                   v1::ActivityPreferences* response) override;
   grpc::ServerUnaryReactor* CompareWithRatings(grpc::CallbackServerContext* context,
                                                const v1::CompareWithRatingsRequest* request,
                                                v1::RatingsComparison* response) override;

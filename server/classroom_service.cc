@@ -11,10 +11,9 @@ grpc::ServerUnaryReactor* ClassroomService::StartActivity(grpc::CallbackServerCo
     return r;
   }
   ClassroomEngine* engine = engine_;
-  return OffloadUnary(context, pool_, metrics_, Method::kStartActivity,
-                      [engine, request, response] {
-                        return engine->StartActivity(*request, response);
-                      });
+  return OffloadUnary(
+      context, pool_, metrics_, Method::kStartActivity,
+      [engine, request, response] { return engine->StartActivity(*request, response); });
 }
 
 grpc::ServerUnaryReactor* ClassroomService::EndActivity(grpc::CallbackServerContext* context,
@@ -29,18 +28,17 @@ grpc::ServerUnaryReactor* ClassroomService::EndActivity(grpc::CallbackServerCont
   });
 }
 
-grpc::ServerUnaryReactor* ClassroomService::ListActivities(
-    grpc::CallbackServerContext* context, const v1::ListActivitiesRequest* request,
-    v1::ListActivitiesResponse* response) {
+grpc::ServerUnaryReactor* ClassroomService::ListActivities(grpc::CallbackServerContext* context,
+                                                           const v1::ListActivitiesRequest* request,
+                                                           v1::ListActivitiesResponse* response) {
   if (auto* r =
           DenyUnary(*auth_, context, Audience::kAnyRole, "rubi.v1.Classroom/ListActivities")) {
     return r;
   }
   ClassroomEngine* engine = engine_;
-  return OffloadUnary(context, pool_, metrics_, Method::kListActivities,
-                      [engine, request, response] {
-                        return engine->ListActivities(*request, response);
-                      });
+  return OffloadUnary(
+      context, pool_, metrics_, Method::kListActivities,
+      [engine, request, response] { return engine->ListActivities(*request, response); });
 }
 
 }  // namespace rubi::server

@@ -50,8 +50,8 @@
 #include "rubi/v1/people.pb.h"
 #include "rubi/v1/perception.pb.h"
 #include "server/clock.h"
-#include "server/store/store.h"
 #include "server/metrics.h"
+#include "server/store/store.h"
 
 namespace rubi::server {
 

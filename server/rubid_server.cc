@@ -146,10 +146,10 @@ absl::Status RubidServer::StartFaces() {
   // behind frames. PostgreSQL: one per pooled connection.
   query_pool_ = std::make_unique<WorkerPool>(
       config_.store_backend == "postgres" ? config_.postgres_pool_size : 4);
-  classroom_service_ = std::make_unique<ClassroomService>(classroom_engine_.get(),
-                                                          query_pool_.get(), &metrics_, auth_.get());
-  analytics_service_ = std::make_unique<AnalyticsService>(analytics_engine_.get(),
-                                                          query_pool_.get(), &metrics_, auth_.get());
+  classroom_service_ = std::make_unique<ClassroomService>(
+      classroom_engine_.get(), query_pool_.get(), &metrics_, auth_.get());
+  analytics_service_ = std::make_unique<AnalyticsService>(
+      analytics_engine_.get(), query_pool_.get(), &metrics_, auth_.get());
   return absl::OkStatus();
 }
 

@@ -15,7 +15,7 @@
 //
 // Performance: the core takes a PresenceTable - one bitset of people per
 // interval, which rubid fills from its per-(activity, person) aggregate
-// (server/presence_query.h; equal to SELECT activity_id, person_id FROM
+// (Store::Presence, server/store/store.h; equal to SELECT activity_id, person_id FROM
 // sightings ... GROUP BY 1, 2) - so the work is O(intervals x people seen
 // per interval ^ 2), independent of the number of sightings.
 #ifndef RUBI_MODELS_ANALYTICS_RUBIGRAM_H_

@@ -688,8 +688,8 @@ absl::StatusOr<std::unique_ptr<Store>> PostgresStore::Open(const StoreOptions& o
 }
 
 absl::Status PostgresStore::Migrate(pg::Conn& conn) {
-  int applied = 0;
   for (int conflicts = 0;;) {
+    int applied = 0;  // the version this attempt applies, once known
     try {
       pqxx::work txn(conn.get());
       // Under the lock: create the table, read the version, apply the next
@@ -722,11 +722,12 @@ absl::Status PostgresStore::Migrate(pg::Conn& conn) {
                       : std::string("reading schema_migrations"),
           *info_, conn, &retry);
       if (retry && ++conflicts < kMaxAttempts) continue;  // lost a deadlock: again
-      if (absl::IsUnavailable(s)) {
+      if (conn.broken()) {
         return absl::UnavailableError(
             absl::StrFormat("cannot connect to PostgreSQL at %s (store.postgres.dsn): %s",
                             info_->where(), s.message()));
       }
+      if (absl::IsUnavailable(s)) return s;  // still conflicting after the reruns
       return absl::InternalError(s.message());
     }
   }

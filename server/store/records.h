@@ -26,8 +26,7 @@ std::string ActivityIdString(int64_t id);
 // INVALID_ARGUMENT naming `field` when `s` is not "p_<n>" / "s_<n>" / "a_<n>".
 absl::StatusOr<int64_t> ParsePersonId(std::string_view s, std::string_view field);
 absl::StatusOr<int64_t> ParseSightingId(std::string_view s, std::string_view field);
-absl::StatusOr<int64_t> ParseActivityId(std::string_view s,
-                                        std::string_view field = "activity_id");
+absl::StatusOr<int64_t> ParseActivityId(std::string_view s, std::string_view field = "activity_id");
 
 struct PersonRecord {
   int64_t id = 0;

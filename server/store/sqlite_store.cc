@@ -68,7 +68,7 @@ CREATE INDEX sightings_by_activity ON sightings(classroom, activity_id, person_i
     // RUBIGram reads ~people-per-activity rows instead of grouping every
     // sighting (docs/analytics.md). Only known people in an activity count.
     // first/last_time let a time range that clips an activity be decided
-    // without the raw rows except at the boundary (server/presence_query.cc).
+    // without the raw rows except at the boundary (Presence, sqlite_store_activities.cc).
     // Removing a row recomputes first/last from sightings_by_activity (an
     // index seek each), so deletions and relabels keep them tight.
     R"sql(
@@ -369,12 +369,9 @@ absl::Status SqliteStore::BumpEnrolmentLocked(const std::string& classroom) {
   return absl::OkStatus();
 }
 
-absl::StatusOr<PersonRecord> SqliteStore::AddPerson(const std::string& classroom,
-                                                    const std::string& name,
-                                                    const std::string& role,
-                                                    const std::string& pipeline,
-                                                    const std::vector<std::vector<float>>& features,
-                                                    absl::Time now) {
+absl::StatusOr<PersonRecord> SqliteStore::AddPerson(
+    const std::string& classroom, const std::string& name, const std::string& role,
+    const std::string& pipeline, const std::vector<std::vector<float>>& features, absl::Time now) {
   absl::MutexLock lock(&mu_);
   Txn txn(db_);
   if (!txn.begun()) return Error("beginning a transaction");
@@ -404,8 +401,8 @@ absl::StatusOr<PersonRecord> SqliteStore::AddPerson(const std::string& classroom
 }
 
 absl::StatusOr<PersonRecord> SqliteStore::AddFeatures(
-    int64_t person_id, const std::string& pipeline,
-    const std::vector<std::vector<float>>& features, absl::Time now) {
+    int64_t person_id, const std::string& pipeline, const std::vector<std::vector<float>>& features,
+    absl::Time now) {
   absl::MutexLock lock(&mu_);
   Txn txn(db_);
   if (!txn.begun()) return Error("beginning a transaction");

@@ -111,8 +111,7 @@ class SqliteStore final : public Store {
   absl::Status InsertFeaturesLocked(int64_t person_id, const std::string& pipeline,
                                     const std::vector<std::vector<float>>& features, absl::Time now)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  absl::Status BumpEnrolmentLocked(const std::string& classroom)
-      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  absl::Status BumpEnrolmentLocked(const std::string& classroom) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::Status ClassroomKnownLocked(const std::string& classroom, KnownBy by, bool* known)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::StatusOr<std::vector<ActivityRecord>> ActivitiesLocked(const std::string& where,

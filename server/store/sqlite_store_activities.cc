@@ -77,8 +77,8 @@ absl::StatusOr<Activity> SqliteStore::StartActivity(const Activity& activity) {
   Txn txn(db_);
   if (!txn.begun()) return Error("beginning a transaction");
   bool known = false;
-  if (absl::Status s = ClassroomKnownLocked(activity.classroom, KnownBy::kPeopleOrActivities,
-                                            &known);
+  if (absl::Status s =
+          ClassroomKnownLocked(activity.classroom, KnownBy::kPeopleOrActivities, &known);
       !s.ok()) {
     return s;
   }
@@ -149,10 +149,11 @@ absl::StatusOr<std::vector<ActivityRecord>> SqliteStore::ListActivities(
   absl::MutexLock lock(&mu_);
   // Overlap of [start, end) with [from, to); a zero-length activity counts
   // when its start is in the range.
-  Stmt q(db_, absl::StrCat(kActivityColumns,
-                           "WHERE classroom = ?1 AND start_time < ?3 AND "
-                           "(end_time IS NULL OR end_time > ?2 OR (end_time = start_time AND "
-                           "start_time >= ?2)) AND (?4 = '' OR name = ?4) ORDER BY start_time, id"));
+  Stmt q(db_,
+         absl::StrCat(kActivityColumns,
+                      "WHERE classroom = ?1 AND start_time < ?3 AND "
+                      "(end_time IS NULL OR end_time > ?2 OR (end_time = start_time AND "
+                      "start_time >= ?2)) AND (?4 = '' OR name = ?4) ORDER BY start_time, id"));
   if (!q.ok()) return q.Error("listing activities");
   q.Text(1, classroom);
   q.Int(2, StoreMicros(range.from));

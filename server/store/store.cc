@@ -19,9 +19,10 @@ absl::StatusOr<int64_t> ParseId(std::string_view s, std::string_view prefix, std
       !absl::SimpleAtoi(absl::string_view(s.data() + prefix.size(), s.size() - prefix.size()),
                         &id) ||
       id <= 0) {
-    return absl::InvalidArgumentError(absl::StrFormat("%s \"%s\" is not %s id (%s<number>)",
-                                                      field, absl::CHexEscape(absl::string_view(s.data(), std::min<size_t>(s.size(), 64))),
-                                                      what, prefix));
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "%s \"%s\" is not %s id (%s<number>)", field,
+        absl::CHexEscape(absl::string_view(s.data(), std::min<size_t>(s.size(), 64))), what,
+        prefix));
   }
   return id;
 }

@@ -24,7 +24,10 @@
 //   - A call that returned OK is durable; every multi-row change is one
 //     transaction, so a failure leaves nothing half-written.
 //   - Sightings are group-committed (server/store/sighting_writer.h): one
-//     transaction per batch of frames, a savepoint per frame; a frame is
+//     transaction per batch of frames, and a frame whose rows fail (its
+//     person was deleted meanwhile) fails alone (SQLite: a savepoint per
+//     frame; PostgreSQL: the batch in one statement, redone frame by frame
+//     in savepoints only when it fails, docs/store-postgres.md); a frame is
 //     acknowledged only once its transaction committed.
 //   - The presence aggregate (one row per classroom, activity and known
 //     person: count, first and last capture time) is kept exact by the
@@ -143,8 +146,9 @@ class Store {
   virtual absl::StatusOr<int64_t> PurgeUnknownFaces(absl::Time before) = 0;
   // The classroom's most recent `max_faces` unknown descriptors of
   // `pipeline`, oldest first.
-  virtual absl::StatusOr<std::vector<UnknownFaceRecord>> UnknownFaces(
-      const std::string& classroom, const std::string& pipeline, int max_faces) = 0;
+  virtual absl::StatusOr<std::vector<UnknownFaceRecord>> UnknownFaces(const std::string& classroom,
+                                                                      const std::string& pipeline,
+                                                                      int max_faces) = 0;
   virtual absl::StatusOr<int64_t> CountUnknownFaces() = 0;
   // One transaction: checks every sighting (NOT_FOUND; INVALID_ARGUMENT when
   // of another classroom; FAILED_PRECONDITION when already labelled), creates
@@ -153,8 +157,7 @@ class Store {
   // the list) as the person's features and deletes their descriptors.
   virtual absl::StatusOr<LabelOutcome> LabelUnknownSightings(
       const std::string& classroom, const std::vector<int64_t>& sighting_ids,
-      const LabelTarget& target, const std::string& pipeline, int max_features,
-      absl::Time now) = 0;
+      const LabelTarget& target, const std::string& pipeline, int max_features, absl::Time now) = 0;
 
   // ---- classrooms and activities ----
   virtual absl::StatusOr<bool> ClassroomKnown(const std::string& classroom, KnownBy by) = 0;
@@ -162,7 +165,8 @@ class Store {
   // classroom unknown by kPeopleOrActivities, then
   // analytics::ValidateNewActivity against the robot's activities, then the
   // insert. Returns the activity with its id.
-  virtual absl::StatusOr<analytics::Activity> StartActivity(const analytics::Activity& activity) = 0;
+  virtual absl::StatusOr<analytics::Activity> StartActivity(
+      const analytics::Activity& activity) = 0;
   // NOT_FOUND, or analytics::ValidateEndActivity's error; the ended activity
   // with its sighting count.
   virtual absl::StatusOr<ActivityRecord> EndActivity(int64_t activity_id, absl::Time end) = 0;
@@ -175,8 +179,7 @@ class Store {
 
   // ---- analytics reads ----
   // The classroom's people, by id.
-  virtual absl::StatusOr<std::vector<PersonName>> ClassroomPeople(
-      const std::string& classroom) = 0;
+  virtual absl::StatusOr<std::vector<PersonName>> ClassroomPeople(const std::string& classroom) = 0;
   // Every distinct (activity id, person id) with at least one sighting of
   // that known person in that activity captured in `range`.
   virtual absl::StatusOr<std::vector<std::pair<std::string, int64_t>>> Presence(

@@ -58,8 +58,8 @@ class PostgresFaultTest : public ::testing::Test {
 
   // Runs rubid to its exit (it must not come up); returns the exit status.
   std::optional<int> RunToExit(RubidProcess& rubid, const std::vector<std::string>& store_flags) {
-    std::vector<std::string> args = {"--listen", "127.0.0.1:0", "--metrics-listen", "",
-                                     "--model-dir", model_, "--faces", "false"};
+    std::vector<std::string> args = {"--listen",    "127.0.0.1:0", "--metrics-listen", "",
+                                     "--model-dir", model_,        "--faces",          "false"};
     args.insert(args.end(), store_flags.begin(), store_flags.end());
     rubid.Spawn(args);
     return rubid.WaitExit(std::chrono::seconds(30));
@@ -72,9 +72,9 @@ class PostgresFaultTest : public ::testing::Test {
 TEST_F(PostgresFaultTest, UnreachableAtStartExitsOneNamingHostPortAndCause) {
   const int port = FreePort();
   RubidProcess rubid;
-  auto st = RunToExit(
-      rubid, {"--store-backend", "postgres", "--postgres-dsn",
-              absl::StrCat("host=127.0.0.1 port=", port, " dbname=rubi user=rubi connect_timeout=3")});
+  auto st = RunToExit(rubid, {"--store-backend", "postgres", "--postgres-dsn",
+                              absl::StrCat("host=127.0.0.1 port=", port,
+                                           " dbname=rubi user=rubi connect_timeout=3")});
   ASSERT_TRUE(st.has_value()) << "rubid did not exit: " << rubid.Stderr();
   ASSERT_TRUE(WIFEXITED(*st));
   EXPECT_EQ(WEXITSTATUS(*st), 1) << rubid.Stderr();
@@ -93,9 +93,9 @@ TEST_F(PostgresFaultTest, WrongPasswordExitsOneAndNeverPrintsThePassword) {
     out << secret << "\n";
   }
   RubidProcess rubid;
-  auto st = RunToExit(rubid, {"--store-backend", "postgres", "--postgres-dsn",
-                              (*pg)->dsn("wrong_password"), "--postgres-password-file",
-                              password_file.string()});
+  auto st = RunToExit(
+      rubid, {"--store-backend", "postgres", "--postgres-dsn", (*pg)->dsn("wrong_password"),
+              "--postgres-password-file", password_file.string()});
   ASSERT_TRUE(st.has_value()) << "rubid did not exit: " << rubid.Stderr();
   ASSERT_TRUE(WIFEXITED(*st));
   EXPECT_EQ(WEXITSTATUS(*st), 1) << rubid.Stderr();
@@ -119,9 +119,9 @@ TEST_F(PostgresFaultTest, RestartUnderLoadFailsInFlightFramesUnavailableAndLoses
   auto store = FreshStoreOptions("postgres", "restart");
   ASSERT_TRUE(store.ok()) << store.status();
   RubidProcess rubid;
-  std::vector<std::string> flags = {"--model-dir", model_, "--faces", "true", "--faceapi-dir",
-                                    FaceApiDir().string(), "--face-workers", "2", "--log-level",
-                                    "warn", "--max-clock-skew", "100000000"};
+  std::vector<std::string> flags = {
+      "--model-dir",    model_, "--faces",     "true", "--faceapi-dir",    FaceApiDir().string(),
+      "--face-workers", "2",    "--log-level", "warn", "--max-clock-skew", "100000000"};
   for (const std::string& f : RubidStoreFlags(*store)) flags.push_back(f);
   rubid.Start(flags);
   ASSERT_GT(rubid.port(), 0);
@@ -198,9 +198,10 @@ TEST_F(PostgresFaultTest, RestartUnderLoadFailsInFlightFramesUnavailableAndLoses
       ++checked;
     }
   }
-  std::printf("%zu frames, %zu failed during the restart (all UNAVAILABLE), %zu acknowledged "
-              "sightings present\n",
-              outcomes.size(), failed, checked);
+  std::printf(
+      "%zu frames, %zu failed during the restart (all UNAVAILABLE), %zu acknowledged "
+      "sightings present\n",
+      outcomes.size(), failed, checked);
 }
 
 }  // namespace

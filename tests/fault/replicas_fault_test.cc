@@ -58,7 +58,7 @@ class Cluster {
     const std::string model = WriteTestModel(tmp_).string();
     for (auto& r : replicas_) {
       r = std::make_unique<RubidProcess>();
-      std::vector<std::string> flags = {"--model-dir", model, "--log-level", "warn",
+      std::vector<std::string> flags = {"--model-dir",      model,      "--log-level", "warn",
                                         "--max-clock-skew", "100000000"};
       if (faces) {
         flags.insert(flags.end(), {"--faces", "true", "--faceapi-dir", FaceApiDir().string(),
@@ -143,7 +143,8 @@ struct Reads {
 };
 
 Reads ReadAnalytics(const std::string& target, const std::string& room) {
-  auto analytics = v1::Analytics::NewStub(grpc::CreateChannel(target, grpc::InsecureChannelCredentials()));
+  auto analytics =
+      v1::Analytics::NewStub(grpc::CreateChannel(target, grpc::InsecureChannelCredentials()));
   Reads r;
   v1::GetRubiGramRequest greq;
   greq.set_classroom_id(room);
@@ -195,7 +196,8 @@ TEST_F(ReplicasTest, StudyThroughTheBalancerEqualsASingleSqliteRubid) {
     std::ifstream in(study / "session.yaml");
     std::string l;
     while (std::getline(in, l)) {
-      if (l.rfind("classroom:", 0) == 0) return std::string(absl::StripAsciiWhitespace(l.substr(10)));
+      if (l.rfind("classroom:", 0) == 0)
+        return std::string(absl::StripAsciiWhitespace(l.substr(10)));
     }
     return std::string();
   }();
@@ -274,7 +276,8 @@ TEST_F(ReplicasTest, EnrolmentOnOneReplicaIsRecognisedByTheOtherWithinTheRefresh
     bool known = false;
     for (const auto& f : a.faces()) known |= f.identity().person_id() == ann.person_id();
     if (known) {
-      seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - enrolled_at).count();
+      seconds =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - enrolled_at).count();
       break;
     }
   }
@@ -378,7 +381,8 @@ TEST_F(ReplicasTest, ConcurrentEpisodesStickToTheirReplicaAndDieOnlyWithIt) {
   }
   // Both replicas held some of them.
   for (int r = 0; r < 2; ++r) {
-    EXPECT_GT(Served(cluster.replica(r), "StartEpisode") - started_before[r], 10) << "replica " << r;
+    EXPECT_GT(Served(cluster.replica(r), "StartEpisode") - started_before[r], 10)
+        << "replica " << r;
   }
 
   // Again, and replica 2 is SIGKILLed once every episode made its first step.

@@ -22,8 +22,8 @@
 #include "rubi/v1/analytics.grpc.pb.h"
 #include "rubi/v1/classroom.grpc.pb.h"
 #include "server/store/store.h"
-#include "tests/support/store_backends.h"
 #include "tests/server/face_test_util.h"
+#include "tests/support/store_backends.h"
 
 namespace rubi::testing {
 namespace {
@@ -51,9 +51,9 @@ class SightingKillTest : public ::testing::TestWithParam<std::string> {
   }
 
   void StartRubid(RubidProcess& p) {
-    std::vector<std::string> flags = {"--model-dir",   model_, "--faces", "true", "--faceapi-dir",
-                                      FaceApiDir().string(), "--face-workers", "2", "--log-level",
-                                      "warn"};
+    std::vector<std::string> flags = {
+        "--model-dir",         model_,           "--faces", "true",        "--faceapi-dir",
+        FaceApiDir().string(), "--face-workers", "2",       "--log-level", "warn"};
     for (const std::string& f : RubidStoreFlags(store_)) flags.push_back(f);
     p.Start(flags);
   }

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
 #include "gmock/gmock.h"
@@ -156,7 +157,8 @@ TEST_F(ClassroomBadInputTest, UnknownClassroomAndActivityIds) {
   EXPECT_THAT(s.error_message(), HasSubstr("activity 'a_999' not found"));
   s = End("bus-song", 10);
   EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_THAT(s.error_message(), HasSubstr("activity_id \"bus-song\" is not an activity id (a_<number>)"));
+  EXPECT_THAT(s.error_message(),
+              HasSubstr("activity_id \"bus-song\" is not an activity id (a_<number>)"));
 
   v1::GetRubiGramRequest rg;
   rg.set_classroom_id("no-such-room");
@@ -281,6 +283,52 @@ TEST_F(ClassroomBadInputTest, RatingsWrongLengthAndTies) {
   for (int c = 0; c < tied.channels_size(); ++c) {
     EXPECT_DOUBLE_EQ(tied.channels(c).vs_mean().r(), averaged.channels(c).vs_mean().r());
   }
+}
+
+// Every Classroom and Analytics method is counted in /metrics, by status code.
+TEST_F(ClassroomBadInputTest, EveryClassroomAndAnalyticsMethodHasRequestMetrics) {
+  std::string id;
+  ASSERT_TRUE(Start(kRoom, "rubi-1", "Bus Song", 0, &id).ok());
+  EXPECT_EQ(End("bus-song", 10).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  auto call = [&](auto method, auto request, auto* response) {
+    grpc::ClientContext ctx;
+    testing::SetDeadline(&ctx);
+    request.set_classroom_id(kRoom);
+    return method(&ctx, request, response);
+  };
+  v1::ListActivitiesResponse listed;
+  EXPECT_TRUE(call([&](auto* c, auto& r, auto* o) { return classroom_->ListActivities(c, r, o); },
+                   v1::ListActivitiesRequest(), &listed)
+                  .ok());
+  v1::RubiGram gram;
+  EXPECT_TRUE(call([&](auto* c, auto& r, auto* o) { return analytics_->GetRubiGram(c, r, o); },
+                   v1::GetRubiGramRequest(), &gram)
+                  .ok());
+  v1::ActivityPreferences prefs;
+  EXPECT_TRUE(
+      call([&](auto* c, auto& r, auto* o) { return analytics_->GetActivityPreferences(c, r, o); },
+           v1::GetActivityPreferencesRequest(), &prefs)
+          .ok());
+  v1::RatingsComparison cmp;
+  call([&](auto* c, auto& r, auto* o) { return analytics_->CompareWithRatings(c, r, o); },
+       v1::CompareWithRatingsRequest(), &cmp);
+  v1::ExpressionTimeline timeline;
+  EXPECT_EQ(
+      call([&](auto* c, auto& r, auto* o) { return analytics_->GetExpressionTimeline(c, r, o); },
+           v1::GetExpressionTimelineRequest(), &timeline)
+          .error_code(),
+      grpc::StatusCode::INVALID_ARGUMENT);  // no activity_name
+  const std::string metrics = testing::HttpGet(rubid_.metrics_port(), "/metrics");
+  for (const char* method :
+       {"StartActivity", "EndActivity", "ListActivities", "GetRubiGram", "GetActivityPreferences",
+        "CompareWithRatings", "GetExpressionTimeline"}) {
+    EXPECT_THAT(metrics, HasSubstr(absl::StrCat("rubi_rpc_duration_seconds_count{method=\"", method,
+                                                "\"} 1")))
+        << method;
+  }
+  EXPECT_THAT(metrics, HasSubstr("rubi_rpc_requests_total{code=\"OK\",method=\"GetRubiGram\"} 1"));
+  EXPECT_THAT(metrics, HasSubstr("rubi_rpc_requests_total{code=\"INVALID_ARGUMENT\",method="
+                                 "\"EndActivity\"} 1"));
 }
 
 }  // namespace

@@ -9,6 +9,7 @@
 #include "absl/strings/str_format.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "server/store/sqlite_store.h"
 #include "tests/server/face_test_util.h"
 
 namespace rubi::testing {

@@ -94,7 +94,7 @@ TEST_F(PerceptionTest, DemoPhotoFacesHaveSevenChannelsSummingToOne) {
   // Each face is a durable sighting carrying the frame's metadata.
   auto id = server::ParseSightingId(out.faces(0).sighting_id(), "sighting_id");
   ASSERT_TRUE(id.ok());
-  auto rec = server_->face_store().GetSighting(*id);
+  auto rec = server_->data_store().GetSighting(*id);
   ASSERT_TRUE(rec.ok()) << rec.status();
   EXPECT_EQ(rec->classroom, "room-demo");
   EXPECT_EQ(rec->robot, "rubi-1");
@@ -103,7 +103,7 @@ TEST_F(PerceptionTest, DemoPhotoFacesHaveSevenChannelsSummingToOne) {
   EXPECT_FLOAT_EQ(rec->expressions[3], out.faces(0).expressions().joy());
   EXPECT_FLOAT_EQ(rec->box[2], out.faces(0).box().width());
   EXPECT_TRUE(rec->feature.empty()) << "an unknown face's descriptor is kept only with "
-                                        "faces.cluster_unknown";
+                                       "faces.cluster_unknown";
   EXPECT_TRUE(rec->thumbnail.empty()) << "thumbnails are off by default";
 
   std::string metrics = server_->metrics().Scrape();
@@ -260,7 +260,7 @@ TEST(PerceptionPrivacyTest, NoFilesBesidesTheDatabase) {
         stub->AnalyzeFrame(&ctx, MakeFrame(Encoded(ReadFile(DemoDir() / "sample1.jpg"))), &out)
             .ok());
     ASSERT_GE(out.faces_size(), 1);
-    auto rec = server->face_store().GetSighting(
+    auto rec = server->data_store().GetSighting(
         *server::ParseSightingId(out.faces(0).sighting_id(), "id"));
     ASSERT_TRUE(rec.ok());
     if (thumbnails) {

@@ -178,7 +178,7 @@ TEST_F(StreamTest, ConcurrentStreamsAndCallsEachGetTheirOwnCommittedSightings) {
       auto id = server::ParseSightingId(face.sighting_id(), "sighting_id");
       ASSERT_TRUE(id.ok()) << id.status();
       // Answered only after the commit: the sighting is in the store.
-      auto stored = server_->face_store().GetSighting(*id);
+      auto stored = server_->data_store().GetSighting(*id);
       ASSERT_TRUE(stored.ok()) << stored.status();
       EXPECT_EQ(stored->camera, camera);
       EXPECT_EQ(stored->classroom, "stream-room");

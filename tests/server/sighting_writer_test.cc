@@ -1,6 +1,8 @@
 // The writer alone (server/store/sighting_writer.h, a scripted commit): group
 // commit, batch limits and failures reaching every waiter. The store backends'
 // own suite is tests/server/store_test.cc.
+#include "server/store/sighting_writer.h"
+
 #include <string>
 #include <vector>
 
@@ -9,7 +11,6 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "server/store/records.h"
-#include "server/store/sighting_writer.h"
 
 namespace rubi::server {
 namespace {

@@ -6,6 +6,8 @@
 // sightings and against a model of what the test wrote (after relabels and
 // deletions), activities, the analytics reads, unknown faces, enrolment
 // versions, and a schema newer than the binary.
+#include "server/store/store.h"
+
 #include <atomic>
 #include <map>
 #include <random>
@@ -20,7 +22,6 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "server/store/sqlite_store.h"
-#include "server/store/store.h"
 #include "tests/support/store_backends.h"
 
 namespace rubi::server {
@@ -484,8 +485,8 @@ TEST_P(StoreTest, UnknownFacesAreKeptOnlyWhenAskedAndLabelledInOneGo) {
   LabelTarget target;
   target.name = "dan";
   target.role = "toddler";
-  auto labelled = store_->LabelUnknownSightings("room", {(*ids)[0], (*ids)[1]}, target, "deep",
-                                                5, At(10));
+  auto labelled =
+      store_->LabelUnknownSightings("room", {(*ids)[0], (*ids)[1]}, target, "deep", 5, At(10));
   ASSERT_TRUE(labelled.ok()) << labelled.status();
   EXPECT_TRUE(labelled->created);
   EXPECT_EQ(labelled->relabelled, 2);
@@ -495,8 +496,7 @@ TEST_P(StoreTest, UnknownFacesAreKeptOnlyWhenAskedAndLabelledInOneGo) {
   EXPECT_EQ(*store_->CountUnknownFaces(), 0);
   auto again = store_->LabelUnknownSightings("room", {(*ids)[0]}, target, "deep", 5, At(11));
   EXPECT_EQ(again.status().code(), absl::StatusCode::kFailedPrecondition);
-  auto elsewhere =
-      store_->LabelUnknownSightings("other", {(*ids)[2]}, target, "deep", 5, At(11));
+  auto elsewhere = store_->LabelUnknownSightings("other", {(*ids)[2]}, target, "deep", 5, At(11));
   EXPECT_EQ(elsewhere.status().code(), absl::StatusCode::kInvalidArgument);
 
   SightingRecord late = Row(std::nullopt, "a_1", 50);
@@ -544,15 +544,15 @@ TEST(SqliteStoreMigrationTest, VersionThreeBackfillsThePresenceOfExistingSightin
   for (int64_t t : {5, 9, 7, 1}) {
     const std::string person = t == 7 ? "NULL" : std::to_string(ann);
     const std::string activity = t == 1 ? "" : "a_1";
-    ASSERT_TRUE(testing::ExecRawSql(
-                    *options,
-                    absl::StrCat("INSERT INTO sightings (person_id, classroom, robot, camera, "
-                                 "capture_time, activity_id, box_x, box_y, box_w, box_h, "
-                                 "identity_confidence, anger, disgust, fear, joy, sadness, "
-                                 "surprise, neutral, pipeline) VALUES (",
-                                 person, ", 'room', 'r1', 'cam', ", Us(t), ", '", activity,
-                                 "', 0, 0, 1, 1, 1, 0, 0, 0, 0, 0, 0, 1, 'deep')"))
-                    .ok());
+    ASSERT_TRUE(
+        testing::ExecRawSql(
+            *options, absl::StrCat("INSERT INTO sightings (person_id, classroom, robot, camera, "
+                                   "capture_time, activity_id, box_x, box_y, box_w, box_h, "
+                                   "identity_confidence, anger, disgust, fear, joy, sadness, "
+                                   "surprise, neutral, pipeline) VALUES (",
+                                   person, ", 'room', 'r1', 'cam', ", Us(t), ", '", activity,
+                                   "', 0, 0, 1, 1, 1, 0, 0, 0, 0, 0, 0, 1, 'deep')"))
+            .ok());
   }
   auto store = OpenStore(*options);
   ASSERT_TRUE(store.ok()) << store.status();

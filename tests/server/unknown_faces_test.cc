@@ -1,5 +1,5 @@
 // Naming unknown faces (docs/faces.md, "Naming unknown faces"):
-//   - FaceStore: unknown_faces rows written in their sighting's savepoint only
+//   - the store: unknown_faces rows written in their sighting's savepoint only
 //     when asked, rolled back with a failing frame, removed by a relabel
 //     (trigger), a sighting deletion (CASCADE) and the retention purge.
 //   - rubid with faces.cluster_unknown on: two enrolled ORL people, three

@@ -153,6 +153,15 @@ TEST_F(PostgresServerTest, StopStartAndKillKeepCommittedRows) {
   auto rows = pg_->Execute("crash", "SELECT count(*), sum(x) FROM t");
   ASSERT_TRUE(rows.ok()) << rows.status();
   EXPECT_EQ(*rows, (std::vector<std::vector<std::string>>{{"2", "3"}}));
+
+  // Restart() after a crash is a plain start.
+  ASSERT_TRUE(pg_->Kill().ok());
+  {
+    absl::Status s = pg_->Restart();
+    ASSERT_TRUE(s.ok()) << s;
+  }
+  EXPECT_TRUE(pg_->running());
+  EXPECT_TRUE(Conn(*pg_, "crash").ok());
 }
 
 TEST(PostgresServerStopTest, StopRemovesTheDirectory) {
