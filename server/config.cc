@@ -3,11 +3,11 @@
 #include <cmath>
 #include <exception>
 #include <fstream>
+#include <regex>
 #include <set>
 #include <sstream>
 
 #include "CLI/CLI.hpp"
-#include "absl/strings/match.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "models/aor/episode.h"
@@ -141,6 +141,13 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
 }
 
 }  // namespace
+
+bool DsnHasPassword(const std::string& dsn) {
+  // keyword=value form: a "password" keyword; URI form: user:password@host.
+  static const std::regex kKeyword(R"((^|\s)password\s*=)");
+  static const std::regex kUri(R"(^postgres(ql)?://[^/@?]*:[^/@?]*@)");
+  return std::regex_search(dsn, kKeyword) || std::regex_search(dsn, kUri);
+}
 
 std::optional<int> ParseFlags(int argc, char** argv, Flags* flags) {
   CLI::App app{"rubid: the rubi perception daemon (active object recognition over gRPC)"};
@@ -360,7 +367,7 @@ absl::Status ValidateConfig(const Config& c) {
         "store.backend is postgres but store.postgres.dsn (--postgres-dsn) is empty; give a "
         "libpq connection string such as \"host=db.school.lan port=5432 dbname=rubi user=rubi\"");
   }
-  if (c.store_backend == "postgres" && absl::StrContains(c.postgres_dsn, "password")) {
+  if (c.store_backend == "postgres" && DsnHasPassword(c.postgres_dsn)) {
     return bad(
         "store.postgres.dsn must not contain the password (it would reach process listings and "
         "logs); put it in a file named by store.postgres.password_file");

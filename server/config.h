@@ -110,6 +110,10 @@ absl::Status ValidateAuthExposure(const Config& config);
 // `listen` is not loopback and TLS is off. RubidServer::Start logs a warning.
 bool TokensInClear(const Config& config);
 
+// True when a libpq connection string carries a password (a `password=`
+// keyword, or user:password@ in a URI); rubid refuses such a dsn.
+bool DsnHasPassword(const std::string& dsn);
+
 // One line for the startup log.
 std::string ConfigSummary(const Config& config);
 

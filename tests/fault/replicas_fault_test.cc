@@ -24,10 +24,10 @@
 #include <regex>
 #include <thread>
 
-#include "absl/strings/ascii.h"
 #include "client/rubi_client.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
 #include "rubi/v1/analytics.grpc.pb.h"
 #include "tests/server/face_test_util.h"
 #include "tests/support/haproxy_server.h"
@@ -190,17 +190,10 @@ TEST_F(ReplicasTest, StudyThroughTheBalancerEqualsASingleSqliteRubid) {
   if (HasFatalFailure()) return;
   const fs::path study = cluster.replica(0).dir() / "study";
   RunCommandOrFail(RobotSim().string() + " make-study --shared " + shared.string() + " --out " +
-                   study.string() + " --seed 11 --children 6 --trials 2 --frames-per-child 1");
+                   study.string() + " --seed 11 --children 8 --trials 2 --frames-per-child 1");
   const std::string script = (study / "session.yaml").string();
-  const std::string room = [&] {
-    std::ifstream in(study / "session.yaml");
-    std::string l;
-    while (std::getline(in, l)) {
-      if (l.rfind("classroom:", 0) == 0)
-        return std::string(absl::StripAsciiWhitespace(l.substr(10)));
-    }
-    return std::string();
-  }();
+  const std::string room =
+      nlohmann::json::parse(std::ifstream(study / "truth.json"))["classroom"].get<std::string>();
   ASSERT_FALSE(room.empty());
 
   // Enrol first, then let every replica's identity cache catch up (the
@@ -239,45 +232,60 @@ TEST_F(ReplicasTest, StudyThroughTheBalancerEqualsASingleSqliteRubid) {
 
 TEST_F(ReplicasTest, EnrolmentOnOneReplicaIsRecognisedByTheOtherWithinTheRefresh) {
   RUBI_SKIP_WITHOUT_FACE_MODELS();
+  if (OrlImage(1, 1).empty()) GTEST_SKIP() << "no ORL faces under " << OrlDir();
   Cluster cluster;
   cluster.Start("enrol", /*faces=*/true);
   if (HasFatalFailure()) return;
-  const std::string photo = ReadFile(DemoDir() / "sample2.jpg");
-  auto perception_b = v1::Perception::NewStub(Channel(cluster.replica(1).port()));
-  auto analyze_b = [&](v1::FrameAnalysis* a) {
+  // ORL persons 3 and 4 enrolled from crops 1-5 through A; B is asked about
+  // a later crop of person 3 that A recognises.
+  auto frame = [](int crop) { return MakeFrame(Raw(InCanvas(OrlImage(3, crop))), "refresh-room"); };
+  auto analyze = [&](int replica, int crop, v1::FrameAnalysis* a) {
+    auto stub = v1::Perception::NewStub(Channel(cluster.replica(replica).port()));
     grpc::ClientContext ctx;
     SetDeadline(&ctx, 30);
-    return perception_b->AnalyzeFrame(&ctx, MakeFrame(Encoded(photo), "refresh-room"), a);
+    return stub->AnalyzeFrame(&ctx, frame(crop), a);
   };
   // B has the classroom cached (nobody enrolled: every face unknown).
   v1::FrameAnalysis before;
-  ASSERT_TRUE(analyze_b(&before).ok());
+  grpc::Status first = analyze(1, 8, &before);
+  ASSERT_TRUE(first.ok()) << first.error_message();
   ASSERT_GT(before.faces_size(), 0);
   for (const auto& f : before.faces()) EXPECT_FALSE(f.identity().known());
 
   auto people_a = v1::People::NewStub(Channel(cluster.replica(0).port()));
-  v1::EnrollPersonRequest enroll;
-  enroll.set_classroom_id("refresh-room");
-  enroll.set_name("Ann");
-  enroll.set_role(v1::ROLE_TODDLER);
-  *enroll.add_images()->mutable_image() = Encoded(photo);
   v1::Person ann;
-  {
+  for (int person : {3, 4}) {
+    v1::EnrollPersonRequest enroll;
+    enroll.set_classroom_id("refresh-room");
+    enroll.set_name(absl::StrCat("orl-s", person));
+    enroll.set_role(v1::ROLE_TODDLER);
+    for (int i = 1; i <= 5; ++i) {
+      v1::EnrollmentImage* img = enroll.add_images();
+      *img->mutable_image() = Raw(OrlImage(person, i));
+      img->set_is_face_crop(true);
+    }
+    v1::Person p;
     grpc::ClientContext ctx;
     SetDeadline(&ctx, 60);
-    grpc::Status s = people_a->EnrollPerson(&ctx, enroll, &ann);
+    grpc::Status s = people_a->EnrollPerson(&ctx, enroll, &p);
     ASSERT_TRUE(s.ok()) << s.error_message();
+    if (person == 3) ann = p;
   }
   const auto enrolled_at = std::chrono::steady_clock::now();
+  // A crop replica A, which served the enrolments, recognises at once.
+  int crop = 0;
+  for (int i = 6; i <= 10 && crop == 0; ++i) {
+    v1::FrameAnalysis a;
+    ASSERT_TRUE(analyze(0, i, &a).ok());
+    if (a.faces_size() == 1 && a.faces(0).identity().person_id() == ann.person_id()) crop = i;
+  }
+  ASSERT_NE(crop, 0) << "replica A recognises none of s3's crops 6-10";
   double seconds = -1;
   while (std::chrono::steady_clock::now() - enrolled_at < std::chrono::seconds(10)) {
     v1::FrameAnalysis a;
-    ASSERT_TRUE(analyze_b(&a).ok());
-    bool known = false;
-    for (const auto& f : a.faces()) known |= f.identity().person_id() == ann.person_id();
-    if (known) {
-      seconds =
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - enrolled_at).count();
+    ASSERT_TRUE(analyze(1, crop, &a).ok());
+    if (a.faces_size() == 1 && a.faces(0).identity().person_id() == ann.person_id()) {
+      seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - enrolled_at).count();
       break;
     }
   }

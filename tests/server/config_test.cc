@@ -234,5 +234,44 @@ TEST(ConfigTest, ExampleConfigParses) {
   EXPECT_FALSE(TokensInClear(*c));
 }
 
+TEST(ConfigTest, StoreBackendKeysAndThePasswordRule) {
+  auto c = ParseConfigYaml(
+      "models: [models/sim]\nstore:\n  backend: postgres\n  identity_refresh_seconds: 0.5\n"
+      "  postgres:\n"
+      "    dsn: \"host=db port=5432 dbname=rubi user=rubi\"\n"
+      "    password_file: /etc/rubi/pg\n    pool_size: 8\n",
+      "test.yaml");
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->store_backend, "postgres");
+  EXPECT_EQ(c->postgres_dsn, "host=db port=5432 dbname=rubi user=rubi");
+  EXPECT_EQ(c->postgres_password_file, "/etc/rubi/pg");
+  EXPECT_EQ(c->postgres_pool_size, 8);
+  EXPECT_DOUBLE_EQ(c->identity_refresh_seconds, 0.5);
+  EXPECT_TRUE(ValidateConfig(*c).ok());
+  EXPECT_THAT(ConfigSummary(*c), HasSubstr("postgres (host=db"));
+
+  auto typo = ParseConfigYaml("store:\n  postgres:\n    passwd: x\n", "test.yaml");
+  EXPECT_THAT(typo.status().message(), HasSubstr("store.postgres.passwd"));
+
+  Config bad = *c;
+  bad.postgres_dsn = "";
+  EXPECT_THAT(ValidateConfig(bad).message(), HasSubstr("store.postgres.dsn"));
+  bad = *c;
+  bad.store_backend = "mysql";
+  EXPECT_THAT(ValidateConfig(bad).message(), HasSubstr("is not one of sqlite, postgres"));
+  bad = *c;
+  bad.postgres_pool_size = 0;
+  EXPECT_THAT(ValidateConfig(bad).message(), HasSubstr("pool_size"));
+
+  EXPECT_TRUE(DsnHasPassword("host=db password=secret"));
+  EXPECT_TRUE(DsnHasPassword("password = secret host=db"));
+  EXPECT_TRUE(DsnHasPassword("postgresql://rubi:secret@db/rubi"));
+  EXPECT_FALSE(DsnHasPassword("host=db dbname=wrong_password user=rubi"));
+  EXPECT_FALSE(DsnHasPassword("postgresql://rubi@db/rubi"));
+  bad = *c;
+  bad.postgres_dsn = "host=db password=secret";
+  EXPECT_THAT(ValidateConfig(bad).message(), HasSubstr("must not contain the password"));
+}
+
 }  // namespace
 }  // namespace rubi::server
