@@ -9,6 +9,6 @@ foreach(src ${RUBI_FAULT_TESTS})
     GTest::gtest_main GTest::gmock)
   target_compile_definitions(${name} PRIVATE RUBI_SHARED_DIR="${RUBI_SHARED_DIR}"
     RUBID_PATH="$<TARGET_FILE:rubid>" RUBI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  add_dependencies(${name} rubid)
+  add_dependencies(${name} rubid rubi-robot-sim)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES LABELS fault TIMEOUT 180)
 endforeach()
