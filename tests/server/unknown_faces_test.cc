@@ -46,7 +46,7 @@ server::SightingRecord UnknownRow(const std::string& classroom, float x, absl::T
 
 // ---- the store -------------------------------------------------------------------
 
-TEST(UnknownFaceStore, RowsFollowTheirSightings) {
+TEST(UnknownFacesInTheStore, RowsFollowTheirSightings) {
   auto store = server::SqliteStore::OpenFile(":memory:");
   ASSERT_TRUE(store.ok()) << store.status();
   server::Store& s = **store;
