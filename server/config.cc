@@ -40,6 +40,7 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   std::vector<std::string> unknown;
   UnknownKeys(root,
               {"listen", "metrics_listen", "port_file", "metrics_port_file", "log_level", "models",
+               "models_dir",
                "episodes", "grpc", "faces", "store", "privacy", "auth", "tls"},
               "", &unknown);
   YAML::Node episodes = root["episodes"];
@@ -92,6 +93,7 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   Read(root, "metrics_port_file", &c.metrics_port_file);
   Read(root, "log_level", &c.log_level);
   if (root["models"]) c.model_dirs = root["models"].as<std::vector<std::string>>();
+  Read(root, "models_dir", &c.models_dir);
   if (episodes) {
     Read(episodes, "idle_timeout_seconds", &c.idle_timeout_seconds);
     Read(episodes, "capacity", &c.max_episodes);
@@ -157,7 +159,10 @@ std::optional<int> ParseFlags(int argc, char** argv, Flags* flags) {
   app.add_option("--metrics-listen", flags->metrics_listen,
                  "Prometheus /metrics address host:port; \"\" disables");
   app.add_option("--model-dir", flags->model_dirs,
-                 "Object model directory (repeatable; replaces the file's `models`)");
+                 "Object model directory (repeatable;
+  app.add_option("--models-dir", flags->models_dir,
+                 "without --model-dir: load every object model directory under this folder "
+                 "(default var/models/aor; none there: no AOR models)"); replaces the file's `models`)");
   app.add_option("--port-file", flags->port_file,
                  "Write the bound gRPC port to this file once serving");
   app.add_option("--metrics-port-file", flags->metrics_port_file,
@@ -252,6 +257,7 @@ absl::StatusOr<Config> BuildConfig(const Flags& flags) {
   if (flags.metrics_port_file) c.metrics_port_file = *flags.metrics_port_file;
   if (flags.log_level) c.log_level = *flags.log_level;
   if (!flags.model_dirs.empty()) c.model_dirs = flags.model_dirs;
+  if (flags.models_dir) c.models_dir = *flags.models_dir;
   if (flags.idle_timeout) c.idle_timeout_seconds = *flags.idle_timeout;
   if (flags.shutdown_grace) c.shutdown_grace_seconds = *flags.shutdown_grace;
   if (flags.max_episodes) c.max_episodes = *flags.max_episodes;
@@ -287,9 +293,6 @@ absl::StatusOr<Config> BuildConfig(const Flags& flags) {
 absl::Status ValidateConfig(const Config& c) {
   auto bad = [](auto&&... args) { return absl::InvalidArgumentError(absl::StrFormat(args...)); };
   if (c.listen.empty()) return bad("listen must be host:port, e.g. 127.0.0.1:50051");
-  if (c.model_dirs.empty()) {
-    return bad("no object models configured: set `models` in the config file or pass --model-dir");
-  }
   if (!(std::isfinite(c.idle_timeout_seconds) && c.idle_timeout_seconds > 0)) {
     return bad("episodes.idle_timeout_seconds (--idle-timeout) must be > 0, got %g",
                c.idle_timeout_seconds);

@@ -21,6 +21,9 @@ struct Config {
   std::string metrics_port_file;                  // metrics port written here once serving
   std::string log_level = "info";
   std::vector<std::string> model_dirs;
+  // When model_dirs is empty: every subfolder of this one holding a
+  // manifest.json is loaded (none there: rubid serves without AOR models).
+  std::string models_dir = "var/models/aor";
   // episodes
   double idle_timeout_seconds = 60.0;
   int64_t max_episodes = 10000;
@@ -73,6 +76,7 @@ struct Flags {
   std::string config_path;
   std::optional<std::string> listen, metrics_listen, port_file, metrics_port_file, log_level;
   std::vector<std::string> model_dirs;  // non-empty replaces the file's list
+  std::optional<std::string> models_dir;
   std::optional<double> idle_timeout, shutdown_grace;
   std::optional<int64_t> max_episodes, max_message_bytes;
   std::optional<std::string> faces_enabled, faceapi_dir, face_detector, face_identity,

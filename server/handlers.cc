@@ -123,6 +123,7 @@ absl::Status Handlers::StartEpisode(const v1::StartEpisodeRequest& req, Access b
                                     v1::StartEpisodeResponse* resp) {
   auto arm = ArmFromProto(req.arm());
   if (!arm.ok()) return arm.status();
+  if (models_->models().empty()) return ModelRegistry::NoModels();
   if (req.model().empty()) {
     return absl::InvalidArgumentError(
         absl::StrFormat("model is required; available models: %s", models_->NameList()));

@@ -41,8 +41,15 @@ int main(int argc, char** argv) {
   spdlog::info("rubid starting: {}", ConfigSummary(*config));
 
   std::vector<std::filesystem::path> dirs(config->model_dirs.begin(), config->model_dirs.end());
+  if (dirs.empty()) dirs = ModelRegistry::ModelDirsUnder(config->models_dir);
   auto models = ModelRegistry::Load(dirs);
   if (!models.ok()) return Fail(models.status());
+  if ((*models)->models().empty()) {
+    spdlog::warn(
+        "no object models (none given with --model-dir / `models`, none under {}): "
+        "rubi.v1.ActiveRecognition answers FAILED_PRECONDITION until one is added",
+        config->models_dir);
+  }
   for (const auto& m : (*models)->models()) {
     spdlog::info("loaded object model \"{}\": {} labels, {} actions, policies [{}], provenance: {}",
                  m->name, m->num_labels(), m->actions.size(), absl::StrJoin(m->PolicyNames(), ", "),

@@ -1,5 +1,6 @@
 #include "server/model_registry.h"
 
+#include <algorithm>
 #include <utility>
 
 #include "absl/container/flat_hash_map.h"
@@ -10,6 +11,19 @@ namespace rubi::server {
 namespace {
 constexpr char kClassifierFile[] = "observation_classifier.json";
 }  // namespace
+
+std::vector<std::filesystem::path> ModelRegistry::ModelDirsUnder(
+    const std::filesystem::path& parent) {
+  std::vector<std::filesystem::path> out;
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::directory_iterator(parent, ec)) {
+    if (entry.is_directory(ec) && std::filesystem::exists(entry.path() / "manifest.json", ec)) {
+      out.push_back(entry.path());
+    }
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
 
 absl::StatusOr<std::unique_ptr<ModelRegistry>> ModelRegistry::Load(
     const std::vector<std::filesystem::path>& dirs) {
@@ -92,9 +106,17 @@ absl::StatusOr<std::shared_ptr<const aor::ObjectModel>> ModelRegistry::Find(
   for (const auto& m : models_) {
     if (m->name == name) return m;
   }
+  if (models_.empty()) return NoModels();
   std::string shown(name.substr(0, 64));
   return absl::NotFoundError(
       absl::StrFormat("no object model \"%s\"; available models: %s", shown, NameList()));
+}
+
+absl::Status ModelRegistry::NoModels() {
+  return absl::FailedPreconditionError(
+      "no object models are loaded, so active recognition is off: train one (rubi-train all "
+      "--coil DIR --out DIR, docs/aor-learning.md) and start rubid with --model-dir DIR, or put "
+      "the model directory under var/models/aor (models_dir)");
 }
 
 std::string ModelRegistry::NameList() const {

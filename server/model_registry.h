@@ -23,7 +23,12 @@ namespace rubi::server {
 
 class ModelRegistry {
  public:
-  // Loads every directory with LoadObjectModel, in order.
+  // The subfolders of `parent` holding a manifest.json (object model
+  // directories), sorted by name; none when `parent` does not exist.
+  static std::vector<std::filesystem::path> ModelDirsUnder(const std::filesystem::path& parent);
+  // Loads every directory with LoadObjectModel, in order. No directories is
+  // valid: rubid then serves faces and analytics, and ActiveRecognition
+  // answers FAILED_PRECONDITION saying how to add a model.
   static absl::StatusOr<std::unique_ptr<ModelRegistry>> Load(
       const std::vector<std::filesystem::path>& dirs);
   // For tests and embedders that build models in memory.
@@ -41,6 +46,8 @@ class ModelRegistry {
   const aor::learn::ObservationModelRuntime* ImageModel(std::string_view name) const;
   // "a, b, c" (or "none").
   std::string NameList() const;
+  // FAILED_PRECONDITION saying how to add a model (no model is loaded).
+  static absl::Status NoModels();
 
  private:
   ModelRegistry() = default;

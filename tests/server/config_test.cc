@@ -74,8 +74,9 @@ TEST(ConfigTest, FlagsOverrideAndValidate) {
   EXPECT_THAT(BuildConfig(flags).status().message(),
               HasSubstr("grpc.max_message_bytes (--max-message-bytes) must be in"));
   flags.max_message_bytes.reset();
+  // Object models are optional (rubid then serves faces and analytics only).
   flags.model_dirs.clear();
-  EXPECT_THAT(BuildConfig(flags).status().message(), HasSubstr("no object models configured"));
+  EXPECT_TRUE(BuildConfig(flags).ok());
 }
 
 TEST(ConfigTest, FaceNetBackendIsReadAndChecked) {

@@ -147,5 +147,35 @@ TEST_F(RubidTest, HelpExitsZero) {
   EXPECT_THAT(rubid.Stderr(), HasSubstr("--max-message-bytes"));
 }
 
+// Object models are optional: without any, rubid serves the rest and
+// ActiveRecognition says how to add one; models under --models-dir are
+// picked up without --model-dir.
+TEST_F(RubidTest, StartsWithoutObjectModelsAndPicksUpTheModelsFolder) {
+  RubidProcess bare;
+  ASSERT_NO_FATAL_FAILURE(bare.Start({"--models-dir", (models_ / "empty").string()}));
+  EXPECT_THAT(bare.Stderr(), HasSubstr("no object models"));
+  client::ClientOptions o;
+  o.target = "127.0.0.1:" + std::to_string(bare.port());
+  client::RubiClient c(o);
+  v1::StartEpisodeRequest req;
+  req.set_arm(v1::ARM_RIGHT);
+  req.set_model("test");
+  auto started = c.StartEpisode(req);
+  EXPECT_EQ(started.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(started.status().message(), HasSubstr("no object models are loaded"));
+  EXPECT_THAT(started.status().message(), HasSubstr("--model-dir"));
+  auto health = c.Health("");
+  ASSERT_TRUE(health.ok()) << health.status();
+
+  WriteTestModel(models_ / "found");
+  RubidProcess found;
+  ASSERT_NO_FATAL_FAILURE(found.Start({"--models-dir", (models_ / "found").string()}));
+  client::ClientOptions f;
+  f.target = "127.0.0.1:" + std::to_string(found.port());
+  client::RubiClient fc(f);
+  auto ok = fc.StartEpisode(req);
+  EXPECT_TRUE(ok.ok()) << ok.status();
+}
+
 }  // namespace
 }  // namespace rubi::testing
