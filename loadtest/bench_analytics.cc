@@ -43,8 +43,6 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "grpcpp/grpcpp.h"
-#include "models/aor/object_model.h"
-#include "models/aor/sim.h"
 #include "rubi/v1/analytics.grpc.pb.h"
 #include "server/store/store.h"
 #include "tests/support/postgres_server.h"
@@ -280,22 +278,6 @@ int main(int argc, char** argv) {
                 static_cast<long long>(activities), people, Seconds(f0, Clock::now()));
   }
 
-  // A tiny object model: rubid refuses to start without one.
-  rubi::aor::SimOptions sim;
-  sim.num_objects = 4;
-  sim.train_tracks_per_arm = 1;
-  sim.test_tracks_per_arm = 1;
-  sim.fit_dirichlet = false;
-  sim.model_name = "bench";
-  auto world = rubi::aor::GenerateSimWorld(sim);
-  if (!world.ok()) return Fail(world.status());
-  auto model = rubi::aor::BuildSimModel(*world, sim);
-  if (!model.ok()) return Fail(model.status());
-  const std::string model_dir = work_dir + "/bench-model";
-  if (auto s = rubi::aor::SaveObjectModel(*model, model_dir, "bench model\n"); !s.ok()) {
-    return Fail(s);
-  }
-
   const std::string port_file = work_dir + "/port";
   fs::remove(port_file);
   pid_t pid = fork();
@@ -303,9 +285,18 @@ int main(int argc, char** argv) {
     int log = open((work_dir + "/rubid.log").c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     dup2(log, 1);
     dup2(log, 2);
-    std::vector<std::string> args = {rubid,     "--listen",    "127.0.0.1:0", "--port-file",
-                                     port_file, "--model-dir", model_dir,     "--faces",
-                                     "false",   "--log-level", "warn"};
+    // No object models: the bench needs analytics only.
+    std::vector<std::string> args = {rubid,
+                                     "--listen",
+                                     "127.0.0.1:0",
+                                     "--port-file",
+                                     port_file,
+                                     "--models-dir",
+                                     work_dir + "/no-models",
+                                     "--faces",
+                                     "false",
+                                     "--log-level",
+                                     "warn"};
     if (backend == "sqlite") {
       args.insert(args.end(), {"--store", big->sqlite_path});
     } else {

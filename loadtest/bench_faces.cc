@@ -87,7 +87,8 @@ int main(int argc, char** argv) {
   repo = fs::absolute(repo).string();
   if (!node_dir.empty()) node_dir = fs::absolute(node_dir).string();
 
-  // rubid refuses to start without an object model (AOR); a tiny simulated one will do.
+  // rubid needs no object model for faces; a tiny simulated one keeps it as a classroom runs it
+  // (active recognition on).
   aor::SimOptions sim;
   sim.num_objects = 4;
   sim.train_tracks_per_arm = 2;

@@ -40,8 +40,7 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   std::vector<std::string> unknown;
   UnknownKeys(root,
               {"listen", "metrics_listen", "port_file", "metrics_port_file", "log_level", "models",
-               "models_dir",
-               "episodes", "grpc", "faces", "store", "privacy", "auth", "tls"},
+               "models_dir", "episodes", "grpc", "faces", "store", "privacy", "auth", "tls"},
               "", &unknown);
   YAML::Node episodes = root["episodes"];
   if (episodes && episodes.IsMap()) {
