@@ -37,11 +37,11 @@ add_dependencies(rubi-bench-faces rubid)
 
 # rubi-bench-analytics: GetRubiGram over 1,000,000 sightings via a real rubid, and durable ingest.
 # --backend postgres starts a private PostgreSQL with the tests' harness
-# (tests/support/postgres_server.h).
+# (tests/support/store_backends.h).
 add_executable(rubi-bench-analytics bench_analytics.cc)
 target_include_directories(rubi-bench-analytics PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(rubi-bench-analytics PRIVATE rubi_server rubi_models rubi_proto
-  rubi_test_support CLI11::CLI11 absl::strings Threads::Threads)
+  rubi_store_test_support CLI11::CLI11 absl::strings Threads::Threads)
 # The bench execs rubid from ../server next to itself by default.
 add_dependencies(rubi-bench-analytics rubid)
 

@@ -29,7 +29,6 @@
 
 #include <algorithm>
 #include <atomic>
-#include <cctype>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -46,6 +45,7 @@
 #include "rubi/v1/analytics.grpc.pb.h"
 #include "server/store/store.h"
 #include "tests/support/postgres_server.h"
+#include "tests/support/store_backends.h"
 
 namespace {
 
@@ -139,31 +139,21 @@ int main(int argc, char** argv) {
   if (backend == "sqlite" && replicas != 1) {
     return Fail(absl::InvalidArgumentError("--replicas > 1 needs --backend postgres"));
   }
-  std::unique_ptr<rubi::testing::PostgresServer> pg;
-  if (backend == "postgres") {
-    auto started = rubi::testing::PostgresServer::Start();
-    if (!started.ok()) return Fail(started.status());
-    pg = *std::move(started);
-    std::printf("PostgreSQL 15 on 127.0.0.1:%d (data in %s)\n", pg->port(), pg->dir().c_str());
-  }
   // A fresh, empty store named `tag`: a file in the work folder, or a new
-  // database on the private server.
+  // database on a private PostgreSQL started on first use and stopped at
+  // exit (tests/support/store_backends.h).
   auto fresh = [&](const std::string& tag) -> absl::StatusOr<rubi::server::StoreOptions> {
+    if (backend == "postgres") return rubi::testing::FreshStoreOptions(backend, tag);
     rubi::server::StoreOptions o;
-    o.backend = backend;
-    if (backend == "sqlite") {
-      o.sqlite_path = absl::StrCat(work_dir, "/", tag, ".db");
-      return o;
-    }
-    std::string db = tag;
-    for (char& c : db) {
-      if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
-    }
-    if (absl::Status st = pg->CreateDatabase(db); !st.ok()) return st;
-    o.postgres_dsn = pg->dsn(db);
-    o.postgres_password_file = pg->password_file();
+    o.sqlite_path = absl::StrCat(work_dir, "/", tag, ".db");
     return o;
   };
+  if (backend == "postgres") {
+    auto pg = rubi::testing::SharedPostgres();
+    if (!pg.ok()) return Fail(pg.status());
+    std::printf("PostgreSQL 15 on 127.0.0.1:%d (data in %s)\n", (*pg)->port(),
+                (*pg)->dir().c_str());
+  }
 
   // ---- (2) durable ingest, first: a fresh store, no big tables yet. Each
   // writer thread stands for one robot's stream: it sends a frame (1 or

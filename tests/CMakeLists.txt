@@ -24,7 +24,8 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(RUBI_LIBPQ REQUIRED IMPORTED_TARGET libpq)
 add_library(rubi_test_support STATIC
   support/postgres_server.cc
-  support/haproxy_server.cc)
+  support/haproxy_server.cc
+  support/process_util.cc)
 target_include_directories(rubi_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(rubi_test_support PUBLIC PkgConfig::RUBI_LIBPQ
   absl::status absl::statusor absl::strings absl::str_format absl::time)

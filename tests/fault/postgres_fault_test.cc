@@ -10,9 +10,6 @@
 //     its committer reconnect) without being restarted.
 // The restart case needs the face-api weights (a frame must have faces to
 // reach the store); it skips without them.
-#include <netinet/in.h>
-#include <sys/socket.h>
-
 #include <atomic>
 #include <map>
 #include <mutex>
@@ -24,6 +21,7 @@
 #include "server/store/store.h"
 #include "tests/server/face_test_util.h"
 #include "tests/support/postgres_server.h"
+#include "tests/support/process_util.h"
 #include "tests/support/store_backends.h"
 
 namespace rubi::testing {
@@ -31,19 +29,6 @@ namespace {
 
 using ::testing::HasSubstr;
 using ::testing::Not;
-
-// A port nothing listens on (bound, then released).
-int FreePort() {
-  int fd = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr));
-  socklen_t len = sizeof(addr);
-  getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len);
-  close(fd);
-  return ntohs(addr.sin_port);
-}
 
 class PostgresFaultTest : public ::testing::Test {
  protected:
@@ -70,7 +55,9 @@ class PostgresFaultTest : public ::testing::Test {
 };
 
 TEST_F(PostgresFaultTest, UnreachableAtStartExitsOneNamingHostPortAndCause) {
-  const int port = FreePort();
+  auto free_port = PickFreeLoopbackPort();
+  ASSERT_TRUE(free_port.ok()) << free_port.status();
+  const int port = *free_port;  // nothing listens there
   RubidProcess rubid;
   auto st = RunToExit(rubid, {"--store-backend", "postgres", "--postgres-dsn",
                               absl::StrCat("host=127.0.0.1 port=", port,

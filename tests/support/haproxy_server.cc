@@ -28,6 +28,7 @@
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
 #include "absl/time/clock.h"
+#include "tests/support/process_util.h"
 
 extern char** environ;
 
@@ -36,35 +37,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-absl::Status ErrnoError(const std::string& what) {
-  return absl::InternalError(absl::StrCat(what, ": ", std::strerror(errno)));
-}
-
-std::string ReadFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
-
 std::string Tail(const std::string& s, size_t max_bytes = 4000) {
   if (s.empty()) return "(empty)";
   return s.size() <= max_bytes ? s : "..." + s.substr(s.size() - max_bytes);
-}
-
-absl::StatusOr<int> PickFreePort() {
-  int fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
-  if (fd < 0) return ErrnoError("socket");
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t len = sizeof(addr);
-  if (bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0 ||
-      getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len) != 0) {
-    absl::Status s = ErrnoError("bind 127.0.0.1:0");
-    close(fd);
-    return s;
-  }
-  close(fd);
-  return static_cast<int>(ntohs(addr.sin_port));
 }
 
 // A connected TCP socket to 127.0.0.1:`port`, or -1.
@@ -209,13 +184,13 @@ absl::StatusOr<std::unique_ptr<HaproxyServer>> HaproxyServer::Start(
   const int attempts = std::max(1, server->options_.port_attempts);
   absl::Status last;
   for (int i = 0; i < attempts; ++i) {
-    absl::StatusOr<int> port = PickFreePort();
+    absl::StatusOr<int> port = PickFreeLoopbackPort();
     if (!port.ok()) return port.status();
     server->port_ = *port;
     server->stats_port_ = 0;
     if (server->options_.stats) {
       do {
-        port = PickFreePort();
+        port = PickFreeLoopbackPort();
         if (!port.ok()) return port.status();
       } while (*port == server->port_);
       server->stats_port_ = *port;
@@ -290,10 +265,10 @@ absl::Status HaproxyServer::StartOnce(bool* address_in_use) {
   }
   if (!WIFEXITED(*check_status) || WEXITSTATUS(*check_status) != 0) {
     return absl::InvalidArgumentError(absl::StrCat(
-        "haproxy -c -f ", config_path_, " rejected the config:\n", Tail(ReadFile(check_log))));
+        "haproxy -c -f ", config_path_, " rejected the config:\n", Tail(ReadWholeFile(check_log))));
   }
 
-  const size_t log_offset = ReadFile(log_path_).size();
+  const size_t log_offset = ReadWholeFile(log_path_).size();
   absl::StatusOr<pid_t> pid =
       Spawn({options_.binary, "-db", "-f", config_path_}, env, dir_, log_path_);
   if (!pid.ok()) return pid.status();
@@ -303,7 +278,7 @@ absl::Status HaproxyServer::StartOnce(bool* address_in_use) {
     int status = 0;
     if (waitpid(pid_, &status, WNOHANG) == pid_) {
       pid_ = -1;
-      const std::string log = ReadFile(log_path_);
+      const std::string log = ReadWholeFile(log_path_);
       const std::string mine = log.size() > log_offset ? log.substr(log_offset) : "";
       *address_in_use = absl::StrContains(mine, "Address already in use");
       return absl::UnavailableError(
@@ -315,7 +290,7 @@ absl::Status HaproxyServer::StartOnce(bool* address_in_use) {
       pid_ = -1;
       return absl::DeadlineExceededError(absl::StrCat(
           "haproxy did not accept connections on 127.0.0.1:", port_, " within ",
-          absl::FormatDuration(options_.start_timeout), ":\n", Tail(ReadFile(log_path_))));
+          absl::FormatDuration(options_.start_timeout), ":\n", Tail(ReadWholeFile(log_path_))));
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
@@ -327,7 +302,7 @@ std::string HaproxyServer::stats_address() const {
   return stats_port_ > 0 ? absl::StrCat("127.0.0.1:", stats_port_) : "";
 }
 
-std::string HaproxyServer::Log() const { return ReadFile(log_path_); }
+std::string HaproxyServer::Log() const { return ReadWholeFile(log_path_); }
 
 absl::StatusOr<std::string> HaproxyServer::StatsCsv() const {
   if (stats_port_ == 0) return absl::FailedPreconditionError("started without a stats listener");

@@ -28,6 +28,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
 #include "absl/time/clock.h"
+#include "tests/support/process_util.h"
 
 extern char** environ;
 
@@ -37,34 +38,6 @@ namespace {
 namespace fs = std::filesystem;
 
 constexpr char kDebianBinDir[] = "/usr/lib/postgresql/15/bin";
-
-absl::Status ErrnoError(const std::string& what) {
-  return absl::InternalError(absl::StrCat(what, ": ", std::strerror(errno)));
-}
-
-std::string ReadFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
-
-// A port that was free on 127.0.0.1 a moment ago (bind port 0, release).
-absl::StatusOr<int> PickFreePort() {
-  int fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
-  if (fd < 0) return ErrnoError("socket");
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  addr.sin_port = 0;
-  socklen_t len = sizeof(addr);
-  if (bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0 ||
-      getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len) != 0) {
-    absl::Status s = ErrnoError("bind 127.0.0.1:0");
-    close(fd);
-    return s;
-  }
-  close(fd);
-  return static_cast<int>(ntohs(addr.sin_port));
-}
 
 // Whether 127.0.0.1:`port` can be bound now (with SO_REUSEADDR, as the
 // postmaster binds it).
@@ -303,7 +276,7 @@ absl::StatusOr<std::unique_ptr<PostgresServer>> PostgresServer::Start(
   const int attempts = std::max(1, server->options_.port_attempts);
   absl::Status last;
   for (int i = 0; i < attempts; ++i) {
-    absl::StatusOr<int> port = PickFreePort();
+    absl::StatusOr<int> port = PickFreeLoopbackPort();
     if (!port.ok()) return port.status();
     server->port_ = *port;
     if (absl::Status s = server->WriteSettings(); !s.ok()) return s;
@@ -497,7 +470,7 @@ absl::Status PostgresServer::StartOnce(bool* address_in_use) {
       }
     }
   }
-  const size_t log_offset = ReadFile(log_path_).size();
+  const size_t log_offset = ReadWholeFile(log_path_).size();
   const int64_t secs = std::max<int64_t>(1, absl::ToInt64Seconds(options_.start_timeout));
   absl::StatusOr<CommandResult> r = RunAsServerUser(
       "pg_ctl", {"-D", data_dir_, "-l", log_path_, "-w", "-t", std::to_string(secs), "-s", "start"},
@@ -505,7 +478,7 @@ absl::Status PostgresServer::StartOnce(bool* address_in_use) {
   if (!r.ok()) return r.status();
   if (r->exit_code == 0) return WaitUntilAccepting(options_.start_timeout);
 
-  const std::string log = ReadFile(log_path_);
+  const std::string log = ReadWholeFile(log_path_);
   const std::string new_log = log.size() > log_offset ? log.substr(log_offset) : "";
   *address_in_use = absl::StrContains(new_log, "Address already in use");
   // A start that timed out may have left a postmaster behind: never let it
@@ -690,7 +663,7 @@ std::vector<pid_t> PostgresServer::ClusterProcesses() const {
 }
 
 std::string PostgresServer::LogTail(size_t max_bytes) const {
-  const std::string log = ReadFile(log_path_);
+  const std::string log = ReadWholeFile(log_path_);
   if (log.empty()) return "(empty)";
   return log.size() <= max_bytes ? log : "..." + log.substr(log.size() - max_bytes);
 }
