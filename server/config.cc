@@ -158,10 +158,10 @@ std::optional<int> ParseFlags(int argc, char** argv, Flags* flags) {
   app.add_option("--metrics-listen", flags->metrics_listen,
                  "Prometheus /metrics address host:port; \"\" disables");
   app.add_option("--model-dir", flags->model_dirs,
-                 "Object model directory (repeatable;
+                 "Object model directory (repeatable; replaces the file's `models`)");
   app.add_option("--models-dir", flags->models_dir,
                  "without --model-dir: load every object model directory under this folder "
-                 "(default var/models/aor; none there: no AOR models)"); replaces the file's `models`)");
+                 "(default var/models/aor; none there: no AOR models)");
   app.add_option("--port-file", flags->port_file,
                  "Write the bound gRPC port to this file once serving");
   app.add_option("--metrics-port-file", flags->metrics_port_file,
