@@ -32,7 +32,7 @@
 namespace rubi::robot_sim {
 
 struct StudyOptions {
-  std::filesystem::path shared_dir = "/work/shared";
+  std::filesystem::path shared_dir = "../shared";
   std::string classroom = "study-classroom";
   std::string robot = "rubi-study";
   int children = 12;  // Yale subjects 1..children (at most 15)

@@ -16,7 +16,7 @@
 //   is ~0.1 on shares that spread ~0.27 (sd of the ranks' smile values), an
 //   expected r of ~0.94; 0.8 leaves room and still means p < 0.02 with 6
 //   degrees of freedom.
-// Skipped without /work/shared or the face-api weights.
+// Skipped without ../shared (Yale faces) or the face-api weights.
 #include <cstdlib>
 #include <fstream>
 #include <map>
