@@ -1,13 +1,16 @@
 // rubi-robot-sim: plays a robot in a classroom session against rubid.
 //
 //   rubi-robot-sim run --script S.yaml [--target A] [--speed X] [--start T] [--tag-activity]
+//                      [--stream-per-activity] [--enroll-only]
 //   rubi-robot-sim demo [--demo-dir var/models/face-api-demo] [--target A] [--speed X]
 //   rubi-robot-sim make-study --shared DIR --out DIR [--seed N] [--children N] ...
 //
 // `run` enrols the script's people (skipping names already enrolled in the
 // classroom), then replays its activities through Classroom.StartActivity /
 // EndActivity and its frames through one Perception.StreamFrames stream
-// (drop policy WAIT, so the daemon analyses every frame). Script times are
+// (drop policy WAIT, so the daemon analyses every frame), or one stream per
+// activity with --stream-per-activity (behind a load balancer the streams
+// spread over the replicas); --enroll-only stops after the enrolment. Script times are
 // seconds from the session start; capture times are start + script time.
 // --speed X replays X times faster (0: no waiting). --start defaults to now
 // for real time and to now - duration when accelerated, so capture times are
