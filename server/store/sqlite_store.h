@@ -118,7 +118,7 @@ class SqliteStore final : public Store {
                                                                const std::string& text_arg,
                                                                int64_t int_arg)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  absl::StatusOr<uint64_t> CountActivitySightingsLocked(const std::string& activity_id)
+  absl::StatusOr<uint64_t> CountActivitySightingsLocked(const analytics::Activity& activity)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   // The sighting writer's commit: one transaction for the whole batch.

@@ -60,10 +60,14 @@ absl::StatusOr<bool> SqliteStore::ClassroomKnown(const std::string& classroom, K
   return known;
 }
 
-absl::StatusOr<uint64_t> SqliteStore::CountActivitySightingsLocked(const std::string& activity_id) {
-  Stmt q(db_, "SELECT COUNT(*) FROM sightings WHERE activity_id = ?1");
+// With the classroom, the count is a range of index sightings_by_activity
+// (classroom, activity_id, ...) rather than a scan of every sighting.
+absl::StatusOr<uint64_t> SqliteStore::CountActivitySightingsLocked(
+    const analytics::Activity& activity) {
+  Stmt q(db_, "SELECT COUNT(*) FROM sightings WHERE classroom = ?1 AND activity_id = ?2");
   if (!q.ok()) return q.Error("counting an activity's sightings");
-  q.Text(1, activity_id);
+  q.Text(1, activity.classroom);
+  q.Text(2, activity.id);
   if (q.Step() != SQLITE_ROW) return q.Error("counting an activity's sightings");
   return static_cast<uint64_t>(q.ColInt(0));
 }
@@ -136,7 +140,7 @@ absl::StatusOr<ActivityRecord> SqliteStore::EndActivity(int64_t activity_id, abs
     if (up.Step() != SQLITE_DONE) return up.Error("ending the activity");
   }
   out.activity.end = end;
-  auto n = CountActivitySightingsLocked(out.activity.id);
+  auto n = CountActivitySightingsLocked(out.activity);
   if (!n.ok()) return n.status();
   out.sightings = *n;
   if (absl::Status s = txn.Commit("the activity's end"); !s.ok()) return s;
@@ -165,7 +169,7 @@ absl::StatusOr<std::vector<ActivityRecord>> SqliteStore::ListActivities(
   if (rc != SQLITE_DONE) return q.Error("listing activities");
   if (count_sightings) {
     for (ActivityRecord& a : out) {
-      auto n = CountActivitySightingsLocked(a.activity.id);
+      auto n = CountActivitySightingsLocked(a.activity);
       if (!n.ok()) return n.status();
       a.sightings = *n;
     }
