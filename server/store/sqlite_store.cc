@@ -257,9 +257,23 @@ absl::StatusOr<std::unique_ptr<Store>> SqliteStore::Open(const StoreOptions& opt
         absl::StrFormat("cannot open the store %s (store.path / --store): %s", path, msg));
   }
   auto store = std::unique_ptr<SqliteStore>(new SqliteStore(db, path));
+  if (path != ":memory:") {
+    // Children's data: readable by rubid's user alone. SQLite gives the -wal
+    // and -shm files the database file's mode.
+    std::error_code ec;
+    std::filesystem::permissions(
+        path, std::filesystem::perms::owner_read | std::filesystem::perms::owner_write,
+        std::filesystem::perm_options::replace, ec);
+    if (ec) {
+      return absl::UnavailableError(absl::StrFormat(
+          "cannot restrict the store %s to its owner (chmod 600): %s", path, ec.message()));
+    }
+  }
   sqlite3_busy_timeout(db, 5000);
-  for (const char* pragma :
-       {"PRAGMA journal_mode=WAL", "PRAGMA synchronous=FULL", "PRAGMA foreign_keys=ON"}) {
+  // secure_delete: a deleted person's rows are overwritten with zeros in the
+  // file, not just unlinked from the b-tree.
+  for (const char* pragma : {"PRAGMA journal_mode=WAL", "PRAGMA synchronous=FULL",
+                             "PRAGMA foreign_keys=ON", "PRAGMA secure_delete=ON"}) {
     if (absl::Status s = sqlite::Exec(db, pragma); !s.ok()) {
       return absl::UnavailableError(absl::StrFormat("store %s: %s", path, s.message()));
     }
@@ -468,6 +482,13 @@ absl::StatusOr<DeleteCounts> SqliteStore::DeletePerson(int64_t person_id) {
   }
   if (absl::Status s = BumpEnrolmentLocked(person->classroom); !s.ok()) return s;
   if (absl::Status s = txn.Commit("a deletion"); !s.ok()) return s;
+  // The WAL still holds the pages as they were before the deletion (names,
+  // features): copy the zeroed pages back and empty it. A reader holding an
+  // older snapshot can make this partial; the next deletion retries.
+  if (absl::Status s = sqlite::Exec(db_, "PRAGMA wal_checkpoint(TRUNCATE)"); !s.ok()) {
+    return absl::InternalError(absl::StrFormat(
+        "store: the person was deleted but the write-ahead log was not emptied: %s", s.message()));
+  }
   return counts;
 }
 

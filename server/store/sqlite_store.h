@@ -16,6 +16,9 @@
 //     with their sighting, when it gets a person, and after the retention);
 //     v5 adds enrolment_versions.
 //   - Sightings of a batch: one IMMEDIATE transaction, a savepoint per frame.
+//   - Deletion leaves nothing behind: the file is mode 0600 (and so its -wal
+//     and -shm), secure_delete zeroes freed content, and DeletePerson
+//     checkpoints and truncates the WAL after its commit.
 #ifndef RUBI_SERVER_STORE_SQLITE_STORE_H_
 #define RUBI_SERVER_STORE_SQLITE_STORE_H_
 

@@ -9,6 +9,8 @@
 #include "server/store/store.h"
 
 #include <atomic>
+#include <filesystem>
+#include <fstream>
 #include <map>
 #include <random>
 #include <set>
@@ -518,6 +520,45 @@ TEST_P(StoreTest, RefusesASchemaNewerThanTheBinary) {
   EXPECT_EQ(s.status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_THAT(s.status().message(), HasSubstr("schema version 999"));
   EXPECT_THAT(s.status().message(), HasSubstr("newer rubid"));
+}
+
+std::string FileBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+// A deleted child leaves nothing behind in the SQLite files: no name, no
+// feature bytes, in the database or its write-ahead log; the files are the
+// owner's alone.
+TEST(SqliteStorePrivacyTest, DeletedPersonLeavesNoBytesAndFilesAreOwnerOnly) {
+  auto options = testing::FreshStoreOptions("sqlite", "privacy");
+  ASSERT_TRUE(options.ok()) << options.status();
+  auto store = OpenStore(*options);
+  ASSERT_TRUE(store.ok()) << store.status();
+  const std::string name = "Zelda-Quux-4f1c";
+  const std::vector<float> feature = {1234.5f, -987.25f, 4242.125f, 77.0625f};
+  auto keep = (*store)->AddPerson("room", "Ann", "toddler", "deep", {{0.5f, 0.5f}}, At(0));
+  auto gone = (*store)->AddPerson("room", name, "toddler", "deep", {feature}, At(0));
+  ASSERT_TRUE(keep.ok() && gone.ok());
+  SightingRecord r = Row(gone->id, "a_1", 5);
+  r.feature = feature;
+  ASSERT_TRUE((*store)->AddSightings({r, Row(keep->id, "a_1", 5)}).ok());
+  const std::string feature_bytes(reinterpret_cast<const char*>(feature.data()),
+                                  feature.size() * sizeof(float));
+  const std::string db = options->sqlite_path, wal = db + "-wal";
+  ASSERT_NE((FileBytes(db) + FileBytes(wal)).find(name), std::string::npos);  // the check can fail
+  ASSERT_TRUE((*store)->DeletePerson(gone->id).ok());
+  const std::string after = FileBytes(db) + FileBytes(wal);
+  EXPECT_EQ(after.find(name), std::string::npos) << "the name is still on disk";
+  EXPECT_EQ(after.find(feature_bytes), std::string::npos) << "the feature is still on disk";
+  EXPECT_EQ(*(*store)->CountPeople(), 1);
+  for (const std::string& f : {db, wal}) {
+    if (!std::filesystem::exists(f)) continue;
+    const auto perms = std::filesystem::status(f).permissions();
+    EXPECT_EQ(perms & (std::filesystem::perms::group_all | std::filesystem::perms::others_all),
+              std::filesystem::perms::none)
+        << f;
+  }
 }
 
 TEST(SqliteStoreMigrationTest, VersionThreeBackfillsThePresenceOfExistingSightings) {
