@@ -1,6 +1,5 @@
 #include "server/classroom_engine.h"
 
-#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "server/proto_time.h"
 
@@ -25,11 +24,7 @@ absl::Status CheckClassroomKnown(Store* store, const std::string& classroom, Kno
   if (classroom.empty()) return absl::InvalidArgumentError("classroom_id is empty");
   auto known = store->ClassroomKnown(classroom, by);
   if (!known.ok()) return known.status();
-  if (!*known) {
-    return absl::NotFoundError(absl::StrCat("classroom '", absl::CHexEscape(classroom),
-                                            "' is unknown: nobody is enrolled and no activity "
-                                            "was recorded there"));
-  }
+  if (!*known) return UnknownClassroomError(classroom);
   return absl::OkStatus();
 }
 

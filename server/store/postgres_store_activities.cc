@@ -32,12 +32,6 @@ Activity ReadActivity(const pqxx::row& q) {
   return a;
 }
 
-absl::Status UnknownClassroom(const std::string& classroom) {
-  return absl::NotFoundError(absl::StrCat("classroom '", absl::CHexEscape(classroom),
-                                          "' is unknown: nobody is enrolled and no activity "
-                                          "was recorded there"));
-}
-
 bool ClassroomKnownIn(pqxx::transaction_base& txn, const std::string& classroom, KnownBy by) {
   const pqxx::row r = txn.exec_params1(
       by == KnownBy::kAnyRecord ? "SELECT EXISTS(SELECT 1 FROM people WHERE classroom = $1) OR "
@@ -75,7 +69,7 @@ absl::StatusOr<Activity> PostgresStore::StartActivity(const Activity& activity) 
                 txn.exec_params("SELECT pg_advisory_xact_lock($1::int4, hashtext($2))",
                                 kRobotLockSpace, pg::Str(activity.robot));
                 if (!ClassroomKnownIn(txn, activity.classroom, KnownBy::kPeopleOrActivities)) {
-                  return UnknownClassroom(activity.classroom);
+                  return UnknownClassroomError(activity.classroom);
                 }
                 std::vector<Activity> mine;
                 for (const pqxx::row& q : txn.exec_params(

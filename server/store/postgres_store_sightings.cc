@@ -57,19 +57,6 @@ constexpr char kInsertUnknownFaces[] =
 constexpr char kLockPeople[] =
     "SELECT id FROM people WHERE id = ANY($1::int8[]) ORDER BY id FOR KEY SHARE";
 
-absl::Status PersonDeletedMeanwhile(int64_t person_id) {
-  return absl::FailedPreconditionError(absl::StrFormat(
-      "person %s was deleted while the frame was analysed; the frame's sightings were not "
-      "stored (send the frame again)",
-      PersonIdString(person_id)));
-}
-
-absl::Status SightingNotFound(int64_t sighting_id) {
-  return absl::NotFoundError(
-      absl::StrFormat("sighting %s does not exist (or was deleted with its person)",
-                      SightingIdString(sighting_id)));
-}
-
 // A connection-level or retryable failure must end the batch, not the frame.
 bool EndsTheBatch(const pqxx::sql_error& e) {
   const std::string& state = e.sqlstate();
@@ -236,7 +223,7 @@ std::vector<SightingWriter::Ids> PostgresStore::TryWriteSightingBatch(
         }
       }
       if (gone != nullptr) {
-        results[f] = PersonDeletedMeanwhile(*gone->person_id);
+        results[f] = PersonDeletedMeanwhileError(*gone->person_id);
       } else {
         todo.push_back(f);
       }
@@ -330,7 +317,7 @@ absl::StatusOr<SightingRecord> PostgresStore::GetSighting(int64_t sighting_id) {
   return Call(Mode::kStatement, "reading a sighting",
               [&](pqxx::transaction_base& txn) -> absl::StatusOr<SightingRecord> {
                 const pqxx::result res = txn.exec_prepared("get_sighting", sighting_id);
-                if (res.empty()) return SightingNotFound(sighting_id);
+                if (res.empty()) return SightingNotFoundError(sighting_id);
                 const pqxx::row q = res[0];
                 SightingRecord r;
                 if (!q[0].is_null()) r.person_id = Int(q[0]);
@@ -362,7 +349,7 @@ absl::StatusOr<RelabelOutcome> PostgresStore::Relabel(int64_t sighting_id,
               [&](pqxx::transaction_base& txn) -> absl::StatusOr<RelabelOutcome> {
                 RelabelOutcome out;
                 const pqxx::result s = txn.exec_prepared("lock_sighting", sighting_id);
-                if (s.empty()) return SightingNotFound(sighting_id);
+                if (s.empty()) return SightingNotFoundError(sighting_id);
                 if (!s[0][0].is_null()) out.previous = Int(s[0][0]);
                 out.classroom = Text(s[0][1]);
                 if (person_id) {

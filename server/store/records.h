@@ -28,6 +28,14 @@ absl::StatusOr<int64_t> ParsePersonId(std::string_view s, std::string_view field
 absl::StatusOr<int64_t> ParseSightingId(std::string_view s, std::string_view field);
 absl::StatusOr<int64_t> ParseActivityId(std::string_view s, std::string_view field = "activity_id");
 
+// The errors both backends (and the engines) report in the same words.
+// NOT_FOUND: a classroom where nobody is enrolled and no activity was
+// recorded; a sighting that is gone. FAILED_PRECONDITION: a frame whose
+// person was deleted while it was analysed.
+absl::Status UnknownClassroomError(std::string_view classroom);
+absl::Status SightingNotFoundError(int64_t sighting_id);
+absl::Status PersonDeletedMeanwhileError(int64_t person_id);
+
 struct PersonRecord {
   int64_t id = 0;
   std::string classroom;

@@ -30,12 +30,6 @@ Activity ReadActivity(const Stmt& q) {
   return a;
 }
 
-absl::Status UnknownClassroom(const std::string& classroom) {
-  return absl::NotFoundError(absl::StrCat("classroom '", absl::CHexEscape(classroom),
-                                          "' is unknown: nobody is enrolled and no activity "
-                                          "was recorded there"));
-}
-
 }  // namespace
 
 absl::Status SqliteStore::ClassroomKnownLocked(const std::string& classroom, KnownBy by,
@@ -86,7 +80,7 @@ absl::StatusOr<Activity> SqliteStore::StartActivity(const Activity& activity) {
       !s.ok()) {
     return s;
   }
-  if (!known) return UnknownClassroom(activity.classroom);
+  if (!known) return UnknownClassroomError(activity.classroom);
   std::vector<Activity> mine;
   {
     Stmt q(db_, absl::StrCat(kActivityColumns, "WHERE robot = ?1 ORDER BY start_time"));

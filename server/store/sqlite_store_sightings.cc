@@ -6,18 +6,8 @@
 #include "server/store/sqlite_store.h"
 
 namespace rubi::server {
-namespace {
-
 using sqlite::Stmt;
 using sqlite::Txn;
-
-absl::Status SightingNotFound(int64_t sighting_id) {
-  return absl::NotFoundError(
-      absl::StrFormat("sighting %s does not exist (or was deleted with its person)",
-                      SightingIdString(sighting_id)));
-}
-
-}  // namespace
 
 // A frame without an activity id belongs to its robot's activity whose
 // [start, end) (open: to the future) contains the capture time, if any.
@@ -65,10 +55,7 @@ absl::StatusOr<std::vector<int64_t>> SqliteStore::InsertSightingsLocked(
     if (rc == SQLITE_CONSTRAINT && r.person_id) {
       // The only constraint a sighting can break: its person was deleted
       // after the frame was classified.
-      return absl::FailedPreconditionError(absl::StrFormat(
-          "person %s was deleted while the frame was analysed; the frame's sightings were not "
-          "stored (send the frame again)",
-          PersonIdString(*r.person_id)));
+      return PersonDeletedMeanwhileError(*r.person_id);
     }
     if (rc != SQLITE_DONE) return Error("inserting a sighting");
     ids.push_back(sqlite3_last_insert_rowid(db_));
@@ -141,7 +128,7 @@ absl::StatusOr<SightingRecord> SqliteStore::GetSighting(int64_t sighting_id) {
   Stmt q(db_, Prepared("get_sighting"));
   q.Int(1, sighting_id);
   int rc = q.Step();
-  if (rc == SQLITE_DONE) return SightingNotFound(sighting_id);
+  if (rc == SQLITE_DONE) return SightingNotFoundError(sighting_id);
   if (rc != SQLITE_ROW) return Error("reading a sighting");
   SightingRecord r;
   if (!q.ColNull(0)) r.person_id = q.ColInt(0);
@@ -176,7 +163,7 @@ absl::StatusOr<RelabelOutcome> SqliteStore::Relabel(int64_t sighting_id,
     Stmt q(db_, Prepared("get_sighting"));
     q.Int(1, sighting_id);
     int rc = q.Step();
-    if (rc == SQLITE_DONE) return SightingNotFound(sighting_id);
+    if (rc == SQLITE_DONE) return SightingNotFoundError(sighting_id);
     if (rc != SQLITE_ROW) return Error("reading a sighting");
     if (!q.ColNull(0)) out.previous = q.ColInt(0);
     out.classroom = q.ColText(1);

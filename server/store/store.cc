@@ -42,6 +42,25 @@ absl::StatusOr<int64_t> ParseActivityId(std::string_view s, std::string_view fie
   return ParseId(s, "a_", field, "an activity");
 }
 
+absl::Status UnknownClassroomError(std::string_view classroom) {
+  return absl::NotFoundError(absl::StrCat(
+      "classroom '", absl::CHexEscape(absl::string_view(classroom.data(), classroom.size())),
+      "' is unknown: nobody is enrolled and no activity was recorded there"));
+}
+
+absl::Status SightingNotFoundError(int64_t sighting_id) {
+  return absl::NotFoundError(
+      absl::StrFormat("sighting %s does not exist (or was deleted with its person)",
+                      SightingIdString(sighting_id)));
+}
+
+absl::Status PersonDeletedMeanwhileError(int64_t person_id) {
+  return absl::FailedPreconditionError(absl::StrFormat(
+      "person %s was deleted while the frame was analysed; the frame's sightings were not "
+      "stored (send the frame again)",
+      PersonIdString(person_id)));
+}
+
 int64_t StoreMicros(absl::Time t) {
   if (t == absl::InfinitePast()) return -(int64_t{1} << 62);
   if (t == absl::InfiniteFuture()) return int64_t{1} << 62;
