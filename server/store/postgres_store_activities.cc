@@ -1,6 +1,5 @@
 // PostgresStore's classrooms, activities and the analytics reads (presence,
 // expression counts, timelines). docs/analytics.md has the definitions.
-#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "server/store/postgres_store.h"

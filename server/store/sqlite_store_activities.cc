@@ -2,7 +2,6 @@
 // expression counts, timelines). docs/analytics.md has the definitions.
 #include <sqlite3.h>
 
-#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "server/store/sqlite_statement.h"
