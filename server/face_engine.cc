@@ -414,9 +414,11 @@ std::shared_ptr<const faces::IdentityClassifier> FaceEngine::Classifier(
     auto it = classifiers_.find(classroom);
     if (it != classifiers_.end()) return it->second;
   }
-  auto trained = Train(classroom);
+  int64_t version = -1;
+  auto trained = Train(classroom, &version);
   absl::MutexLock lock(&mu_);
   classifiers_[classroom] = trained;
+  if (version >= 0) enrolment_versions_[classroom] = version;
   return trained;
 }
 
@@ -445,12 +447,22 @@ int FaceEngine::RefreshChangedClassrooms() {
 void FaceEngine::Rebuild(const std::string& classroom) {
   if (!pipeline_) return;
   absl::MutexLock rebuild(&rebuild_mu_);
-  auto trained = Train(classroom);
+  int64_t version = -1;
+  auto trained = Train(classroom, &version);
   absl::MutexLock lock(&mu_);
   classifiers_[classroom] = trained;
+  // The refresh need not rebuild what was just trained from this version.
+  if (version >= 0) enrolment_versions_[classroom] = version;
 }
 
-std::shared_ptr<const faces::IdentityClassifier> FaceEngine::Train(const std::string& classroom) {
+std::shared_ptr<const faces::IdentityClassifier> FaceEngine::Train(const std::string& classroom,
+                                                                   int64_t* version) {
+  // The version first: a change landing between the two reads leaves an
+  // older version recorded, and the next refresh rebuilds again.
+  if (auto versions = store_->EnrolmentVersions(); versions.ok()) {
+    auto it = versions->find(classroom);
+    *version = it == versions->end() ? 0 : it->second;
+  }
   auto stored = store_->ClassroomFeatures(classroom, PipelineName());
   if (!stored.ok()) {
     spdlog::error("cannot load the features of classroom {}: {}", classroom,

@@ -117,7 +117,10 @@ class FaceEngine {
       const google::protobuf::RepeatedPtrField<v1::EnrollmentImage>& images);
   // Reloads the classroom's features and retrains its classifier.
   void Rebuild(const std::string& classroom) ABSL_LOCKS_EXCLUDED(mu_);
-  std::shared_ptr<const faces::IdentityClassifier> Train(const std::string& classroom)
+  // `*version`: the classroom's enrolment version the features were read
+  // at (unchanged when it cannot be read).
+  std::shared_ptr<const faces::IdentityClassifier> Train(const std::string& classroom,
+                                                         int64_t* version)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(rebuild_mu_);
   void UpdatePeopleGauge();
   // FAILED_PRECONDITION naming faces.cluster_unknown when it is off.
