@@ -10,7 +10,6 @@
 
 #include <atomic>
 #include <filesystem>
-#include <fstream>
 #include <map>
 #include <random>
 #include <set>
@@ -24,6 +23,7 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "server/store/sqlite_store.h"
+#include "tests/support/process_util.h"
 #include "tests/support/store_backends.h"
 
 namespace rubi::server {
@@ -522,11 +522,6 @@ TEST_P(StoreTest, RefusesASchemaNewerThanTheBinary) {
   EXPECT_THAT(s.status().message(), HasSubstr("newer rubid"));
 }
 
-std::string FileBytes(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
-
 // A deleted child leaves nothing behind in the SQLite files: no name, no
 // feature bytes, in the database or its write-ahead log; the files are the
 // owner's alone.
@@ -546,9 +541,10 @@ TEST(SqliteStorePrivacyTest, DeletedPersonLeavesNoBytesAndFilesAreOwnerOnly) {
   const std::string feature_bytes(reinterpret_cast<const char*>(feature.data()),
                                   feature.size() * sizeof(float));
   const std::string db = options->sqlite_path, wal = db + "-wal";
-  ASSERT_NE((FileBytes(db) + FileBytes(wal)).find(name), std::string::npos);  // the check can fail
+  ASSERT_NE((testing::ReadWholeFile(db) + testing::ReadWholeFile(wal)).find(name),
+            std::string::npos);  // the check can fail
   ASSERT_TRUE((*store)->DeletePerson(gone->id).ok());
-  const std::string after = FileBytes(db) + FileBytes(wal);
+  const std::string after = testing::ReadWholeFile(db) + testing::ReadWholeFile(wal);
   EXPECT_EQ(after.find(name), std::string::npos) << "the name is still on disk";
   EXPECT_EQ(after.find(feature_bytes), std::string::npos) << "the feature is still on disk";
   EXPECT_EQ(*(*store)->CountPeople(), 1);
