@@ -146,9 +146,15 @@ absl::StatusOr<std::vector<ActivityRecord>> SqliteStore::ListActivities(
   absl::MutexLock lock(&mu_);
   // Overlap of [start, end) with [from, to); a zero-length activity counts
   // when its start is in the range.
+  // The sighting counts in the same statement (column 7), each a range of
+  // index sightings_by_activity, rather than a query per activity.
   Stmt q(db_,
-         absl::StrCat(kActivityColumns,
-                      "WHERE classroom = ?1 AND start_time < ?3 AND "
+         absl::StrCat("SELECT id, classroom, robot, name, kind, start_time, end_time",
+                      count_sightings
+                          ? ", (SELECT COUNT(*) FROM sightings s WHERE s.classroom = a.classroom "
+                            "AND s.activity_id = 'a_' || a.id)"
+                          : "",
+                      " FROM activities a WHERE classroom = ?1 AND start_time < ?3 AND "
                       "(end_time IS NULL OR end_time > ?2 OR (end_time = start_time AND "
                       "start_time >= ?2)) AND (?4 = '' OR name = ?4) ORDER BY start_time, id"));
   if (!q.ok()) return q.Error("listing activities");
@@ -158,15 +164,10 @@ absl::StatusOr<std::vector<ActivityRecord>> SqliteStore::ListActivities(
   q.Text(4, name);
   std::vector<ActivityRecord> out;
   int rc;
-  while ((rc = q.Step()) == SQLITE_ROW) out.push_back({ReadActivity(q), 0});
-  if (rc != SQLITE_DONE) return q.Error("listing activities");
-  if (count_sightings) {
-    for (ActivityRecord& a : out) {
-      auto n = CountActivitySightingsLocked(a.activity);
-      if (!n.ok()) return n.status();
-      a.sightings = *n;
-    }
+  while ((rc = q.Step()) == SQLITE_ROW) {
+    out.push_back({ReadActivity(q), count_sightings ? static_cast<uint64_t>(q.ColInt(7)) : 0});
   }
+  if (rc != SQLITE_DONE) return q.Error("listing activities");
   return out;
 }
 
