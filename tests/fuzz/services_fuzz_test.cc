@@ -363,9 +363,20 @@ TEST_F(ServicesFuzz, RandomRequests) {
                         StatusCode::kFailedPrecondition, StatusCode::kAlreadyExists,
                         StatusCode::kResourceExhausted,  StatusCode::kOutOfRange};
   int ok = 0;
+  // A connection the transport closed under the call (seen once in CI on a
+  // loaded machine) is not an answer from rubid: reconnect and go on, but
+  // only a few times per run - a daemon that drops connections fails.
+  int transport_drops = 0;
   ForEachIteration(Params(3000), [&](int, std::mt19937_64& rng) {
     std::string what;
     grpc::Status s = Call(rng, &what);
+    if (s.error_code() == grpc::StatusCode::UNAVAILABLE && transport_drops < 2) {
+      std::printf("transport dropped (%s) on: %s\n", s.error_message().c_str(),
+                  what.substr(0, 120).c_str());
+      ++transport_drops;
+      SetUp();
+      return;
+    }
     ASSERT_TRUE(StatusAllowed(server::FromGrpcStatus(s), allowed)) << what;
     ok += s.ok();
   });
