@@ -1,9 +1,9 @@
 # rubi_credential: token hashing and generation, shared with rubictl (no gRPC).
 find_package(OpenSSL REQUIRED COMPONENTS Crypto)
-add_library(rubi_credential STATIC credential.cc)
+add_library(rubi_credential STATIC credential.cc caller.cc)
 target_include_directories(rubi_credential PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(rubi_credential PUBLIC OpenSSL::Crypto absl::status absl::statusor
-  absl::str_format)
+  absl::str_format absl::strings)
 
 # rubi_tls: certificates for rubid's TLS (making them for rubictl and tests,
 # checking rubid's files at startup); OpenSSL, no gRPC.

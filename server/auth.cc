@@ -16,6 +16,48 @@ namespace rubi::server {
 namespace {
 
 constexpr std::string_view kBearer = "bearer ";
+// Ids in a scope follow the service's id rules (letters, digits, "-_.").
+constexpr size_t kMaxScopeIdLength = 64;
+constexpr size_t kMaxScopeIds = 1000;
+
+// A scope key: absent -> empty (all), one id, or a list of ids.
+absl::StatusOr<std::set<std::string>> ScopeList(const YAML::Node& node, const char* key) {
+  std::set<std::string> out;
+  if (!node) return out;
+  auto add = [&](const YAML::Node& item) -> absl::Status {
+    if (!item.IsScalar() || item.Scalar().empty() || item.Scalar().size() > kMaxScopeIdLength) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "'%s' must be an id or a list of ids of 1 to %d characters", key, kMaxScopeIdLength));
+    }
+    for (char ch : item.Scalar()) {
+      if (!absl::ascii_isalnum(static_cast<unsigned char>(ch)) && ch != '-' && ch != '_' &&
+          ch != '.') {
+        return absl::InvalidArgumentError(
+            absl::StrFormat("'%s' has an id with a character other than letters, digits, "
+                            "'-', '_' and '.'",
+                            key));
+      }
+    }
+    out.insert(item.Scalar());
+    return absl::OkStatus();
+  };
+  if (node.IsSequence()) {
+    if (node.size() == 0) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "'%s' is an empty list; omit the key for all, or name at least one", key));
+    }
+    if (node.size() > kMaxScopeIds) {
+      return absl::InvalidArgumentError(
+          absl::StrFormat("'%s' lists more than %d ids", key, kMaxScopeIds));
+    }
+    for (const auto& item : node) {
+      if (absl::Status s = add(item); !s.ok()) return s;
+    }
+  } else if (absl::Status s = add(node); !s.ok()) {
+    return s;
+  }
+  return out;
+}
 
 }  // namespace
 
@@ -76,8 +118,10 @@ absl::StatusOr<std::vector<Credential>> ParseCredentials(const std::string& yaml
         return bad("has a key that is a list or mapping (valid keys: name, role, token_sha256)");
       }
       const std::string key = kv.first.Scalar();
-      if (key != "name" && key != "role" && key != "token_sha256") {
-        return bad(absl::StrFormat("unknown key '%s' (valid: name, role, token_sha256)", key));
+      if (key != "name" && key != "role" && key != "token_sha256" && key != "classrooms" &&
+          key != "robots") {
+        return bad(absl::StrFormat(
+            "unknown key '%s' (valid: name, role, token_sha256, classrooms, robots)", key));
       }
     }
     for (const char* key : {"name", "role", "token_sha256"}) {
@@ -90,6 +134,18 @@ absl::StatusOr<std::vector<Credential>> ParseCredentials(const std::string& yaml
     auto role = ParseRole(entry["role"].Scalar());
     if (!role.ok()) return bad(std::string(role.status().message()));
     c.role = *role;
+    for (const char* key : {"classrooms", "robots"}) {
+      auto ids = ScopeList(entry[key], key);
+      if (!ids.ok()) return bad(std::string(ids.status().message()));
+      (std::string_view(key) == "classrooms" ? c.classrooms : c.robots) = *std::move(ids);
+    }
+    if (c.role == Role::kAdmin && (!c.classrooms.empty() || !c.robots.empty())) {
+      return bad("an admin acts on every classroom; remove 'classrooms' / 'robots' or use role "
+                 "teacher");
+    }
+    if (c.role == Role::kTeacher && !c.robots.empty()) {
+      return bad("'robots' applies to robot credentials only");
+    }
     auto hash = ParseSha256Hex(entry["token_sha256"].Scalar());
     if (!hash.ok()) return bad(std::string(hash.status().message()));
     c.token_sha256 = *hash;
@@ -122,6 +178,13 @@ absl::StatusOr<std::unique_ptr<Authenticator>> Authenticator::FromFile(const std
 
 std::unique_ptr<Authenticator> Authenticator::FromCredentials(std::vector<Credential> credentials,
                                                               Metrics* metrics) {
+  for (const Credential& c : credentials) {
+    if (c.role == Role::kAdmin || !c.classrooms.empty()) continue;
+    spdlog::warn(
+        "credential '{}' ({}) has no 'classrooms': it may act in every classroom; add "
+        "`classrooms: [...]`{} to its entry (docs/security.md)",
+        c.name, RoleName(c.role), c.role == Role::kRobot ? " and `robots: [...]`" : "");
+  }
   return std::unique_ptr<Authenticator>(new Authenticator(true, std::move(credentials), metrics));
 }
 
@@ -131,17 +194,28 @@ std::unique_ptr<Authenticator> Authenticator::Open() {
 
 absl::Status Authenticator::Check(const grpc::ServerContextBase& context, Audience audience,
                                   std::string_view method) const {
-  if (!enabled_) return absl::OkStatus();
-  const auto& md = context.client_metadata();
-  auto it = md.find("authorization");
-  std::string value;
-  if (it != md.end()) value.assign(it->second.data(), it->second.size());
-  return CheckHeader(it != md.end() ? &value : nullptr, audience, method);
+  return Admit(context, audience, method).status();
 }
 
 absl::Status Authenticator::CheckHeader(const std::string* authorization, Audience audience,
                                         std::string_view method) const {
-  if (!enabled_) return absl::OkStatus();
+  return AdmitHeader(authorization, audience, method).status();
+}
+
+absl::StatusOr<Caller> Authenticator::Admit(const grpc::ServerContextBase& context,
+                                            Audience audience, std::string_view method) const {
+  if (!enabled_) return Caller::Unrestricted();
+  const auto& md = context.client_metadata();
+  auto it = md.find("authorization");
+  std::string value;
+  if (it != md.end()) value.assign(it->second.data(), it->second.size());
+  return AdmitHeader(it != md.end() ? &value : nullptr, audience, method);
+}
+
+absl::StatusOr<Caller> Authenticator::AdmitHeader(const std::string* authorization,
+                                                  Audience audience,
+                                                  std::string_view method) const {
+  if (!enabled_) return Caller::Unrestricted();
   auto deny = [&](AuthDenial reason, absl::Status status, std::string_view who) {
     if (metrics_ != nullptr) metrics_->AuthDenied(reason);
     spdlog::warn("denied {} ({}): {}", method, who, std::string(status.message()));
@@ -179,7 +253,7 @@ absl::Status Authenticator::CheckHeader(const std::string* authorization, Audien
                                     RoleName(match->role), service, AudienceRoles(audience))),
                 "credential '" + match->name + "'");
   }
-  return absl::OkStatus();
+  return Caller(match->name, match->role, match->classrooms, match->robots);
 }
 
 grpc::ServerUnaryReactor* DenyUnary(const Authenticator& auth, grpc::CallbackServerContext* context,

@@ -31,6 +31,7 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <set>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -38,6 +39,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "grpcpp/grpcpp.h"
+#include "server/caller.h"
 #include "server/credential.h"
 #include "server/metrics.h"
 #include "server/status.h"
@@ -53,6 +55,9 @@ struct Credential {
   std::string name;
   Role role = Role::kRobot;
   Sha256 token_sha256{};
+  // Scope (server/caller.h); empty = all (unscoped entries of old files).
+  std::set<std::string> classrooms;
+  std::set<std::string> robots;
 };
 
 // Parses a credentials file's text; messages start with `origin` and name
@@ -78,6 +83,12 @@ class Authenticator {
   // Same, on the value of the authorization header (nullptr: absent).
   absl::Status CheckHeader(const std::string* authorization, Audience audience,
                            std::string_view method) const;
+  // Check() and, when admitted, who the caller is and where it may act
+  // (Caller::Unrestricted() when credentials are off).
+  absl::StatusOr<Caller> Admit(const grpc::ServerContextBase& context, Audience audience,
+                               std::string_view method) const;
+  absl::StatusOr<Caller> AdmitHeader(const std::string* authorization, Audience audience,
+                                     std::string_view method) const;
 
  private:
   Authenticator(bool enabled, std::vector<Credential> credentials, Metrics* metrics)
