@@ -127,6 +127,7 @@ class PostgresStore final : public Store {
 
   absl::StatusOr<bool> ClassroomKnown(const std::string& classroom, KnownBy by) override;
   absl::StatusOr<analytics::Activity> StartActivity(const analytics::Activity& activity) override;
+  absl::StatusOr<analytics::Activity> GetActivity(int64_t activity_id) override;
   absl::StatusOr<ActivityRecord> EndActivity(int64_t activity_id, absl::Time end) override;
   absl::StatusOr<std::vector<ActivityRecord>> ListActivities(const std::string& classroom,
                                                              const analytics::TimeRange& range,

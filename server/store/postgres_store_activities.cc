@@ -91,6 +91,19 @@ absl::StatusOr<Activity> PostgresStore::StartActivity(const Activity& activity) 
               });
 }
 
+absl::StatusOr<Activity> PostgresStore::GetActivity(int64_t activity_id) {
+  return Call(Mode::kStatement, "reading an activity",
+              [&](pqxx::transaction_base& txn) -> absl::StatusOr<Activity> {
+                const pqxx::result r =
+                    txn.exec_params(absl::StrCat(kActivityColumns, "WHERE id = $1"), activity_id);
+                if (r.empty()) {
+                  return absl::NotFoundError(
+                      absl::StrCat("activity '", ActivityIdString(activity_id), "' not found"));
+                }
+                return ReadActivity(r[0]);
+              });
+}
+
 absl::StatusOr<ActivityRecord> PostgresStore::EndActivity(int64_t activity_id, absl::Time end) {
   return Call(Mode::kWrite, "ending an activity",
               [&](pqxx::transaction_base& txn) -> absl::StatusOr<ActivityRecord> {

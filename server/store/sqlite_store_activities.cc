@@ -107,6 +107,20 @@ absl::StatusOr<Activity> SqliteStore::StartActivity(const Activity& activity) {
   return out;
 }
 
+absl::StatusOr<Activity> SqliteStore::GetActivity(int64_t activity_id) {
+  absl::MutexLock lock(&mu_);
+  Stmt q(db_, absl::StrCat(kActivityColumns, "WHERE id = ?1"));
+  if (!q.ok()) return q.Error("reading the activity");
+  q.Int(1, activity_id);
+  const int rc = q.Step();
+  if (rc == SQLITE_DONE) {
+    return absl::NotFoundError(
+        absl::StrCat("activity '", ActivityIdString(activity_id), "' not found"));
+  }
+  if (rc != SQLITE_ROW) return q.Error("reading the activity");
+  return ReadActivity(q);
+}
+
 absl::StatusOr<ActivityRecord> SqliteStore::EndActivity(int64_t activity_id, absl::Time end) {
   absl::MutexLock lock(&mu_);
   Txn txn(db_);

@@ -167,6 +167,8 @@ class Store {
   // insert. Returns the activity with its id.
   virtual absl::StatusOr<analytics::Activity> StartActivity(
       const analytics::Activity& activity) = 0;
+  // The activity, or NOT_FOUND "activity 'a_N' not found".
+  virtual absl::StatusOr<analytics::Activity> GetActivity(int64_t activity_id) = 0;
   // NOT_FOUND, or analytics::ValidateEndActivity's error; the ended activity
   // with its sighting count.
   virtual absl::StatusOr<ActivityRecord> EndActivity(int64_t activity_id, absl::Time end) = 0;
