@@ -10,9 +10,11 @@ add_library(rubi_store STATIC
   sqlite_store_sightings.cc
   sqlite_store_unknown.cc
   sqlite_store_activities.cc
+  sqlite_store_lifecycle.cc
   postgres_store.cc
   postgres_store_sightings.cc
-  postgres_store_activities.cc)
+  postgres_store_activities.cc
+  postgres_store_lifecycle.cc)
 target_include_directories(rubi_store PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(rubi_store PUBLIC
   rubi_analytics

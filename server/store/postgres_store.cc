@@ -92,6 +92,9 @@ const std::map<std::string, std::string>& Statements() {
       {"count_sightings", "SELECT COUNT(*) FROM sightings"},
       {"relabel", "UPDATE sightings SET person_id = $2 WHERE id = $1"},
       {"purge_unknown_faces", "DELETE FROM unknown_faces WHERE capture_time < $1"},
+      {"insert_audit",
+       "INSERT INTO audit_log (time, actor, action, target, details) VALUES ($1, $2, $3, $4, $5) "
+       "RETURNING id"},
       {"presence_probe",
        "SELECT 1 FROM sightings WHERE classroom = $1 AND activity_id = $2 AND person_id = $3 "
        "AND capture_time >= $4 AND capture_time < $5 LIMIT 1"},
@@ -381,7 +384,7 @@ constexpr char kMigrationLock[] =
     "SELECT pg_advisory_xact_lock(hashtextextended('rubi.store.migrations', 0))";
 
 // Append-only: migration i brings the schema to version i + 1. The same
-// logical schema as the SQLite backend's v1..v5 (sqlite_store.cc), in
+// logical schema as the SQLite backend's v1..v6 (sqlite_store.cc), in
 // PostgreSQL's types: BIGSERIAL ids (never reused), BIGINT unix
 // microseconds, REAL floats, BYTEA blobs of little-endian float32, and the
 // "C" collation on text so ordering and uniqueness are bytewise as in SQLite.
@@ -577,6 +580,20 @@ CREATE TABLE enrolment_versions (
 INSERT INTO enrolment_versions SELECT DISTINCT classroom, 1 FROM people;
 CREATE INDEX sightings_by_activity_id ON sightings(activity_id);
 )sql",
+    // v6: the audit log (docs/data-lifecycle.md), written in the transaction
+    // of the change it records; and descriptors that relabels to unknown
+    // left in sightings.
+    R"sql(
+CREATE TABLE audit_log (
+  id BIGSERIAL PRIMARY KEY,
+  time BIGINT NOT NULL,
+  actor TEXT COLLATE "C" NOT NULL,
+  action TEXT COLLATE "C" NOT NULL,
+  target TEXT COLLATE "C" NOT NULL,
+  details TEXT COLLATE "C" NOT NULL);
+CREATE INDEX audit_log_by_time ON audit_log(time);
+UPDATE sightings SET feature = NULL WHERE person_id IS NULL AND feature IS NOT NULL;
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
@@ -638,6 +655,13 @@ void InsertFeaturesIn(pqxx::transaction_base& txn, int64_t person_id, const std:
 
 void BumpEnrolmentIn(pqxx::transaction_base& txn, const std::string& classroom) {
   txn.exec_prepared("bump_enrolment", pg::Str(classroom));
+}
+
+int64_t InsertAuditIn(pqxx::transaction_base& txn, const AuditEntry* entry) {
+  if (entry == nullptr) return 0;
+  return Int(txn.exec_prepared1("insert_audit", absl::ToUnixMicros(entry->time),
+                                pg::Str(entry->actor), pg::Str(entry->action),
+                                pg::Str(entry->target), pg::Str(entry->details))[0]);
 }
 
 }  // namespace pg
@@ -842,8 +866,9 @@ absl::StatusOr<int64_t> PostgresStore::CountPeople() {
               });
 }
 
-absl::StatusOr<DeleteCounts> PostgresStore::DeletePerson(int64_t person_id) {
-  return Call(
+absl::StatusOr<DeleteCounts> PostgresStore::DeletePerson(int64_t person_id,
+                                                         const AuditEntry* audit) {
+  auto deleted = Call(
       Mode::kWrite, "deleting a person",
       [&](pqxx::transaction_base& txn) -> absl::StatusOr<DeleteCounts> {
         // FOR UPDATE first: frames of this person being committed by
@@ -857,8 +882,31 @@ absl::StatusOr<DeleteCounts> PostgresStore::DeletePerson(int64_t person_id) {
             static_cast<int64_t>(txn.exec_prepared("delete_sightings", person_id).affected_rows());
         txn.exec_prepared("delete_person", person_id);
         pg::BumpEnrolmentIn(txn, Text(who[0][0]));
+        pg::InsertAuditIn(txn, audit);
         return counts;
       });
+  if (!deleted.ok()) return deleted;
+  if (absl::Status s = VacuumAfterDeletion("the person was deleted",
+                                           "people, features, sightings, unknown_faces, "
+                                           "sighting_presence");
+      !s.ok()) {
+    return s;
+  }
+  return deleted;
+}
+
+absl::Status PostgresStore::VacuumAfterDeletion(absl::string_view what, absl::string_view tables) {
+  // VACUUM cannot run in a transaction: an autocommit statement. It removes
+  // the dead row versions and their index entries so the space is reused;
+  // PostgreSQL does not zero it, nor its WAL (docs/data-lifecycle.md).
+  absl::Status s = Run(Mode::kStatement, "vacuuming after a deletion",
+                       [&](pqxx::transaction_base& txn) {
+                         txn.exec(absl::StrCat("VACUUM ", tables));
+                         return absl::OkStatus();
+                       });
+  if (s.ok()) return s;
+  return absl::Status(s.code(), absl::StrFormat("store: %s but VACUUM failed: %s", what,
+                                                s.message()));
 }
 
 absl::StatusOr<std::vector<StoredFeature>> PostgresStore::ClassroomFeatures(

@@ -28,7 +28,7 @@
 //     or serialisation failure (SQLSTATE 40P01 / 40001) reruns the whole
 //     transaction (a sighting batch too) up to 3 more times, then fails it
 //     with UNAVAILABLE.
-//   - Migrations (postgres_store.cc): versions 1-5, the same logical schema as
+//   - Migrations (postgres_store.cc): versions 1-6, the same logical schema as
 //     the SQLite backend's, each in its own transaction under a transaction
 //     advisory lock, so replicas starting together apply each exactly once.
 //     The presence aggregate is kept by PL/pgSQL triggers on sightings.
@@ -47,6 +47,11 @@
 //     every frame; a broken connection fails every frame with UNAVAILABLE
 //     and the writer reconnects for the next batch. synchronous_commit stays
 //     on (raised from off at connect).
+//   - Deletions (DeletePerson, a relabel to unknown, the purges) commit,
+//     then VACUUM the tables they touched: dead row versions and their index
+//     entries go and the space is reused; PostgreSQL does not zero freed
+//     space nor rewrite its WAL (docs/data-lifecycle.md, what the operator
+//     configures).
 //   - Error mapping: unique violation -> ALREADY_EXISTS, foreign key ->
 //     FAILED_PRECONDITION, invalid data (SQLSTATE class 22) ->
 //     INVALID_ARGUMENT, connection loss or a server shutting down ->
@@ -103,15 +108,18 @@ class PostgresStore final : public Store {
                                                          const std::string& name) override;
   absl::StatusOr<std::vector<PersonRecord>> ListPeople(const std::string& classroom) override;
   absl::StatusOr<int64_t> CountPeople() override;
-  absl::StatusOr<DeleteCounts> DeletePerson(int64_t person_id) override;
+  using Store::DeletePerson;
+  using Store::LabelUnknownSightings;
+  using Store::Relabel;
+  absl::StatusOr<DeleteCounts> DeletePerson(int64_t person_id, const AuditEntry* audit) override;
   absl::StatusOr<std::vector<StoredFeature>> ClassroomFeatures(
       const std::string& classroom, const std::string& pipeline) override;
   absl::StatusOr<std::map<std::string, int64_t>> EnrolmentVersions() override;
 
   absl::StatusOr<SightingRecord> GetSighting(int64_t sighting_id) override;
   absl::StatusOr<int64_t> CountSightings() override;
-  absl::StatusOr<RelabelOutcome> Relabel(int64_t sighting_id,
-                                         std::optional<int64_t> person_id) override;
+  absl::StatusOr<RelabelOutcome> Relabel(int64_t sighting_id, std::optional<int64_t> person_id,
+                                         const RelabelOptions& options) override;
 
   void SetUnknownFaceRetention(absl::Duration retention) override ABSL_LOCKS_EXCLUDED(purge_mu_);
   absl::StatusOr<int64_t> PurgeUnknownFaces(absl::Time before) override;
@@ -123,7 +131,8 @@ class PostgresStore final : public Store {
                                                      const std::vector<int64_t>& sighting_ids,
                                                      const LabelTarget& target,
                                                      const std::string& pipeline, int max_features,
-                                                     absl::Time now) override;
+                                                     absl::Time now,
+                                                     const AuditEntry* audit) override;
 
   absl::StatusOr<bool> ClassroomKnown(const std::string& classroom, KnownBy by) override;
   absl::StatusOr<analytics::Activity> StartActivity(const analytics::Activity& activity) override;
@@ -145,6 +154,16 @@ class PostgresStore final : public Store {
       const std::string& classroom, const std::string& activity_id, analytics::Channel channel,
       const analytics::TimeRange& range) override;
 
+  absl::StatusOr<PurgeCounts> PurgeExpired(const RetentionCutoffs& cutoffs,
+                                           const AuditEntry* audit) override;
+  absl::StatusOr<PurgeCounts> PurgeClassroom(const std::string& classroom,
+                                             const AuditEntry* audit) override;
+  absl::StatusOr<PersonExport> ExportPerson(int64_t person_id, int64_t after_sighting_id,
+                                            int max_sightings) override;
+  absl::StatusOr<int64_t> AppendAudit(const AuditEntry& entry) override;
+  absl::StatusOr<std::vector<AuditEntry>> ListAudit(absl::Time since, int64_t after_id,
+                                                    int limit) override;
+
  private:
   // How an operation talks to the database: one autocommit statement
   // (kStatement), a READ COMMITTED read-write transaction committed when the
@@ -164,6 +183,9 @@ class PostgresStore final : public Store {
                                                             Body&& body);
 
   absl::Status Migrate(pg::Conn& conn);
+  // VACUUM of `tables` (a comma-separated list) after a committed deletion;
+  // the error names `what` was done.
+  absl::Status VacuumAfterDeletion(absl::string_view what, absl::string_view tables);
 
   // The sighting writer's commit (committer thread only): one transaction for
   // the whole batch, retried after a deadlock.

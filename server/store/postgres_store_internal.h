@@ -218,6 +218,8 @@ void InsertFeaturesIn(pqxx::transaction_base& txn, int64_t person_id, const std:
                       const std::vector<std::vector<float>>& features, absl::Time now);
 // INSERT ... ON CONFLICT DO UPDATE SET version = version + 1.
 void BumpEnrolmentIn(pqxx::transaction_base& txn, const std::string& classroom);
+// Inserts the audit entry (a null one: nothing); returns its id (0).
+int64_t InsertAuditIn(pqxx::transaction_base& txn, const AuditEntry* entry);
 
 }  // namespace rubi::server::pg
 

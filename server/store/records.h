@@ -99,6 +99,72 @@ struct StoredFeature {
   std::vector<float> feature;
 };
 
+// One line of the audit log (docs/data-lifecycle.md): who (the credential's
+// name, or "retention" for the scheduled purge) did what to what, and when.
+// `details` is space-separated key=value pairs; a person appears in it only
+// as "key=p_<n>" (ExportPerson finds the entries about a person so). Never a
+// name.
+struct AuditEntry {
+  int64_t id = 0;  // assigned by the store
+  absl::Time time;
+  std::string actor, action, target, details;
+};
+
+// What the retention purge removes: sightings captured before
+// `sightings_before` (with their descriptors and thumbnails), thumbnails of
+// sightings captured before `thumbnails_before` (the sighting stays), and
+// unknown-face descriptors captured before `unknown_before`. nullopt keeps
+// that kind forever.
+struct RetentionCutoffs {
+  std::optional<absl::Time> sightings_before, thumbnails_before, unknown_before;
+  // false: the audit entry is written only when something was purged (the
+  // scheduled purge), so an idle school's log is not one line an hour.
+  bool audit_when_nothing_purged = true;
+};
+
+// Rows removed by a purge (thumbnails: sightings whose thumbnail was
+// cleared; presence_rows: aggregate rows that went with them).
+struct PurgeCounts {
+  int64_t sightings = 0, thumbnails = 0, unknown_faces = 0, people = 0, features = 0,
+          activities = 0, presence_rows = 0;
+};
+
+// `details` followed by " sightings=N thumbnails=N ..." (the audit entry
+// of a purge).
+std::string AppendPurgeCounts(const std::string& details, const PurgeCounts& counts);
+// NOT_FOUND: PurgeClassroom of a classroom the store holds nothing about.
+absl::Status NothingStoredAboutClassroomError(std::string_view classroom);
+// The most audit entries an export carries.
+inline constexpr int kMaxExportAuditEntries = 10000;
+
+// A stored identity feature with its metadata (ExportPerson).
+struct ExportedFeature {
+  int64_t id = 0;
+  std::string pipeline;
+  absl::Time created_at;
+  std::vector<float> values;
+};
+
+// A stored sighting with its id (ExportPerson).
+struct ExportedSighting {
+  int64_t id = 0;
+  SightingRecord record;  // keep_unknown_descriptor unused
+};
+
+// Everything the store holds about one person: the record, features, a
+// page of sightings (ascending id, after the requested one), the activities
+// those sightings belong to, the classroom's enrolment version and the audit
+// entries naming the person (target "p_<n>" or a "=p_<n>" detail).
+struct PersonExport {
+  PersonRecord person;
+  int64_t enrolment_version = 0;
+  std::vector<ExportedFeature> features;
+  std::vector<ExportedSighting> sightings;
+  std::vector<analytics::Activity> activities;
+  std::vector<AuditEntry> audit;
+  bool more_sightings = false;  // sightings after the page exist
+};
+
 // An activity with the number of sightings recorded during it.
 struct ActivityRecord {
   analytics::Activity activity;

@@ -3,6 +3,7 @@
 #include <utility>
 
 #include "absl/synchronization/notification.h"
+#include "absl/time/clock.h"
 #include "server/store/records.h"
 
 namespace rubi::server {
@@ -36,7 +37,7 @@ void SightingWriter::Enqueue(std::unique_ptr<Entry> e) {
   queue_.push_back(std::move(e));
 }
 
-void SightingWriter::Submit(std::vector<SightingRecord> rows, Done done) {
+void SightingWriter::Submit(std::vector<SightingRecord> rows, Done done, Admit admit) {
   if (rows.empty()) {
     std::move(done)(std::vector<int64_t>());
     return;
@@ -45,6 +46,7 @@ void SightingWriter::Submit(std::vector<SightingRecord> rows, Done done) {
   e->owned = std::move(rows);
   e->rows = &e->owned;
   e->done = std::move(done);
+  e->admit = std::move(admit);
   Enqueue(std::move(e));
 }
 
@@ -85,10 +87,27 @@ void SightingWriter::Loop() {
       queued_rows_ -= rows;
       ++batches_;
     }
+    // Submissions nobody waits for any more are answered now, unwritten.
+    const absl::Time answer_by = absl::Now() + last_commit_;
+    size_t kept = 0;
+    for (size_t i = 0; i < batch.size(); ++i) {
+      if (batch[i]->admit) {
+        if (absl::Status s = batch[i]->admit(answer_by); !s.ok()) {
+          std::move(batch[i]->done)(std::move(s));
+          continue;
+        }
+      }
+      if (kept != i) batch[kept] = std::move(batch[i]);
+      ++kept;
+    }
+    batch.resize(kept);
+    if (batch.empty()) continue;
     std::vector<const std::vector<SightingRecord>*> view;
     view.reserve(batch.size());
     for (const auto& e : batch) view.push_back(e->rows);
+    const absl::Time began = absl::Now();
     std::vector<Ids> results = commit_(view);
+    last_commit_ = absl::Now() - began;
     for (size_t i = 0; i < batch.size(); ++i) {
       Ids r = i < results.size()
                   ? std::move(results[i])

@@ -28,6 +28,12 @@
 //     savepoint, so a submission whose rows fail (e.g. a person deleted
 //     meanwhile) fails alone; a failed BEGIN or COMMIT fails every submission
 //     of the batch and writes none of it.
+//   - Admission: a submission may carry `admit`, asked right before the
+//     transaction that would hold its rows with the time the answer could
+//     go out (now + the previous transaction's duration). A non-OK answer
+//     (the frame's call was cancelled or will miss its deadline,
+//     server/frame_call.h) completes it with that status, ahead of the
+//     batch, and its rows are not written.
 //   - The destructor commits what is queued, then joins. Thread-safe.
 #ifndef RUBI_SERVER_STORE_SIGHTING_WRITER_H_
 #define RUBI_SERVER_STORE_SIGHTING_WRITER_H_
@@ -43,6 +49,7 @@
 #include "absl/functional/any_invocable.h"
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
 
 namespace rubi::server {
 
@@ -57,6 +64,8 @@ class SightingWriter {
  public:
   using Ids = absl::StatusOr<std::vector<int64_t>>;
   using Done = absl::AnyInvocable<void(Ids) &&>;
+  // OK to write the rows; otherwise the status the submission completes with.
+  using Admit = std::function<absl::Status(absl::Time answer_by)>;
   // Writes `batch` in one transaction; returns one result per entry, in order.
   using CommitFn =
       std::function<std::vector<Ids>(std::span<const std::vector<SightingRecord>* const> batch)>;
@@ -68,7 +77,7 @@ class SightingWriter {
 
   // Queues `rows`; `done` gets their ids once committed. Empty rows complete
   // at once, on the calling thread, with no ids.
-  void Submit(std::vector<SightingRecord> rows, Done done);
+  void Submit(std::vector<SightingRecord> rows, Done done, Admit admit = nullptr);
   // Submit and wait; `rows` is not copied.
   Ids Write(const std::vector<SightingRecord>& rows);
 
@@ -80,6 +89,7 @@ class SightingWriter {
     const std::vector<SightingRecord>* rows;  // into `owned`, or the caller's (Write)
     std::vector<SightingRecord> owned;
     Done done;
+    Admit admit;
   };
   void Enqueue(std::unique_ptr<Entry> e);
   void Loop();
@@ -91,6 +101,7 @@ class SightingWriter {
   size_t queued_rows_ ABSL_GUARDED_BY(mu_) = 0;
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   int64_t batches_ ABSL_GUARDED_BY(mu_) = 0;
+  absl::Duration last_commit_ = absl::ZeroDuration();  // committer thread only
   std::thread thread_;
 };
 

@@ -158,6 +158,21 @@ CREATE TABLE enrolment_versions (
   classroom TEXT PRIMARY KEY,
   version INTEGER NOT NULL) WITHOUT ROWID;
 )sql",
+    // v6: the audit log (docs/data-lifecycle.md): who deleted, relabelled,
+    // exported or purged what, and when; written in the transaction of the
+    // change it records. And the descriptors a relabel to unknown used to
+    // leave in sightings (an unknown face keeps none there).
+    R"sql(
+CREATE TABLE audit_log (
+  id INTEGER PRIMARY KEY AUTOINCREMENT,
+  time INTEGER NOT NULL,          -- unix microseconds
+  actor TEXT NOT NULL,            -- credential name
+  action TEXT NOT NULL,
+  target TEXT NOT NULL,
+  details TEXT NOT NULL);
+CREATE INDEX audit_log_by_time ON audit_log(time);
+UPDATE sightings SET feature = NULL WHERE person_id IS NULL AND feature IS NOT NULL;
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
@@ -203,6 +218,8 @@ const std::map<std::string, const char*>& Statements() {
        "INSERT INTO unknown_faces (sighting_id, classroom, frame_key, pipeline, capture_time, "
        "descriptor) VALUES (?1, ?2, ?3, ?4, ?5, ?6)"},
       {"purge_unknown_faces", "DELETE FROM unknown_faces WHERE capture_time < ?1"},
+      {"insert_audit",
+       "INSERT INTO audit_log (time, actor, action, target, details) VALUES (?1, ?2, ?3, ?4, ?5)"},
       {"bump_enrolment",
        "INSERT INTO enrolment_versions (classroom, version) VALUES (?1, 1) "
        "ON CONFLICT (classroom) DO UPDATE SET version = version + 1"},
@@ -242,6 +259,15 @@ absl::StatusOr<std::unique_ptr<Store>> SqliteStore::Open(const StoreOptions& opt
       if (ec) {
         return absl::UnavailableError(absl::StrFormat(
             "cannot create the directory %s of the store (store.path / --store): %s",
+            parent.string(), ec.message()));
+      }
+      // Only rubid's user may list, create or remove the store's files
+      // (including the -wal and -journal that hold deleted pages a while).
+      std::filesystem::permissions(parent, std::filesystem::perms::owner_all,
+                                   std::filesystem::perm_options::replace, ec);
+      if (ec) {
+        return absl::UnavailableError(absl::StrFormat(
+            "cannot restrict the store's directory %s to its owner (chmod 700): %s",
             parent.string(), ec.message()));
       }
     }
@@ -465,7 +491,8 @@ absl::StatusOr<int64_t> SqliteStore::CountPeople() {
   return q.ColInt(0);
 }
 
-absl::StatusOr<DeleteCounts> SqliteStore::DeletePerson(int64_t person_id) {
+absl::StatusOr<DeleteCounts> SqliteStore::DeletePerson(int64_t person_id,
+                                                       const AuditEntry* audit) {
   absl::MutexLock lock(&mu_);
   Txn txn(db_);
   if (!txn.begun()) return Error("beginning a transaction");
@@ -481,15 +508,34 @@ absl::StatusOr<DeleteCounts> SqliteStore::DeletePerson(int64_t person_id) {
     if (std::string_view(name) == "delete_sightings") counts.sightings = changed;
   }
   if (absl::Status s = BumpEnrolmentLocked(person->classroom); !s.ok()) return s;
+  if (absl::Status s = InsertAuditLocked(audit); !s.ok()) return s;
   if (absl::Status s = txn.Commit("a deletion"); !s.ok()) return s;
+  if (absl::Status s = TruncateWalLocked("the person was deleted"); !s.ok()) return s;
+  return counts;
+}
+
+absl::Status SqliteStore::InsertAuditLocked(const AuditEntry* entry) {
+  if (entry == nullptr) return absl::OkStatus();
+  Stmt q(db_, Prepared("insert_audit"));
+  q.Int(1, absl::ToUnixMicros(entry->time));
+  q.Text(2, entry->actor);
+  q.Text(3, entry->action);
+  q.Text(4, entry->target);
+  q.Text(5, entry->details);
+  if (q.Step() != SQLITE_DONE) return Error("writing the audit entry");
+  return absl::OkStatus();
+}
+
+absl::Status SqliteStore::TruncateWalLocked(absl::string_view what) {
+  if (path_ == ":memory:") return absl::OkStatus();
   // The WAL still holds the pages as they were before the deletion (names,
   // features): copy the zeroed pages back and empty it. A reader holding an
   // older snapshot can make this partial; the next deletion retries.
   if (absl::Status s = sqlite::Exec(db_, "PRAGMA wal_checkpoint(TRUNCATE)"); !s.ok()) {
     return absl::InternalError(absl::StrFormat(
-        "store: the person was deleted but the write-ahead log was not emptied: %s", s.message()));
+        "store: %s but the write-ahead log was not emptied: %s", what, s.message()));
   }
-  return counts;
+  return absl::OkStatus();
 }
 
 absl::StatusOr<std::vector<StoredFeature>> SqliteStore::ClassroomFeatures(

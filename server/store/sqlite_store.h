@@ -16,9 +16,12 @@
 //     with their sighting, when it gets a person, and after the retention);
 //     v5 adds enrolment_versions.
 //   - Sightings of a batch: one IMMEDIATE transaction, a savepoint per frame.
+//     v6 adds audit_log and clears descriptors that relabels to unknown
+//     left in sightings.
 //   - Deletion leaves nothing behind: the file is mode 0600 (and so its -wal
-//     and -shm), secure_delete zeroes freed content, and DeletePerson
-//     checkpoints and truncates the WAL after its commit.
+//     and -shm) in a directory created 0700, secure_delete zeroes freed
+//     content, and DeletePerson, a relabel to unknown, PurgeExpired and
+//     PurgeClassroom checkpoint and truncate the WAL after their commit.
 #ifndef RUBI_SERVER_STORE_SQLITE_STORE_H_
 #define RUBI_SERVER_STORE_SQLITE_STORE_H_
 
@@ -61,15 +64,18 @@ class SqliteStore final : public Store {
                                                          const std::string& name) override;
   absl::StatusOr<std::vector<PersonRecord>> ListPeople(const std::string& classroom) override;
   absl::StatusOr<int64_t> CountPeople() override;
-  absl::StatusOr<DeleteCounts> DeletePerson(int64_t person_id) override;
+  using Store::DeletePerson;
+  using Store::LabelUnknownSightings;
+  using Store::Relabel;
+  absl::StatusOr<DeleteCounts> DeletePerson(int64_t person_id, const AuditEntry* audit) override;
   absl::StatusOr<std::vector<StoredFeature>> ClassroomFeatures(
       const std::string& classroom, const std::string& pipeline) override;
   absl::StatusOr<std::map<std::string, int64_t>> EnrolmentVersions() override;
 
   absl::StatusOr<SightingRecord> GetSighting(int64_t sighting_id) override;
   absl::StatusOr<int64_t> CountSightings() override;
-  absl::StatusOr<RelabelOutcome> Relabel(int64_t sighting_id,
-                                         std::optional<int64_t> person_id) override;
+  absl::StatusOr<RelabelOutcome> Relabel(int64_t sighting_id, std::optional<int64_t> person_id,
+                                         const RelabelOptions& options) override;
 
   void SetUnknownFaceRetention(absl::Duration retention) override ABSL_LOCKS_EXCLUDED(mu_);
   absl::StatusOr<int64_t> PurgeUnknownFaces(absl::Time before) override;
@@ -81,7 +87,8 @@ class SqliteStore final : public Store {
                                                      const std::vector<int64_t>& sighting_ids,
                                                      const LabelTarget& target,
                                                      const std::string& pipeline, int max_features,
-                                                     absl::Time now) override;
+                                                     absl::Time now,
+                                                     const AuditEntry* audit) override;
 
   absl::StatusOr<bool> ClassroomKnown(const std::string& classroom, KnownBy by) override;
   absl::StatusOr<analytics::Activity> StartActivity(const analytics::Activity& activity) override;
@@ -102,6 +109,16 @@ class SqliteStore final : public Store {
   absl::StatusOr<std::vector<ChannelSample>> ChannelSamples(
       const std::string& classroom, const std::string& activity_id, analytics::Channel channel,
       const analytics::TimeRange& range) override;
+
+  absl::StatusOr<PurgeCounts> PurgeExpired(const RetentionCutoffs& cutoffs,
+                                           const AuditEntry* audit) override;
+  absl::StatusOr<PurgeCounts> PurgeClassroom(const std::string& classroom,
+                                             const AuditEntry* audit) override;
+  absl::StatusOr<PersonExport> ExportPerson(int64_t person_id, int64_t after_sighting_id,
+                                            int max_sightings) override;
+  absl::StatusOr<int64_t> AppendAudit(const AuditEntry& entry) override;
+  absl::StatusOr<std::vector<AuditEntry>> ListAudit(absl::Time since, int64_t after_id,
+                                                    int limit) override;
 
  private:
   SqliteStore(sqlite3* db, std::string path) : db_(db), path_(std::move(path)) {}
@@ -133,6 +150,11 @@ class SqliteStore final : public Store {
   std::string OpenActivityAtLocked(const SightingRecord& r) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // The writer's rate-limited retention purge (inside the batch's transaction).
   absl::Status MaybePurgeUnknownLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Inserts `entry` (inside the caller's transaction); a null entry is a no-op.
+  absl::Status InsertAuditLocked(const AuditEntry* entry) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // After a committed deletion: copies the zeroed pages back into the file
+  // and empties the WAL (checkpoint TRUNCATE). `what` names the deletion.
+  absl::Status TruncateWalLocked(absl::string_view what) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   absl::Mutex mu_;
   sqlite3* db_;

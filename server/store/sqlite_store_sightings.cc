@@ -154,11 +154,15 @@ absl::StatusOr<int64_t> SqliteStore::CountSightings() {
 }
 
 absl::StatusOr<RelabelOutcome> SqliteStore::Relabel(int64_t sighting_id,
-                                                    std::optional<int64_t> person_id) {
+                                                    std::optional<int64_t> person_id,
+                                                    const RelabelOptions& options) {
   absl::MutexLock lock(&mu_);
   Txn txn(db_);
   if (!txn.begun()) return Error("beginning a transaction");
   RelabelOutcome out;
+  std::vector<float> feature;
+  std::string pipeline;
+  int64_t capture_time = 0;
   {
     Stmt q(db_, Prepared("get_sighting"));
     q.Int(1, sighting_id);
@@ -167,6 +171,9 @@ absl::StatusOr<RelabelOutcome> SqliteStore::Relabel(int64_t sighting_id,
     if (rc != SQLITE_ROW) return Error("reading a sighting");
     if (!q.ColNull(0)) out.previous = q.ColInt(0);
     out.classroom = q.ColText(1);
+    capture_time = q.ColInt(4);
+    pipeline = q.ColText(18);
+    feature = q.ColFloats(19);
   }
   if (person_id) {
     auto person = GetPersonLocked(*person_id);
@@ -184,7 +191,33 @@ absl::StatusOr<RelabelOutcome> SqliteStore::Relabel(int64_t sighting_id,
     if (person_id) q.Int(2, *person_id);
     if (q.Step() != SQLITE_DONE) return Error("relabelling a sighting");
   }
+  const bool to_unknown = !person_id && !feature.empty();
+  if (to_unknown) {
+    // An unknown face keeps no descriptor in sightings; under
+    // faces.cluster_unknown it joins the unknown faces (its own frame key:
+    // the frame's other faces are not known any more).
+    Stmt clear(db_, "UPDATE sightings SET feature = NULL WHERE id = ?1");
+    if (!clear.ok()) return clear.Error("clearing a relabelled sighting's descriptor");
+    clear.Int(1, sighting_id);
+    if (clear.Step() != SQLITE_DONE) return Error("clearing a relabelled sighting's descriptor");
+    if (options.keep_unknown_descriptor) {
+      Stmt u(db_,
+             "INSERT OR REPLACE INTO unknown_faces (sighting_id, classroom, frame_key, pipeline, "
+             "capture_time, descriptor) VALUES (?1, ?2, ?1, ?3, ?4, ?5)");
+      if (!u.ok()) return u.Error("keeping an unknown face's descriptor");
+      u.Int(1, sighting_id);
+      u.Text(2, out.classroom);
+      u.Text(3, pipeline);
+      u.Int(4, capture_time);
+      u.Floats(5, feature);
+      if (u.Step() != SQLITE_DONE) return Error("keeping an unknown face's descriptor");
+    }
+  }
+  if (absl::Status s = InsertAuditLocked(options.audit); !s.ok()) return s;
   if (absl::Status s = txn.Commit("a relabel"); !s.ok()) return s;
+  if (to_unknown && !options.keep_unknown_descriptor) {
+    if (absl::Status s = TruncateWalLocked("the sighting was relabelled"); !s.ok()) return s;
+  }
   return out;
 }
 

@@ -74,7 +74,8 @@ absl::StatusOr<std::vector<UnknownFaceRecord>> SqliteStore::UnknownFaces(
 
 absl::StatusOr<LabelOutcome> SqliteStore::LabelUnknownSightings(
     const std::string& classroom, const std::vector<int64_t>& sighting_ids,
-    const LabelTarget& target, const std::string& pipeline, int max_features, absl::Time now) {
+    const LabelTarget& target, const std::string& pipeline, int max_features, absl::Time now,
+    const AuditEntry* audit) {
   absl::MutexLock lock(&mu_);
   Txn txn(db_);
   if (!txn.begun()) return Error("beginning a transaction");
@@ -164,6 +165,12 @@ absl::StatusOr<LabelOutcome> SqliteStore::LabelUnknownSightings(
   auto person = GetPersonLocked(person_id);
   if (!person.ok()) return person.status();
   out.person = *std::move(person);
+  if (audit != nullptr) {
+    // The person's id is known only now.
+    AuditEntry entry = *audit;
+    if (entry.target.empty()) entry.target = PersonIdString(person_id);
+    if (absl::Status s = InsertAuditLocked(&entry); !s.ok()) return s;
+  }
   if (absl::Status s = txn.Commit("a cluster's labels"); !s.ok()) return s;
   return out;
 }

@@ -61,6 +61,21 @@ absl::Status PersonDeletedMeanwhileError(int64_t person_id) {
       PersonIdString(person_id)));
 }
 
+std::string AppendPurgeCounts(const std::string& details, const PurgeCounts& c) {
+  return absl::StrFormat(
+      "%s%ssightings=%d thumbnails=%d unknown_faces=%d people=%d features=%d activities=%d "
+      "presence_rows=%d",
+      details, details.empty() ? "" : " ", c.sightings, c.thumbnails, c.unknown_faces, c.people,
+      c.features, c.activities, c.presence_rows);
+}
+
+absl::Status NothingStoredAboutClassroomError(std::string_view classroom) {
+  return absl::NotFoundError(absl::StrCat(
+      "nothing is stored about classroom '",
+      absl::CHexEscape(absl::string_view(classroom.data(), classroom.size())),
+      "': no people, activities or sightings (already purged, or a typo)"));
+}
+
 int64_t StoreMicros(absl::Time t) {
   if (t == absl::InfinitePast()) return -(int64_t{1} << 62);
   if (t == absl::InfiniteFuture()) return int64_t{1} << 62;
@@ -80,8 +95,9 @@ absl::StatusOr<std::vector<int64_t>> Store::AddSightings(
   return writer_->Write(sightings);
 }
 
-void Store::AddSightingsAsync(std::vector<SightingRecord> sightings, SightingWriter::Done done) {
-  writer_->Submit(std::move(sightings), std::move(done));
+void Store::AddSightingsAsync(std::vector<SightingRecord> sightings, SightingWriter::Done done,
+                              SightingWriter::Admit admit) {
+  writer_->Submit(std::move(sightings), std::move(done), std::move(admit));
 }
 
 int64_t Store::sighting_batches() const { return writer_ ? writer_->batches() : 0; }

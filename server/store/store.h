@@ -113,8 +113,15 @@ class Store {
   // Empty `classroom` lists all, ordered by classroom then id.
   virtual absl::StatusOr<std::vector<PersonRecord>> ListPeople(const std::string& classroom) = 0;
   virtual absl::StatusOr<int64_t> CountPeople() = 0;
-  // Deletes the person, their features and their sightings in one transaction.
-  virtual absl::StatusOr<DeleteCounts> DeletePerson(int64_t person_id) = 0;
+  // Deletes the person, their features and their sightings in one
+  // transaction, with `audit` (when not null) in the same transaction; then
+  // removes what the backend can of the deleted bytes (SQLite: secure_delete
+  // and a WAL checkpoint(TRUNCATE); PostgreSQL: VACUUM of the tables).
+  virtual absl::StatusOr<DeleteCounts> DeletePerson(int64_t person_id,
+                                                    const AuditEntry* audit) = 0;
+  absl::StatusOr<DeleteCounts> DeletePerson(int64_t person_id) {
+    return DeletePerson(person_id, nullptr);
+  }
   // The classroom's features of `pipeline`, ordered by person then feature.
   virtual absl::StatusOr<std::vector<StoredFeature>> ClassroomFeatures(
       const std::string& classroom, const std::string& pipeline) = 0;
@@ -127,16 +134,31 @@ class Store {
   // without an activity id gets its robot's activity open at its capture time.
   absl::StatusOr<std::vector<int64_t>> AddSightings(const std::vector<SightingRecord>& sightings);
   // The same without blocking: `done` runs on the committer thread once the
-  // rows are committed (see SightingWriter for what it may do).
-  void AddSightingsAsync(std::vector<SightingRecord> sightings, SightingWriter::Done done);
+  // rows are committed (see SightingWriter for what it may do). `admit` is
+  // asked right before the transaction (SightingWriter::Admit).
+  void AddSightingsAsync(std::vector<SightingRecord> sightings, SightingWriter::Done done,
+                         SightingWriter::Admit admit = nullptr);
   // Transactions the sighting writer has run (tests, benchmarks).
   int64_t sighting_batches() const;
   virtual absl::StatusOr<SightingRecord> GetSighting(int64_t sighting_id) = 0;
   virtual absl::StatusOr<int64_t> CountSightings() = 0;
   // `person_id` nullopt marks the sighting unknown. The person must be in the
-  // sighting's classroom (INVALID_ARGUMENT).
+  // sighting's classroom (INVALID_ARGUMENT). Marked unknown, the sighting
+  // loses its stored descriptor (it is a template of someone nobody named);
+  // with `keep_unknown_descriptor` (faces.cluster_unknown) the descriptor
+  // moves to unknown_faces instead, under that retention. `audit` (when not
+  // null) is written in the same transaction; a relabel to unknown then
+  // removes the old bytes as DeletePerson does.
+  struct RelabelOptions {
+    bool keep_unknown_descriptor = false;
+    const AuditEntry* audit = nullptr;
+  };
   virtual absl::StatusOr<RelabelOutcome> Relabel(int64_t sighting_id,
-                                                 std::optional<int64_t> person_id) = 0;
+                                                 std::optional<int64_t> person_id,
+                                                 const RelabelOptions& options) = 0;
+  absl::StatusOr<RelabelOutcome> Relabel(int64_t sighting_id, std::optional<int64_t> person_id) {
+    return Relabel(sighting_id, person_id, RelabelOptions{});
+  }
 
   // ---- unknown faces (docs/faces.md "Naming unknown faces") ----
   // Rows older than `retention` are purged by the sighting writer (at most
@@ -155,9 +177,19 @@ class Store {
   // the person when asked (ALREADY_EXISTS), relabels the sightings, adds up
   // to `max_features` of their stored descriptors of `pipeline` (spread over
   // the list) as the person's features and deletes their descriptors.
+  // `audit` (when not null) is written in the same transaction.
   virtual absl::StatusOr<LabelOutcome> LabelUnknownSightings(
       const std::string& classroom, const std::vector<int64_t>& sighting_ids,
-      const LabelTarget& target, const std::string& pipeline, int max_features, absl::Time now) = 0;
+      const LabelTarget& target, const std::string& pipeline, int max_features, absl::Time now,
+      const AuditEntry* audit) = 0;
+  absl::StatusOr<LabelOutcome> LabelUnknownSightings(const std::string& classroom,
+                                                     const std::vector<int64_t>& sighting_ids,
+                                                     const LabelTarget& target,
+                                                     const std::string& pipeline, int max_features,
+                                                     absl::Time now) {
+    return LabelUnknownSightings(classroom, sighting_ids, target, pipeline, max_features, now,
+                                 nullptr);
+  }
 
   // ---- classrooms and activities ----
   virtual absl::StatusOr<bool> ClassroomKnown(const std::string& classroom, KnownBy by) = 0;
@@ -199,6 +231,29 @@ class Store {
   virtual absl::StatusOr<std::vector<ChannelSample>> ChannelSamples(
       const std::string& classroom, const std::string& activity_id, analytics::Channel channel,
       const analytics::TimeRange& range) = 0;
+
+  // ---- data lifecycle (docs/data-lifecycle.md) ----
+  // One transaction: the retention purge of `cutoffs` (records.h), with
+  // `audit` (when not null); then the deleted bytes are removed as after
+  // DeletePerson when anything was purged.
+  virtual absl::StatusOr<PurgeCounts> PurgeExpired(const RetentionCutoffs& cutoffs,
+                                                   const AuditEntry* audit) = 0;
+  // One transaction: everything stored about `classroom` (people, features,
+  // sightings, unknown faces, activities, presence rows, enrolment version),
+  // with `audit`; then the bytes as after DeletePerson. NOT_FOUND when
+  // nothing is stored about it.
+  virtual absl::StatusOr<PurgeCounts> PurgeClassroom(const std::string& classroom,
+                                                     const AuditEntry* audit) = 0;
+  // Everything stored about the person, with at most `max_sightings` of
+  // their sightings with ids above `after_sighting_id`, in one snapshot.
+  // NOT_FOUND for an unknown person.
+  virtual absl::StatusOr<PersonExport> ExportPerson(int64_t person_id, int64_t after_sighting_id,
+                                                    int max_sightings) = 0;
+  // Appends one audit entry (its own transaction); returns its id.
+  virtual absl::StatusOr<int64_t> AppendAudit(const AuditEntry& entry) = 0;
+  // Entries with time >= `since` and id > `after_id`, by id, at most `limit`.
+  virtual absl::StatusOr<std::vector<AuditEntry>> ListAudit(absl::Time since, int64_t after_id,
+                                                            int limit) = 0;
 
  protected:
   Store() = default;

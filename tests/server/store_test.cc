@@ -594,7 +594,7 @@ TEST(SqliteStoreMigrationTest, VersionThreeBackfillsThePresenceOfExistingSightin
   auto store = OpenStore(*options);
   ASSERT_TRUE(store.ok()) << store.status();
   EXPECT_EQ((*store)->schema_version(), SqliteStore::latest_schema_version());
-  EXPECT_EQ(SqliteStore::latest_schema_version(), 5);
+  EXPECT_EQ(SqliteStore::latest_schema_version(), 6);
   auto rows = (*store)->PresenceAggregate("room");
   ASSERT_TRUE(rows.ok());
   ASSERT_THAT(*rows, SizeIs(1));
