@@ -69,6 +69,8 @@ bool Admits(Audience audience, Role role) {
       return role == Role::kTeacher || role == Role::kAdmin;
     case Audience::kAnyRole:
       return true;
+    case Audience::kAdmin:
+      return role == Role::kAdmin;
   }
   return false;
 }
@@ -81,6 +83,8 @@ const char* AudienceRoles(Audience audience) {
       return "teacher or admin";
     case Audience::kAnyRole:
       return "any role";
+    case Audience::kAdmin:
+      return "admin";
   }
   return "?";
 }

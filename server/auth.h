@@ -46,7 +46,8 @@
 
 namespace rubi::server {
 
-enum class Audience { kRobot, kTeacher, kAnyRole };
+// kAdmin (rubi.v1.Admin: purges, exports, the audit log) admits admin only.
+enum class Audience { kRobot, kTeacher, kAnyRole, kAdmin };
 bool Admits(Audience audience, Role role);
 // "robot or admin" etc., for messages.
 const char* AudienceRoles(Audience audience);

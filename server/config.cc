@@ -40,7 +40,8 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   std::vector<std::string> unknown;
   UnknownKeys(root,
               {"listen", "metrics_listen", "port_file", "metrics_port_file", "log_level", "models",
-               "models_dir", "episodes", "grpc", "faces", "store", "privacy", "auth", "tls"},
+               "models_dir", "episodes", "grpc", "faces", "store", "privacy", "auth", "tls",
+               "retention"},
               "", &unknown);
   YAML::Node episodes = root["episodes"];
   if (episodes && episodes.IsMap()) {
@@ -71,6 +72,13 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   YAML::Node privacy = root["privacy"];
   if (privacy && privacy.IsMap()) {
     UnknownKeys(privacy, {"store_thumbnails"}, "privacy.", &unknown);
+  }
+  YAML::Node retention = root["retention"];
+  if (retention && retention.IsMap()) {
+    UnknownKeys(retention,
+                {"sightings_days", "thumbnail_days", "unknown_descriptor_days",
+                 "purge_interval_seconds"},
+                "retention.", &unknown);
   }
   YAML::Node auth = root["auth"];
   if (auth && auth.IsMap()) {
@@ -129,6 +137,22 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
     Read(postgres, "pool_size", &c.postgres_pool_size);
   }
   if (privacy) Read(privacy, "store_thumbnails", &c.store_thumbnails);
+  if (retention) {
+    Read(retention, "sightings_days", &c.retention_sightings_days);
+    Read(retention, "thumbnail_days", &c.retention_thumbnail_days);
+    Read(retention, "purge_interval_seconds", &c.retention_purge_interval_seconds);
+    if (retention["unknown_descriptor_days"]) {
+      const double days = retention["unknown_descriptor_days"].as<double>();
+      // faces.unknown_retention_days is the older name of the same setting.
+      if (faces && faces["unknown_retention_days"] && c.unknown_retention_days != days) {
+        return absl::InvalidArgumentError(absl::StrFormat(
+            "%s: retention.unknown_descriptor_days (%g) and faces.unknown_retention_days (%g) "
+            "are one setting; keep only retention.unknown_descriptor_days",
+            origin, days, c.unknown_retention_days));
+      }
+      c.unknown_retention_days = days;
+    }
+  }
   if (auth) {
     Read(auth, "credentials_file", &c.credentials_file);
     Read(auth, "allow_unauthenticated", &c.allow_unauthenticated);
@@ -195,6 +219,12 @@ std::optional<int> ParseFlags(int argc, char** argv, Flags* flags) {
                  "Keep unknown faces' descriptors for People.ListUnknownClusters (default false)");
   app.add_option("--unknown-retention-days", flags->unknown_retention_days,
                  "Days an unknown face's descriptor is kept (default 14)");
+  app.add_option("--retention-sightings-days", flags->retention_sightings_days,
+                 "Days a sighting is kept after capture (0: forever; default 365)");
+  app.add_option("--retention-thumbnail-days", flags->retention_thumbnail_days,
+                 "Days a stored face thumbnail is kept (0: forever; default 30)");
+  app.add_option("--retention-purge-interval", flags->retention_purge_interval_seconds,
+                 "Seconds between scheduled retention purges (default 3600)");
   app.add_option("--store", flags->store_path, "SQLite store file (\":memory:\" for tests)");
   app.add_option("--store-backend", flags->store_backend, "store backend: sqlite | postgres");
   app.add_option("--postgres-dsn", flags->postgres_dsn,
@@ -280,6 +310,11 @@ absl::StatusOr<Config> BuildConfig(const Flags& flags) {
   if (flags.cluster_unknown) c.cluster_unknown = *flags.cluster_unknown;
   if (flags.unknown_retention_days) c.unknown_retention_days = *flags.unknown_retention_days;
   if (flags.store_thumbnails) c.store_thumbnails = *flags.store_thumbnails;
+  if (flags.retention_sightings_days) c.retention_sightings_days = *flags.retention_sightings_days;
+  if (flags.retention_thumbnail_days) c.retention_thumbnail_days = *flags.retention_thumbnail_days;
+  if (flags.retention_purge_interval_seconds) {
+    c.retention_purge_interval_seconds = *flags.retention_purge_interval_seconds;
+  }
   if (flags.credentials_file) c.credentials_file = *flags.credentials_file;
   if (flags.allow_unauthenticated) c.allow_unauthenticated = *flags.allow_unauthenticated;
   if (flags.tls_cert_file) c.tls_cert_file = *flags.tls_cert_file;
@@ -345,8 +380,30 @@ absl::Status ValidateConfig(const Config& c) {
   if (c.max_pixels < 1)
     return bad("faces.max_pixels (--max-pixels) must be >= 1, got %d", c.max_pixels);
   if (!(std::isfinite(c.unknown_retention_days) && c.unknown_retention_days > 0)) {
-    return bad("faces.unknown_retention_days (--unknown-retention-days) must be > 0, got %g",
-               c.unknown_retention_days);
+    return bad(
+        "retention.unknown_descriptor_days (faces.unknown_retention_days, "
+        "--unknown-retention-days) must be > 0, got %g",
+        c.unknown_retention_days);
+  }
+  if (!(std::isfinite(c.retention_sightings_days) && c.retention_sightings_days >= 0)) {
+    return bad(
+        "retention.sightings_days (--retention-sightings-days) must be >= 0 (0 keeps sightings "
+        "forever), got %g",
+        c.retention_sightings_days);
+  }
+  if (!(std::isfinite(c.retention_thumbnail_days) && c.retention_thumbnail_days >= 0)) {
+    return bad(
+        "retention.thumbnail_days (--retention-thumbnail-days) must be >= 0 (0 keeps thumbnails "
+        "as long as their sighting), got %g",
+        c.retention_thumbnail_days);
+  }
+  if (!(std::isfinite(c.retention_purge_interval_seconds) &&
+        c.retention_purge_interval_seconds >= 1 &&
+        c.retention_purge_interval_seconds <= 7 * 86400)) {
+    return bad(
+        "retention.purge_interval_seconds (--retention-purge-interval) must be in [1, 604800], "
+        "got %g",
+        c.retention_purge_interval_seconds);
   }
   if (!(std::isfinite(c.max_clock_skew_seconds) && c.max_clock_skew_seconds > 0)) {
     return bad("faces.max_clock_skew_seconds (--max-clock-skew) must be > 0, got %g",

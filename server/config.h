@@ -59,6 +59,13 @@ struct Config {
   double identity_refresh_seconds = 1.0;
   // privacy
   bool store_thumbnails = false;
+  // retention (docs/data-lifecycle.md): days after capture; 0 keeps forever.
+  // The scheduled purge runs every retention_purge_interval_seconds (first
+  // one interval after startup); Admin.PurgeExpired runs it on demand.
+  // retention.unknown_descriptor_days is unknown_retention_days above.
+  double retention_sightings_days = 365.0;
+  double retention_thumbnail_days = 30.0;
+  double retention_purge_interval_seconds = 3600.0;
   // auth (server/auth.h): no file means no checks, allowed only on loopback
   // unless allow_unauthenticated (ValidateAuthExposure).
   std::string credentials_file;
@@ -89,6 +96,8 @@ struct Flags {
   std::optional<double> max_clock_skew;
   std::optional<bool> store_thumbnails, cluster_unknown;
   std::optional<double> unknown_retention_days;
+  std::optional<double> retention_sightings_days, retention_thumbnail_days,
+      retention_purge_interval_seconds;
   std::optional<std::string> credentials_file;
   std::optional<bool> allow_unauthenticated;
   std::optional<std::string> tls_cert_file, tls_key_file, tls_client_ca_file;

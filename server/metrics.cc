@@ -60,6 +60,14 @@ const char* MethodName(Method method) {
       return "CompareWithRatings";
     case Method::kGetExpressionTimeline:
       return "GetExpressionTimeline";
+    case Method::kPurgeExpired:
+      return "PurgeExpired";
+    case Method::kPurgeClassroom:
+      return "PurgeClassroom";
+    case Method::kExportPerson:
+      return "ExportPerson";
+    case Method::kListAuditLog:
+      return "ListAuditLog";
   }
   return "unknown";
 }
@@ -171,6 +179,13 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()) {
   constexpr const char* kReasons[kNumAuthDenials] = {"missing", "unknown_token", "role"};
   for (int i = 0; i < kNumAuthDenials; ++i)
     auth_denied_[i] = &denied.Add({{"reason", kReasons[i]}});
+  auto& purged = prometheus::BuildCounter()
+                     .Name("rubi_purged_rows_total")
+                     .Help("Rows removed by the retention purge and Admin purges, by kind")
+                     .Register(*registry_);
+  constexpr const char* kPurgedKinds[kNumPurged] = {"sightings", "thumbnails", "unknown_faces",
+                                                    "people",    "features",   "activities"};
+  for (int i = 0; i < kNumPurged; ++i) purged_[i] = &purged.Add({{"what", kPurgedKinds[i]}});
 }
 
 Metrics::~Metrics() = default;
@@ -182,6 +197,9 @@ void Metrics::Stage(FrameStage stage, double seconds) {
 }
 void Metrics::StreamFramesDropped(int n) { stream_dropped_->Increment(n); }
 void Metrics::AuthDenied(AuthDenial reason) { auth_denied_[static_cast<int>(reason)]->Increment(); }
+void Metrics::RowsPurged(Purged what, int64_t n) {
+  if (n > 0) purged_[static_cast<int>(what)]->Increment(static_cast<double>(n));
+}
 void Metrics::SetPeopleEnrolled(int64_t n) { people_enrolled_->Set(static_cast<double>(n)); }
 
 absl::Status Metrics::Serve(const std::string& listen) {

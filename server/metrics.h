@@ -17,6 +17,10 @@
 //   rubi_people_enrolled                      enrolled people, all classrooms
 //   rubi_auth_denied_total{reason}            calls refused by server/auth.h: missing |
 //                                             unknown_token | role
+//   rubi_purged_rows_total{what}              rows removed by retention and purges
+//                                             (docs/data-lifecycle.md): sightings |
+//                                             thumbnails | unknown_faces | people | features |
+//                                             activities
 //
 // Every labelled child is created in the constructor and cached, so the hot
 // path is an atomic add with no hashing; label values come from fixed sets
@@ -63,8 +67,12 @@ enum class Method {
   kGetActivityPreferences,
   kCompareWithRatings,
   kGetExpressionTimeline,
+  kPurgeExpired,
+  kPurgeClassroom,
+  kExportPerson,
+  kListAuditLog,
 };
-inline constexpr int kNumMethods = 21;
+inline constexpr int kNumMethods = 25;
 const char* MethodName(Method method);
 
 enum class FrameOutcome {
@@ -79,6 +87,9 @@ FrameOutcome FrameOutcomeOf(absl::StatusCode code);
 
 enum class AuthDenial { kMissing, kUnknownToken, kRole };
 inline constexpr int kNumAuthDenials = 3;
+
+enum class Purged { kSightings, kThumbnails, kUnknownFaces, kPeople, kFeatures, kActivities };
+inline constexpr int kNumPurged = 6;
 
 enum class FrameStage { kDecode, kDetect, kLandmarks, kIdentity, kExpression, kStore, kTotal };
 inline constexpr int kNumFrameStages = 7;
@@ -105,6 +116,7 @@ class Metrics {
   void StreamFramesDropped(int n);
   void SetPeopleEnrolled(int64_t n);
   void AuthDenied(AuthDenial reason);
+  void RowsPurged(Purged what, int64_t n);
 
   // Text exposition format, as /metrics would serve it.
   std::string Scrape() const;
@@ -128,6 +140,7 @@ class Metrics {
   prometheus::Counter* stream_dropped_ = nullptr;
   prometheus::Gauge* people_enrolled_ = nullptr;
   std::array<prometheus::Counter*, kNumAuthDenials> auth_denied_{};
+  std::array<prometheus::Counter*, kNumPurged> purged_{};
 };
 
 }  // namespace rubi::server

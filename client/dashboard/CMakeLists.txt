@@ -1,14 +1,19 @@
-# rubi-dashboard: the teacher's web page (cpp-httplib) over rubid's Analytics
-# and Classroom services. Debian's libcpp-httplib-dev ships a compiled library
-# and a pkg-config file (no CMake package); its header must see the same
-# feature macros the library was built with, which the .pc file carries.
+# rubi-dashboard: the teacher's web page (cpp-httplib) over rubid's Analytics,
+# Classroom and People services. Debian's libcpp-httplib-dev ships a compiled
+# library and a pkg-config file (no CMake package); its header must see the
+# same feature macros the library was built with, which the .pc file carries
+# (CPPHTTPLIB_OPENSSL_SUPPORT among them: httplib::SSLServer serves HTTPS).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+find_package(OpenSSL REQUIRED COMPONENTS SSL Crypto)
 
-add_library(rubi_dashboard STATIC dashboard_api.cc dashboard_page.cc)
+add_library(rubi_dashboard STATIC dashboard_api.cc dashboard_page.cc dashboard_session.cc
+  dashboard_guard.cc)
 target_include_directories(rubi_dashboard PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(rubi_dashboard PUBLIC rubi_proto gRPC::grpc++ nlohmann_json::nlohmann_json
-  absl::strings absl::time absl::status)
+  absl::strings absl::time absl::status absl::statusor OpenSSL::Crypto)
 
 add_executable(rubi-dashboard dashboard_main.cc)
-target_link_libraries(rubi-dashboard PRIVATE rubi_dashboard rubi_client PkgConfig::HTTPLIB CLI11::CLI11)
+target_compile_definitions(rubi-dashboard PRIVATE CPPHTTPLIB_OPENSSL_SUPPORT)
+target_link_libraries(rubi-dashboard PRIVATE rubi_dashboard rubi_client PkgConfig::HTTPLIB
+  CLI11::CLI11 OpenSSL::SSL OpenSSL::Crypto)

@@ -134,21 +134,57 @@ HttpReply BadRequest(const Bad& bad) {
 
 }  // namespace
 
-DashboardApi::DashboardApi(std::shared_ptr<grpc::Channel> channel, std::string token,
+DashboardApi::DashboardApi(std::shared_ptr<grpc::Channel> channel,
                            std::chrono::milliseconds timeout)
-    : token_(std::move(token)),
-      timeout_(timeout),
+    : timeout_(timeout),
       analytics_(v1::Analytics::NewStub(channel)),
-      classroom_(v1::Classroom::NewStub(channel)) {}
+      classroom_(v1::Classroom::NewStub(channel)),
+      people_(v1::People::NewStub(channel)) {}
 
 HttpReply DashboardApi::Error(int http_status, const std::string& code,
                               const std::string& message) {
   return {http_status, json{{"error", message}, {"code", code}}.dump()};
 }
 
-void DashboardApi::Prepare(grpc::ClientContext* ctx) const {
+void DashboardApi::Prepare(grpc::ClientContext* ctx, const std::string& token) const {
   ctx->set_deadline(std::chrono::system_clock::now() + timeout_);
-  if (!token_.empty()) ctx->AddMetadata("authorization", "Bearer " + token_);
+  if (!token.empty()) ctx->AddMetadata("authorization", "Bearer " + token);
+}
+
+HttpReply DashboardApi::VerifyToken(const std::string& token) const {
+  // gRPC metadata values must be printable ASCII; refuse anything else here
+  // rather than let the channel fail the call.
+  if (token.empty() || token.size() > 4096) {
+    return Error(400, "INVALID_ARGUMENT", "the token must be 1 to 4096 characters");
+  }
+  for (char c : token) {
+    if (c < 0x21 || c > 0x7e) {
+      return Error(400, "INVALID_ARGUMENT",
+                   "the token has a character that is not printable ASCII (a token from "
+                   "'rubictl credential new' is hex)");
+    }
+  }
+  v1::ListPeopleRequest req;  // every classroom the credential may see
+  v1::ListPeopleResponse resp;
+  grpc::ClientContext ctx;
+  Prepare(&ctx, token);
+  const grpc::Status s = people_->ListPeople(&ctx, req, &resp);
+  if (s.ok()) return {200, "{}"};
+  if (s.error_code() == grpc::StatusCode::UNAUTHENTICATED) {
+    return Error(401, "UNAUTHENTICATED", "rubid does not accept this token: " + s.error_message());
+  }
+  if (s.error_code() == grpc::StatusCode::PERMISSION_DENIED) {
+    // server/auth.cc words a role denial "credential 'x' has role robot; ...";
+    // any other denial is about classroom scope: a valid, scoped teacher.
+    if (s.error_message().find(" has role ") != std::string::npos) {
+      return Error(403, "PERMISSION_DENIED",
+                   "this credential may not use the dashboard (it needs a teacher or admin "
+                   "token): " +
+                       s.error_message());
+    }
+    return {200, "{}"};
+  }
+  return FromGrpc(s, resp);
 }
 
 HttpReply DashboardApi::FromGrpc(const grpc::Status& status,
@@ -166,7 +202,7 @@ HttpReply DashboardApi::FromGrpc(const grpc::Status& status,
   return {200, out};
 }
 
-HttpReply DashboardApi::Activities(const Query& q) const {
+HttpReply DashboardApi::Activities(const Query& q, const std::string& token) const {
   if (auto b = CheckParams(q, {"classroom", "from", "to", "name"})) return BadRequest(*b);
   v1::ListActivitiesRequest req;
   if (auto b = SetCommon(q, req.mutable_classroom_id(), req.mutable_range())) {
@@ -174,12 +210,12 @@ HttpReply DashboardApi::Activities(const Query& q) const {
   }
   if (const std::string* n = Get(q, "name")) req.set_name(*n);
   grpc::ClientContext ctx;
-  Prepare(&ctx);
+  Prepare(&ctx, token);
   v1::ListActivitiesResponse resp;
   return FromGrpc(classroom_->ListActivities(&ctx, req, &resp), resp);
 }
 
-HttpReply DashboardApi::RubiGram(const Query& q) const {
+HttpReply DashboardApi::RubiGram(const Query& q, const std::string& token) const {
   if (auto b = CheckParams(q, {"classroom", "from", "to", "weighting", "min_support"})) {
     return BadRequest(*b);
   }
@@ -205,12 +241,12 @@ HttpReply DashboardApi::RubiGram(const Query& q) const {
     req.set_min_support(v);
   }
   grpc::ClientContext ctx;
-  Prepare(&ctx);
+  Prepare(&ctx, token);
   v1::RubiGram resp;
   return FromGrpc(analytics_->GetRubiGram(&ctx, req, &resp), resp);
 }
 
-HttpReply DashboardApi::Preferences(const Query& q) const {
+HttpReply DashboardApi::Preferences(const Query& q, const std::string& token) const {
   if (auto b = CheckParams(q, {"classroom", "from", "to", "channel", "threshold"})) {
     return BadRequest(*b);
   }
@@ -227,12 +263,12 @@ HttpReply DashboardApi::Preferences(const Query& q) const {
     req.set_threshold(v);
   }
   grpc::ClientContext ctx;
-  Prepare(&ctx);
+  Prepare(&ctx, token);
   v1::ActivityPreferences resp;
   return FromGrpc(analytics_->GetActivityPreferences(&ctx, req, &resp), resp);
 }
 
-HttpReply DashboardApi::Timeline(const Query& q) const {
+HttpReply DashboardApi::Timeline(const Query& q, const std::string& token) const {
   if (auto b = CheckParams(q, {"classroom", "from", "to", "activity", "channel", "bin"})) {
     return BadRequest(*b);
   }
@@ -252,12 +288,13 @@ HttpReply DashboardApi::Timeline(const Query& q) const {
   }
   req.set_bin_width_seconds(bin);
   grpc::ClientContext ctx;
-  Prepare(&ctx);
+  Prepare(&ctx, token);
   v1::ExpressionTimeline resp;
   return FromGrpc(analytics_->GetExpressionTimeline(&ctx, req, &resp), resp);
 }
 
-HttpReply DashboardApi::Compare(const Query&, const std::string& body) const {
+HttpReply DashboardApi::Compare(const Query&, const std::string& body,
+                                const std::string& token) const {
   json doc = json::parse(body, nullptr, /*allow_exceptions=*/false);
   if (doc.is_discarded() || !doc.is_object()) {
     return BadRequest({"the request body is not a JSON object"});
@@ -318,7 +355,7 @@ HttpReply DashboardApi::Compare(const Query&, const std::string& body) const {
     }
   }
   grpc::ClientContext ctx;
-  Prepare(&ctx);
+  Prepare(&ctx, token);
   v1::RatingsComparison resp;
   return FromGrpc(analytics_->CompareWithRatings(&ctx, req, &resp), resp);
 }

@@ -12,10 +12,16 @@
 //   never sent to rubid. rubid's own errors map by code: INVALID_ARGUMENT
 //   400, NOT_FOUND 404, FAILED_PRECONDITION 409, UNAUTHENTICATED 401,
 //   PERMISSION_DENIED 403, UNAVAILABLE / DEADLINE_EXCEEDED 502, others 500.
-// - The teacher's token (if any) goes on every call as gRPC metadata
-//   `authorization: Bearer <token>`; a rubid with a credentials file needs
-//   a teacher or admin token for People and Analytics (server/auth.h).
-// - Thread-safe: httplib calls Handle from its worker threads; the stubs
+// - Every call carries the signed-in teacher's own token (the session's,
+//   client/dashboard/dashboard_session.h) as gRPC metadata
+//   `authorization: Bearer <token>`; rubid checks role and classroom scope
+//   (server/auth.h, server/caller.h), so a teacher scoped to room-a asking
+//   for room-b gets rubid's PERMISSION_DENIED as HTTP 403. The dashboard
+//   holds no credential of its own.
+// - VerifyToken (sign-in) calls People.ListPeople with the token: OK, or a
+//   PERMISSION_DENIED about classroom scope, signs in; UNAUTHENTICATED is 401;
+//   a PERMISSION_DENIED about the role (a robot's token) is 403.
+// - Thread-safe: httplib calls these from its worker threads; the stubs
 //   and channel are shared.
 #ifndef RUBI_CLIENT_DASHBOARD_DASHBOARD_API_H_
 #define RUBI_CLIENT_DASHBOARD_DASHBOARD_API_H_
@@ -28,6 +34,7 @@
 #include "grpcpp/grpcpp.h"
 #include "rubi/v1/analytics.grpc.pb.h"
 #include "rubi/v1/classroom.grpc.pb.h"
+#include "rubi/v1/people.grpc.pb.h"
 
 namespace rubi::dashboard {
 
@@ -45,28 +52,29 @@ struct Query {
 
 class DashboardApi {
  public:
-  DashboardApi(std::shared_ptr<grpc::Channel> channel, std::string token,
-               std::chrono::milliseconds timeout);
+  DashboardApi(std::shared_ptr<grpc::Channel> channel, std::chrono::milliseconds timeout);
 
-  HttpReply Activities(const Query& q) const;
-  HttpReply RubiGram(const Query& q) const;
-  HttpReply Preferences(const Query& q) const;
-  HttpReply Timeline(const Query& q) const;
+  // 200 with body {} when rubid accepts `token` as a teacher's (or admin's).
+  HttpReply VerifyToken(const std::string& token) const;
+  HttpReply Activities(const Query& q, const std::string& token) const;
+  HttpReply RubiGram(const Query& q, const std::string& token) const;
+  HttpReply Preferences(const Query& q, const std::string& token) const;
+  HttpReply Timeline(const Query& q, const std::string& token) const;
   // POST body: {"classroom": "...", "from": "...", "to": "...",
   //             "threshold": 0.95, "score": "raw_count|normalized|per_minute",
   //             "judges": [{"judge": "T1", "ranks": {"Bus Song": 3, ...}}, ...]}
-  HttpReply Compare(const Query& q, const std::string& body) const;
+  HttpReply Compare(const Query& q, const std::string& body, const std::string& token) const;
 
   static HttpReply Error(int http_status, const std::string& code, const std::string& message);
 
  private:
-  void Prepare(grpc::ClientContext* ctx) const;
+  void Prepare(grpc::ClientContext* ctx, const std::string& token) const;
   static HttpReply FromGrpc(const grpc::Status& status, const google::protobuf::Message& answer);
 
-  std::string token_;
   std::chrono::milliseconds timeout_;
   std::unique_ptr<v1::Analytics::Stub> analytics_;
   std::unique_ptr<v1::Classroom::Stub> classroom_;
+  std::unique_ptr<v1::People::Stub> people_;
 };
 
 }  // namespace rubi::dashboard

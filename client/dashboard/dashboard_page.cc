@@ -1,7 +1,10 @@
-// The dashboard's only page. Everything it needs is in this string: no CDN,
-// no fonts, no scripts fetched at run time, so it works on a classroom
-// network with no internet. It reads its state from the URL (?classroom=..&
-// from=..&to=..) so a link (or the browser test) opens a ready view.
+// The dashboard's pages. Everything they need is in these strings: no CDN,
+// no fonts, nothing fetched from elsewhere, so they work on a classroom
+// network with no internet. Scripts and styles are files of their own
+// (/static/...) because the Content-Security-Policy allows only 'self': no
+// inline script, no inline style. The dashboard reads its state from the URL
+// (?classroom=..&from=..&to=..) so a link (or the browser test) opens a ready
+// view.
 #include "client/dashboard/dashboard_page.h"
 
 namespace rubi::dashboard {
@@ -11,8 +14,79 @@ const char* PageHtml() {
 <html lang="en"><head><meta charset="utf-8">
 <title>RUBI classroom dashboard</title>
 <meta name="viewport" content="width=device-width, initial-scale=1">
-<style>
-body{font-family:system-ui,sans-serif;margin:0;background:#f6f7f9;color:#222}
+<link rel="stylesheet" href="/static/dashboard.css">
+</head>
+<body data-view="dashboard">
+<header><h1>RUBI classroom dashboard</h1>
+<label>Classroom <input id="classroom"></label>
+<label>From <input id="from" placeholder="2024-03-01T09:00:00Z"></label>
+<label>To <input id="to" placeholder="(open)"></label>
+<button id="load">Load</button><span id="status"></span>
+<span class="grow"></span><span id="who"></span><button id="logout">Sign out</button></header>
+<main>
+<section id="rubigram-section"><h2>RUBIGram: who plays with whom</h2>
+<label>Weighting <select id="weighting"><option value="intervals">activities</option>
+<option value="seconds">seconds</option></select></label>
+<label>Min support <input id="min-support" class="w50" type="number" min="0" value="0"></label>
+<label><input type="checkbox" id="corrected" checked> chance-corrected</label>
+<div class="legend muted"><span class="sw-pos"></span>together more than chance
+<span class="sw-neg"></span>less than chance; node size = time with RUBI</div>
+<svg id="rubigram" width="560" height="470" viewBox="0 0 560 470"></svg>
+<div id="rubigram-info" class="muted"></div><div id="rubigram-error" class="error"></div></section>
+<section id="timeline-section"><h2>Expression over an activity</h2>
+<label>Activity <select id="tl-activity"></select></label>
+<label>Channel <select id="tl-channel"></select></label>
+<label>Bin (s) <input id="tl-bin" class="w60" type="number" value="5" min="0.1" step="any"></label>
+<svg id="timeline" width="560" height="300" viewBox="0 0 560 300"></svg>
+<div id="timeline-info" class="muted"></div><div id="timeline-error" class="error"></div></section>
+<section id="prefs-section" class="wide"><h2>Activity preferences (faces with joy &gt; threshold) and the teachers' ratings</h2>
+<label>Channel <select id="pref-channel"></select></label>
+<label>Threshold <input id="threshold" class="w60" type="number" value="0.95" step="0.01"></label>
+<table id="prefs-table"><thead><tr><th>Activity</th><th>Kind</th><th>Trials</th><th>Minutes</th>
+<th>Faces</th><th>Raw count</th><th>Share of faces</th><th>Per min</th><th>Rank</th>
+<th>Teachers' mean rank</th></tr></thead><tbody></tbody></table>
+<div id="prefs-error" class="error"></div>
+<h2 class="gap">Teachers' ratings (1 = liked least)</h2>
+<button id="add-judge">Add judge</button>
+<label>or load a JSON file <input type="file" id="ratings-file" accept=".json,application/json"></label>
+<label>Score <select id="score"><option value="raw_count">raw count</option>
+<option value="normalized">share of faces</option><option value="per_minute">per minute</option></select></label>
+<button id="compare">Compare</button>
+<table id="ratings-form"><thead></thead><tbody></tbody></table>
+<table id="compare-table"><thead><tr><th>Channel</th><th>r vs mean ranking</th><th>p (two-tailed)</th>
+<th>mean r over judges</th></tr></thead><tbody></tbody></table>
+<div id="judges-agreement" class="muted"></div><div id="compare-error" class="error"></div></section>
+</main>
+<script src="/static/dashboard.js"></script></body></html>
+)HTML";
+}
+
+const char* LoginHtml() {
+  return R"HTML(<!doctype html>
+<html lang="en"><head><meta charset="utf-8">
+<title>RUBI classroom dashboard - sign in</title>
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<link rel="stylesheet" href="/static/dashboard.css">
+</head>
+<body data-view="login">
+<header><h1>RUBI classroom dashboard</h1></header>
+<main class="login"><section>
+<h2>Sign in</h2>
+<form id="login-form">
+<label for="token">Your rubid token (the one <code>rubictl credential new</code> made for you)</label>
+<input id="token" name="token" type="password" autocomplete="off" spellcheck="false" required>
+<button id="sign-in" type="submit">Sign in</button>
+</form>
+<div id="login-error" class="error"></div>
+<p class="muted">The page shows only the classrooms your credential may see; it keeps you signed in
+until you sign out, after a while without use, or at the end of the day.</p>
+</section></main>
+<script src="/static/login.js"></script></body></html>
+)HTML";
+}
+
+const char* PageCss() {
+  return R"CSS(body{font-family:system-ui,sans-serif;margin:0;background:#f6f7f9;color:#222}
 header{background:#2d4059;color:#fff;padding:10px 18px;display:flex;gap:12px;align-items:center;flex-wrap:wrap}
 header h1{font-size:18px;margin:0 18px 0 0}
 header input{width:150px}
@@ -29,49 +103,23 @@ th:first-child,td:first-child,td.name{text-align:left}
 svg text{font-size:11px}
 input.rank{width:46px}
 .legend span{display:inline-block;width:22px;height:4px;margin:0 4px 2px 10px;vertical-align:middle}
-</style></head>
-<body>
-<header><h1>RUBI classroom dashboard</h1>
-<label>Classroom <input id="classroom"></label>
-<label>From <input id="from" placeholder="2024-03-01T09:00:00Z"></label>
-<label>To <input id="to" placeholder="(open)"></label>
-<button id="load">Load</button><span id="status"></span></header>
-<main>
-<section id="rubigram-section"><h2>RUBIGram: who plays with whom</h2>
-<label>Weighting <select id="weighting"><option value="intervals">activities</option>
-<option value="seconds">seconds</option></select></label>
-<label>Min support <input id="min-support" type="number" min="0" value="0" style="width:50px"></label>
-<label><input type="checkbox" id="corrected" checked> chance-corrected</label>
-<div class="legend muted"><span style="background:#d62728"></span>together more than chance
-<span style="background:#1f77b4"></span>less than chance; node size = time with RUBI</div>
-<svg id="rubigram" width="560" height="470" viewBox="0 0 560 470"></svg>
-<div id="rubigram-info" class="muted"></div><div id="rubigram-error" class="error"></div></section>
-<section id="timeline-section"><h2>Expression over an activity</h2>
-<label>Activity <select id="tl-activity"></select></label>
-<label>Channel <select id="tl-channel"></select></label>
-<label>Bin (s) <input id="tl-bin" type="number" value="5" min="0.1" step="any" style="width:60px"></label>
-<svg id="timeline" width="560" height="300" viewBox="0 0 560 300"></svg>
-<div id="timeline-info" class="muted"></div><div id="timeline-error" class="error"></div></section>
-<section id="prefs-section" class="wide"><h2>Activity preferences (faces with joy &gt; threshold) and the teachers' ratings</h2>
-<label>Channel <select id="pref-channel"></select></label>
-<label>Threshold <input id="threshold" type="number" value="0.95" step="0.01" style="width:60px"></label>
-<table id="prefs-table"><thead><tr><th>Activity</th><th>Kind</th><th>Trials</th><th>Minutes</th>
-<th>Faces</th><th>Raw count</th><th>Share of faces</th><th>Per min</th><th>Rank</th>
-<th>Teachers' mean rank</th></tr></thead><tbody></tbody></table>
-<div id="prefs-error" class="error"></div>
-<h2 style="margin-top:14px">Teachers' ratings (1 = liked least)</h2>
-<button id="add-judge">Add judge</button>
-<label>or load a JSON file <input type="file" id="ratings-file" accept=".json,application/json"></label>
-<label>Score <select id="score"><option value="raw_count">raw count</option>
-<option value="normalized">share of faces</option><option value="per_minute">per minute</option></select></label>
-<button id="compare">Compare</button>
-<table id="ratings-form"><thead></thead><tbody></tbody></table>
-<table id="compare-table"><thead><tr><th>Channel</th><th>r vs mean ranking</th><th>p (two-tailed)</th>
-<th>mean r over judges</th></tr></thead><tbody></tbody></table>
-<div id="judges-agreement" class="muted"></div><div id="compare-error" class="error"></div></section>
-</main>
-<script>
-'use strict';
+.w50{width:50px}
+.w60{width:60px}
+input.judge{width:70px}
+h2.gap{margin-top:14px}
+.sw-pos{background:#d62728}
+.sw-neg{background:#1f77b4}
+.grow{flex:1}
+#who{font-size:13px}
+main.login{display:block;max-width:560px;margin:40px auto}
+main.login label{display:block;margin:6px 0}
+main.login input{width:100%;box-sizing:border-box;font-family:monospace}
+main.login button{margin-top:10px}
+)CSS";
+}
+
+const char* PageJs() {
+  return R"JS('use strict';
 const $ = id => document.getElementById(id);
 const CHANNELS = ['anger','disgust','fear','joy','sadness','surprise','neutral'];
 const SVGNS = 'http://www.w3.org/2000/svg';
@@ -85,12 +133,25 @@ function el(tag, attrs, parent, text) {
   if (parent) parent.appendChild(e);
   return e;
 }
+let csrf = '';
+// Every call is same-origin with the session cookie; a POST carries the
+// session's CSRF token and a JSON body. A 401 (session ended) shows sign-in.
 async function api(path, options) {
+  options = Object.assign({credentials: 'same-origin'}, options || {});
+  if (options.method === 'POST') {
+    options.headers = Object.assign({'Content-Type': 'application/json', 'X-CSRF-Token': csrf},
+                                    options.headers || {});
+  }
   const r = await fetch(path, options);
+  if (r.status === 401 && path !== '/api/logout') { location.reload(); }
   let body;
   try { body = await r.json(); } catch (e) { throw new Error('HTTP ' + r.status); }
   if (!r.ok) throw new Error((body.code || r.status) + ': ' + (body.error || r.statusText));
   return body;
+}
+async function logout() {
+  try { await api('/api/logout', {method: 'POST', body: '{}'}); } catch (e) { /* gone already */ }
+  location.reload();
 }
 function common() {
   const p = new URLSearchParams();
@@ -175,7 +236,8 @@ function drawPrefs(meanRanks) {
     el('td', {}, tr, a.faces_seen);
     el('td', {}, tr, a.raw_count);
     const td = el('td', {}, tr);
-    el('span', {class: 'bar', style: 'width:' + fmt(60 * a.normalized_count, 1) + 'px'}, td);
+    // CSSOM, not a style attribute: the CSP allows no inline styles.
+    el('span', {class: 'bar'}, td).style.width = fmt(60 * a.normalized_count, 1) + 'px';
     td.appendChild(document.createTextNode(' ' + fmt(100 * a.normalized_count, 1) + '%'));
     el('td', {}, tr, fmt(a.per_minute, 2));
     el('td', {class: 'rank'}, tr, fmt(a.rank_normalized, 1));
@@ -189,7 +251,7 @@ function drawRatingsForm() {
   const hr = el('tr', {}, t.tHead); el('th', {}, hr, 'Activity');
   judges.forEach((j, ji) => {
     const th = el('th', {}, hr);
-    const inp = el('input', {value: j.judge, class: 'judge', style: 'width:70px'}, th);
+    const inp = el('input', {value: j.judge, class: 'judge'}, th);
     inp.oninput = () => { judges[ji].judge = inp.value; };
   });
   for (const name of names) {
@@ -210,8 +272,7 @@ async function compare() {
   if ($('from').value.trim()) body.from = $('from').value.trim();
   if ($('to').value.trim()) body.to = $('to').value.trim();
   try {
-    const c = await api('/api/compare', {method: 'POST', body: JSON.stringify(body),
-                                         headers: {'Content-Type': 'application/json'}});
+    const c = await api('/api/compare', {method: 'POST', body: JSON.stringify(body)});
     const meanRanks = {};
     c.activities.forEach((a, i) => { meanRanks[a] = c.mean_ranks[i]; });
     drawPrefs(meanRanks);
@@ -309,9 +370,39 @@ $('tl-activity').onchange = $('tl-channel').onchange = $('tl-bin').onchange = ()
 $('add-judge').onclick = () => { judges.push({judge: 'Teacher ' + (judges.length + 1), ranks: {}}); drawRatingsForm(); };
 $('ratings-file').onchange = e => { if (e.target.files[0]) loadRatingsFile(e.target.files[0]); };
 $('compare').onclick = compare;
-if (q.get('classroom')) loadAll();
-</script></body></html>
-)HTML";
+$('logout').onclick = logout;
+api('/api/session').then(s => {
+  csrf = s.csrf_token;
+  $('who').textContent = 'signed in' + (s.user ? ' as ' + s.user : '');
+  if (q.get('classroom')) return loadAll();
+}).catch(e => { $('status').textContent = e.message; document.body.dataset.ready = 'error'; });
+)JS";
+}
+
+const char* LoginJs() {
+  return R"JS('use strict';
+const form = document.getElementById('login-form');
+const error = document.getElementById('login-error');
+form.addEventListener('submit', async ev => {
+  ev.preventDefault();
+  error.textContent = '';
+  const token = document.getElementById('token').value.trim();
+  try {
+    const r = await fetch('/api/login', {method: 'POST', credentials: 'same-origin',
+                                         headers: {'Content-Type': 'application/json'},
+                                         body: JSON.stringify({token: token})});
+    let body = {};
+    try { body = await r.json(); } catch (e) { /* not JSON */ }
+    if (!r.ok) throw new Error((body.code || r.status) + ': ' + (body.error || r.statusText));
+    document.getElementById('token').value = '';
+    location.reload();  // the same URL, now with a session: the dashboard
+  } catch (e) {
+    error.textContent = e.message;
+    document.body.dataset.ready = 'error';
+  }
+});
+document.body.dataset.ready = 'login';
+)JS";
 }
 
 }  // namespace rubi::dashboard
