@@ -35,7 +35,9 @@ add_library(rubi_server STATIC
   classroom_engine.cc
   classroom_service.cc
   analytics_engine.cc
-  analytics_service.cc)
+  analytics_service.cc
+  lifecycle_engine.cc
+  admin_service.cc)
 target_include_directories(rubi_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(rubi_server PUBLIC
   rubi_proto
@@ -52,6 +54,7 @@ target_link_libraries(rubi_server PUBLIC
   prometheus-cpp::pull
   spdlog::spdlog
   yaml-cpp
+  nlohmann_json::nlohmann_json
   CLI11::CLI11
   absl::flat_hash_map absl::synchronization absl::time absl::status absl::statusor
   absl::strings absl::str_format

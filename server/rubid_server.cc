@@ -1,5 +1,6 @@
 #include "server/rubid_server.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>

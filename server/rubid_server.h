@@ -25,6 +25,7 @@
 #include "absl/synchronization/notification.h"
 #include "grpcpp/grpcpp.h"
 #include "server/active_recognition_service.h"
+#include "server/admin_service.h"
 #include "server/analytics_engine.h"
 #include "server/analytics_service.h"
 #include "server/auth.h"
@@ -35,6 +36,7 @@
 #include "server/episode_store.h"
 #include "server/face_engine.h"
 #include "server/handlers.h"
+#include "server/lifecycle_engine.h"
 #include "server/metrics.h"
 #include "server/model_registry.h"
 #include "server/perception_service.h"
@@ -56,6 +58,7 @@ class RubidServer {
   EpisodeStore& store() { return *store_; }
   Store& data_store() { return *data_store_; }
   FaceEngine& face_engine() { return *face_engine_; }
+  LifecycleEngine& lifecycle_engine() { return *lifecycle_engine_; }
   const ModelRegistry& models() const { return *models_; }
   const Authenticator& auth() const { return *auth_; }
 
@@ -65,6 +68,8 @@ class RubidServer {
   RubidServer(const Config& config, std::unique_ptr<ModelRegistry> models, const Clock* clock);
   void ReaperLoop();
   void IdentityRefreshLoop();
+  // The scheduled retention purge (docs/data-lifecycle.md).
+  void RetentionLoop();
   absl::Status StartFaces();
 
   Config config_;
@@ -79,17 +84,20 @@ class RubidServer {
   std::unique_ptr<FaceEngine> face_engine_;
   std::unique_ptr<ClassroomEngine> classroom_engine_;
   std::unique_ptr<AnalyticsEngine> analytics_engine_;
+  std::unique_ptr<LifecycleEngine> lifecycle_engine_;
   std::unique_ptr<WorkerPool> pool_;        // frames, enrolment (CPU-bound)
   std::unique_ptr<WorkerPool> query_pool_;  // Classroom and Analytics (store-bound)
   std::unique_ptr<PerceptionService> perception_service_;
   std::unique_ptr<PeopleService> people_service_;
   std::unique_ptr<ClassroomService> classroom_service_;
   std::unique_ptr<AnalyticsService> analytics_service_;
+  std::unique_ptr<AdminService> admin_service_;
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;
   absl::Notification stop_reaper_;
   std::thread reaper_;
   std::thread identity_refresher_;
+  std::thread retention_;
   bool shut_down_ = false;
 };
 

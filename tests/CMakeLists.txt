@@ -80,13 +80,20 @@ foreach(src ${RUBI_PY_TESTS})
     ENVIRONMENT "RUBID=$<TARGET_FILE:rubid>;RUBICTL=$<TARGET_FILE:rubictl>;RUBI_SIM=$<TARGET_FILE:rubi-sim>;RUBI_PROTO_DIR=${PROJECT_SOURCE_DIR}/proto")
 endforeach()
 
-# Teacher dashboard in headless Chromium against a real rubid + the demo
-# session (tests/browser/test_dashboard.py); exits 77 = skipped when chromium
-# or the face-api files are missing.
+# Teacher dashboard in headless Chromium against a real rubid with scoped
+# teacher credentials + the demo session in two classrooms
+# (tests/browser/test_dashboard.py: sign in, see only your classroom, sign
+# out); exits 77 = skipped when chromium or the face-api files are missing.
+# The dashboard's attack test (tests/python/test_dashboard_security.py: no
+# session, Host/Origin, CSRF, content types, cookies, HTTPS, --listen) is
+# found by the python glob above; it also needs the dashboard binary.
 if(TARGET rubi-dashboard AND TARGET rubi-robot-sim)
   add_test(NAME browser.dashboard COMMAND /usr/bin/python3
     ${CMAKE_CURRENT_SOURCE_DIR}/browser/test_dashboard.py)
   set_tests_properties(browser.dashboard PROPERTIES LABELS browser TIMEOUT 900
     SKIP_RETURN_CODE 77
     ENVIRONMENT "RUBID=$<TARGET_FILE:rubid>;RUBI_DASHBOARD=$<TARGET_FILE:rubi-dashboard>;RUBI_ROBOT_SIM=$<TARGET_FILE:rubi-robot-sim>;RUBI_REPO=${PROJECT_SOURCE_DIR}")
+  set_tests_properties(python.test_dashboard_security PROPERTIES LABELS "python;dashboard"
+    TIMEOUT 300 SKIP_RETURN_CODE 77
+    ENVIRONMENT "RUBID=$<TARGET_FILE:rubid>;RUBICTL=$<TARGET_FILE:rubictl>;RUBI_DASHBOARD=$<TARGET_FILE:rubi-dashboard>")
 endif()

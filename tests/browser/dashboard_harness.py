@@ -90,9 +90,10 @@ def start_dashboard(tmp, procs, target, extra=(), name="dashboard"):
     """rubi-dashboard on 127.0.0.1:0 (unless `extra` says otherwise); returns its port."""
     port_file = os.path.join(tmp, name + ".port")
     log = open(os.path.join(tmp, name + ".log"), "w")
+    listen = [] if "--listen" in extra else ["--listen", "127.0.0.1:0"]
     procs.append(subprocess.Popen(
-        [os.environ["RUBI_DASHBOARD"], "--listen", "127.0.0.1:0", "--port-file", port_file,
-         "--target", target, *extra], stdout=log, stderr=log))
+        [os.environ["RUBI_DASHBOARD"], *listen, "--port-file", port_file, "--target", target,
+         *extra], stdout=log, stderr=log))
     return wait_port(port_file, procs[-1], "rubi-dashboard")
 
 

@@ -1,88 +1,58 @@
 #!/usr/bin/python3
 """Drives the teacher dashboard in headless Chromium against a real rubid.
 
-Starts rubid (fresh SQLite store), replays the demo session with
-rubi-robot-sim (face-api demo photos), starts rubi-dashboard, then
-  1. checks malformed dashboard requests answer HTTP 400 with a JSON error;
-  2. loads the page with `chromium --dump-dom` and asserts the RUBIGram nodes
-     and edges, the preference rows and the joy timeline are in the DOM and
-     that no view reported an error;
-  3. takes a 1280x900 screenshot (RUBI_SCREENSHOT or a temp file) and checks
-     it is a real PNG of that size.
+Starts rubid (fresh SQLite store) with a credentials file of two scoped
+teachers (ms-a: room-a, mr-b: room-b), a robot and an admin
+(tests/browser/dashboard_harness.py), replays the demo session with
+rubi-robot-sim into room-a and into room-b (as the admin: the demo enrols
+people and streams frames), starts rubi-dashboard, then
+  1. checks malformed dashboard requests (with a signed-in session) answer
+     HTTP 400 with a JSON error;
+  2. in Chromium, driven over the DevTools protocol (tests/browser/cdp.py):
+     opens /?classroom=room-a and gets the sign-in view; types ms-a's token
+     and clicks "Sign in"; the dashboard then draws room-a's RUBIGram nodes
+     and edges, preference rows and joy timeline with no error and no CSP
+     violation; none of room-b's person ids is anywhere in the page; the
+     session cookie is HttpOnly and SameSite=Strict (document.cookie is
+     empty); opening /?classroom=room-b shows rubid's PERMISSION_DENIED in
+     every view and no data; "Sign out" shows the sign-in view again, and
+     the old URL stays on it; a robot's token is refused in the form; mr-b
+     signs in and sees room-b;
+  3. takes a 1280x900 screenshot of room-a's dashboard (RUBI_SCREENSHOT or a
+     temp file) and checks it is a real PNG of that size.
 Environment: RUBID, RUBI_DASHBOARD, RUBI_ROBOT_SIM (binaries), RUBI_REPO (the
 source tree, for var/models). Exits 77 (ctest: skipped) with a message when
 chromium, the face-api weights or the demo photos are missing.
 """
 import json
 import os
-import re
 import shutil
 import struct
 import subprocess
 import sys
 import tempfile
-import time
-import urllib.error
-import urllib.request
 
-SKIP = 77
-# rubid needs one object model to start; reuse the Python tests' toy model writer.
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                                "python"))
-import test_python_client as toy  # noqa: E402
-
-
-def skip(msg):
-    print("SKIP: " + msg)
-    sys.exit(SKIP)
-
-
-def wait_port(path, proc, what, timeout=30):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        if proc.poll() is not None:
-            raise SystemExit(f"{what} exited early with {proc.returncode}")
-        try:
-            with open(path) as f:
-                text = f.read().strip()
-            if text:
-                return int(text)
-        except FileNotFoundError:
-            pass
-        time.sleep(0.1)
-    raise SystemExit(f"{what} did not write {path} in {timeout} s")
-
-
-def http(url, data=None):
-    req = urllib.request.Request(url, data=data, method="POST" if data is not None else "GET")
-    try:
-        with urllib.request.urlopen(req, timeout=30) as r:
-            return r.status, r.read().decode()
-    except urllib.error.HTTPError as e:
-        return e.code, e.read().decode()
-
-
-def chromium_args(profile):
-    return ["--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run",
-            "--disable-background-networking", "--disable-component-update", "--disable-sync",
-            "--user-data-dir=" + profile]
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import cdp  # noqa: E402
+import dashboard_harness as h  # noqa: E402
 
 
 def main():
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if not chromium:
-        skip("chromium is not installed (scripts/setup.sh installs Debian's chromium)")
+        h.skip("chromium is not installed (scripts/setup.sh installs Debian's chromium)")
     repo = os.environ.get("RUBI_REPO", os.getcwd())
     faceapi = os.path.join(repo, "var/models/face-api")
     demo = os.path.join(repo, "var/models/face-api-demo")
     if not os.path.isdir(faceapi) or not os.path.isfile(os.path.join(demo, "sample1.jpg")):
-        skip(f"face-api weights or demo photos missing under {repo}/var/models "
-             "(run scripts/fetch-face-models.sh)")
-    rubid, dashboard, sim = (os.environ[k] for k in ("RUBID", "RUBI_DASHBOARD", "RUBI_ROBOT_SIM"))
+        h.skip(f"face-api weights or demo photos missing under {repo}/var/models "
+               "(run scripts/fetch-face-models.sh)")
+    sim = os.environ["RUBI_ROBOT_SIM"]
 
     tmp = tempfile.mkdtemp(prefix="rubi_browser_")
-    procs = []
-    failures = []
+    procs, failures = [], []
+    completed = False
+    browser = None
 
     def check(cond, msg):
         print(("ok   " if cond else "FAIL ") + msg)
@@ -90,103 +60,171 @@ def main():
             failures.append(msg)
 
     try:
-        toy.write_model(os.path.join(tmp, "models", "toy"))
-        log = open(os.path.join(tmp, "rubid.log"), "w")
-        procs.append(subprocess.Popen(
-            [rubid, "--listen", "127.0.0.1:0", "--port-file", os.path.join(tmp, "port"),
-             "--metrics-listen", "127.0.0.1:0", "--metrics-port-file",
-             os.path.join(tmp, "mport"), "--store", os.path.join(tmp, "rubi.db"),
-             "--model-dir", os.path.join(tmp, "models", "toy"),
-             "--faces", "true", "--faceapi-dir", faceapi, "--max-clock-skew", "100000000"],
-            stdout=log, stderr=log))
-        port = wait_port(os.path.join(tmp, "port"), procs[-1], "rubid", 60)
-        target = f"127.0.0.1:{port}"
-        r = subprocess.run([sim, "--target", target, "demo", "--demo-dir", demo, "--speed", "0",
-                            "--crops-dir", os.path.join(tmp, "crops")],
-                           capture_output=True, text=True, timeout=600)
-        print(r.stdout[-2000:], r.stderr[-2000:])
-        check(r.returncode == 0, "demo session replayed")
+        tokens, token_files = h.write_credentials(tmp)
+        target = h.start_rubid(tmp, procs, ["--faces", "true", "--faceapi-dir", faceapi,
+                                            "--max-clock-skew", "100000000"])
+        for room, robot in (("room-a", "rubi-1"), ("room-b", "rubi-2")):
+            r = subprocess.run([sim, "--target", target, "--token-file", token_files["seeder"],
+                                "demo", "--demo-dir", demo, "--speed", "0", "--classroom", room,
+                                "--robot", robot, "--crops-dir", os.path.join(tmp, "crops-" + room)],
+                               capture_output=True, text=True, timeout=600)
+            print(r.stdout[-1500:], r.stderr[-1500:])
+            check(r.returncode == 0, f"demo session replayed into {room}")
 
-        token = os.path.join(tmp, "token")
-        with open(token, "w") as f:
-            f.write("teacher-secret\n")
-        dlog = open(os.path.join(tmp, "dashboard.log"), "w")
-        procs.append(subprocess.Popen(
-            [dashboard, "--listen", "127.0.0.1:0", "--port-file", os.path.join(tmp, "dport"),
-             "--target", target, "--token-file", token], stdout=dlog, stderr=dlog))
-        dport = wait_port(os.path.join(tmp, "dport"), procs[-1], "rubi-dashboard")
-        base = f"http://127.0.0.1:{dport}"
+        port = h.start_dashboard(tmp, procs, target)
+        base = f"http://127.0.0.1:{port}"
 
-        # Malformed requests: 400 with a JSON message naming the problem.
+        # room-b's children, as teacher B sees them (to look for them in A's page).
+        r, b_cookie, _ = h.login(port, tokens["mr-b"])
+        check(r.status == 200, f"mr-b signs in over HTTP ({r})")
+        r = h.request(port, "GET", "/api/rubigram?classroom=room-b", headers={"Cookie": b_cookie})
+        check(r.status == 200, f"mr-b reads room-b's RUBIGram ({r})")
+        b_ids = {n["person_id"] for n in r.json().get("nodes", [])}
+        check(len(b_ids) >= 2, f"room-b has children ({len(b_ids)})")
+
+        # 1. Malformed requests: 400 with a JSON message naming the problem.
+        r, a_cookie, a_csrf = h.login(port, tokens["ms-a"])
+        check(r.status == 200, f"ms-a signs in over HTTP ({r})")
+        auth = {"Cookie": a_cookie}
         for path, needle in [
                 ("/api/rubigram", "classroom"),
-                ("/api/rubigram?classroom=demo-classroom&weighting=hours", "weighting"),
-                ("/api/preferences?classroom=demo-classroom&threshold=abc", "threshold"),
-                ("/api/preferences?classroom=demo-classroom&channel=glee", "channel"),
-                ("/api/timeline?classroom=demo-classroom&activity=Bus%20Song&bin=x", "bin"),
-                ("/api/rubigram?classroom=demo-classroom&from=yesterday", "from"),
-                ("/api/rubigram?classroom=demo-classroom&treshold=1", "treshold"),
-                ("/api/rubigram?classroom=demo-classroom&from=2030-01-01T00:00:00Z"
+                ("/api/rubigram?classroom=room-a&weighting=hours", "weighting"),
+                ("/api/preferences?classroom=room-a&threshold=abc", "threshold"),
+                ("/api/preferences?classroom=room-a&channel=glee", "channel"),
+                ("/api/timeline?classroom=room-a&activity=Bus%20Song&bin=x", "bin"),
+                ("/api/rubigram?classroom=room-a&from=yesterday", "from"),
+                ("/api/rubigram?classroom=room-a&treshold=1", "treshold"),
+                ("/api/rubigram?classroom=room-a&from=2030-01-01T00:00:00Z"
                  "&to=2020-01-01T00:00:00Z", "")]:
-            status, body = http(base + path)
-            ok = status == 400
-            try:
-                ok = ok and needle in json.loads(body)["error"]
-            except (ValueError, KeyError):
-                ok = False
-            check(ok, f"GET {path} -> 400 naming '{needle}' (got {status} {body[:120]})")
-        status, body = http(base + "/api/compare", b"{not json")
-        check(status == 400 and "JSON" in body, f"POST /api/compare bad body -> 400 ({status})")
-        status, body = http(base + "/api/compare",
-                            json.dumps({"classroom": "demo-classroom", "judges": [
-                                {"judge": "T1", "ranks": {"Bus Song": 1, "Animals": 2}}]}).encode())
-        check(status == 400 and "3" in body, f"compare with 2 ranked activities -> 400 ({body[:160]})")
-        status, body = http(base + "/api/rubigram?classroom=no-such-room")
-        check(status == 404, f"unknown classroom -> 404 ({status} {body[:120]})")
+            r = h.request(port, "GET", path, headers=auth)
+            check(r.status == 400 and needle in r.json().get("error", "\0"),
+                  f"GET {path} -> 400 naming '{needle}' ({r})")
+        post = {**auth, "Content-Type": "application/json", "X-CSRF-Token": a_csrf}
+        r = h.request(port, "POST", "/api/compare", "{not json", post)
+        check(r.status == 400 and "JSON" in r.body, f"POST /api/compare bad body -> 400 ({r})")
+        r = h.request(port, "POST", "/api/compare", json.dumps(
+            {"classroom": "room-a", "judges": [{"judge": "T1",
+                                                 "ranks": {"Bus Song": 1, "Animals": 2}}]}), post)
+        check(r.status == 400 and "3" in r.body, f"compare with 2 ranked activities -> 400 ({r})")
+        r = h.request(port, "GET", "/api/rubigram?classroom=room-a", headers=auth)
+        check(r.status == 200, f"ms-a reads room-a's RUBIGram ({r})")
+        a_nodes = r.json().get("nodes", [])
+        a_ids = {n["person_id"] for n in a_nodes}
+        check(len(a_ids) >= 2 and not a_ids & b_ids,
+              f"room-a has its own children ({len(a_ids)}, {len(a_ids & b_ids)} shared with room-b)")
+        r = h.request(port, "GET", "/api/rubigram?classroom=room-b", headers=auth)
+        check(r.status == 403 and r.json().get("code") == "PERMISSION_DENIED"
+              and not any(f'"{i}"' in r.body for i in b_ids),
+              f"ms-a asking for room-b over HTTP -> 403 without room-b's data ({r})")
 
-        status, body = http(base + "/api/rubigram?classroom=demo-classroom")
-        check(status == 200, f"rubigram JSON ({status})")
-        gram = json.loads(body) if status == 200 else {"nodes": [], "edges": []}
-        check(len(gram["nodes"]) >= 2, f"demo RUBIGram has nodes ({len(gram['nodes'])})")
-
-        url = base + "/?classroom=demo-classroom&activity=Bus%20Song"
+        # 2. The browser.
         profile = tempfile.mkdtemp(prefix="chromium_", dir=tmp)
-        dom = subprocess.run([chromium] + chromium_args(profile) +
-                             ["--virtual-time-budget=15000", "--dump-dom", url],
-                             capture_output=True, text=True, timeout=120).stdout
-        check('data-ready="ok"' in dom, "page finished loading every view without error")
-        nodes = len(re.findall(r'<circle[^>]*class="node"', dom))
-        check(nodes == len(gram["nodes"]), f"one SVG circle per RUBIGram node ({nodes})")
-        edges = len(re.findall(r'<line[^>]*class="edge (positive|negative)"', dom))
+        browser = cdp.Browser(chromium, profile)
+        browser.call("Page.addScriptToEvaluateOnNewDocument", {"source": (
+            "window.__csp = []; document.addEventListener('securitypolicyviolation', "
+            "e => window.__csp.push(e.violatedDirective + ' ' + e.blockedURI));")})
+        url_a = base + "/?classroom=room-a&activity=Bus%20Song"
+        browser.navigate(url_a)
+        view = browser.wait_for("document.body && document.body.dataset.ready === 'login' && "
+                                "document.body.dataset.view")
+        check(view == "login", f"without a session the page is the sign-in view ({view})")
+        check(browser.evaluate("document.querySelectorAll('circle.node, #rubigram').length") == 0,
+              "the sign-in view holds no dashboard")
+
+        browser.type_into("#token", tokens["rubi-1"])
+        browser.click("#sign-in")
+        err = browser.wait_for("document.getElementById('login-error') && "
+                               "document.getElementById('login-error').textContent")
+        check(err and "PERMISSION_DENIED" in err, f"a robot's token is refused in the form ({err})")
+        browser.evaluate("document.getElementById('token').value = ''")
+
+        browser.type_into("#token", tokens["ms-a"])
+        browser.click("#sign-in")
+        ready = browser.wait_for("document.body && document.body.dataset.view === 'dashboard' && "
+                                 "document.body.dataset.ready", timeout=90)
+        check(ready == "ok", f"signed in as ms-a, every room-a view loaded without error ({ready})")
+        dom = browser.evaluate("document.documentElement.outerHTML") or ""
+        nodes = browser.evaluate("document.querySelectorAll('#rubigram circle.node').length")
+        check(nodes == len(a_nodes), f"one SVG circle per room-a RUBIGram node ({nodes})")
+        drawn = set(browser.evaluate("[...document.querySelectorAll('circle.node')]"
+                                     ".map(c => c.dataset.person)") or [])
+        check(drawn == a_ids, "the circles are room-a's children")
+        edges = browser.evaluate("document.querySelectorAll('line.edge.positive, "
+                                 "line.edge.negative').length")
         check(edges >= 1, f"RUBIGram edges drawn ({edges})")
-        rows = re.findall(r'<tr class="pref" data-activity="([^"]+)"', dom)
+        rows = browser.evaluate("[...document.querySelectorAll('tr.pref')]"
+                                ".map(r => r.dataset.activity)") or []
         check(set(rows) >= {"Bus Song", "Animals", "Give and Take", "Photos"},
               f"preference rows for the demo activities ({rows})")
-        check('class="mean"' in dom and 'class="band"' in dom, "joy timeline line and band")
+        check(browser.evaluate("!!document.querySelector('#timeline path.mean') && "
+                               "!!document.querySelector('#timeline polygon.band')"),
+              "joy timeline line and band")
+        check(not any(f'"{i}"' in dom for i in b_ids), "no room-b person id anywhere in the page")
         check("http://" not in dom.replace("http://www.w3.org/2000/svg", "")
               and "https://" not in dom, "the page references no external URL")
+        csp = browser.evaluate("window.__csp")
+        check(csp == [], f"no Content-Security-Policy violation ({csp})")
+        check(browser.evaluate("document.cookie") == "",
+              "the session cookie is invisible to scripts (HttpOnly)")
+        cookies = browser.call("Network.getCookies", {"urls": [base + "/"]})["cookies"]
+        sess = [c for c in cookies if c["name"] == "rubi_session"]
+        check(len(sess) == 1 and sess[0]["httpOnly"] and sess[0].get("sameSite") == "Strict"
+              and sess[0]["path"] == "/",
+              f"the browser holds one HttpOnly, SameSite=Strict session cookie ({sess})")
 
         shot = os.environ.get("RUBI_SCREENSHOT") or os.path.join(tmp, "dashboard.png")
-        profile2 = tempfile.mkdtemp(prefix="chromium_", dir=tmp)
-        subprocess.run([chromium] + chromium_args(profile2) +
-                       ["--virtual-time-budget=15000", "--window-size=1280,900",
-                        "--screenshot=" + shot, url],
-                       capture_output=True, text=True, timeout=120)
-        with open(shot, "rb") as f:
-            png = f.read()
-        w, h = struct.unpack(">II", png[16:24]) if png[:8] == b"\x89PNG\r\n\x1a\n" else (0, 0)
-        check((w, h) == (1280, 900) and len(png) > 20000,
-              f"screenshot {shot}: {w}x{h}, {len(png)} bytes")
+        png = browser.screenshot()
+        with open(shot, "wb") as f:
+            f.write(png)
+        w, hgt = struct.unpack(">II", png[16:24]) if png[:8] == b"\x89PNG\r\n\x1a\n" else (0, 0)
+        check((w, hgt) == (1280, 900) and len(png) > 20000,
+              f"screenshot {shot}: {w}x{hgt}, {len(png)} bytes")
+
+        browser.navigate(base + "/?classroom=room-b&activity=Bus%20Song")
+        ready = browser.wait_for("document.body && document.body.dataset.view === 'dashboard' && "
+                                 "document.body.dataset.ready", timeout=90)
+        errors = browser.evaluate("document.getElementById('rubigram-error').textContent + ' | ' "
+                                  "+ document.getElementById('prefs-error').textContent") or ""
+        check(ready == "error" and errors.count("PERMISSION_DENIED") == 2,
+              f"room-b as ms-a: every view refused by rubid ({ready}: {errors[:200]})")
+        dom = browser.evaluate("document.documentElement.outerHTML") or ""
+        check(browser.evaluate("document.querySelectorAll('circle.node, tr.pref').length") == 0
+              and not any(f'"{i}"' in dom for i in b_ids), "room-b as ms-a: no room-b data in the page")
+
+        browser.click("#logout")
+        view = browser.wait_for("document.body && document.body.dataset.ready === 'login' && "
+                                "document.body.dataset.view")
+        check(view == "login", f"after 'Sign out' the sign-in view is back ({view})")
+        browser.navigate(url_a)
+        view = browser.wait_for("document.body && document.body.dataset.ready === 'login' && "
+                                "document.body.dataset.view")
+        check(view == "login", f"room-a's URL after sign-out: the sign-in view ({view})")
+        status = browser.evaluate("fetch('/api/rubigram?classroom=room-a').then(r => r.status)",
+                                  await_promise=True)
+        check(status == 401, f"after sign-out the API answers 401 ({status})")
+
+        browser.type_into("#token", tokens["mr-b"])
+        browser.click("#sign-in")
+        browser.wait_for("document.body && document.body.dataset.view === 'dashboard'")
+        browser.navigate(base + "/?classroom=room-b&activity=Bus%20Song")
+        ready = browser.wait_for("document.body && document.body.dataset.view === 'dashboard' && "
+                                 "document.body.dataset.ready", timeout=90)
+        drawn = set(browser.evaluate("[...document.querySelectorAll('circle.node')]"
+                                     ".map(c => c.dataset.person)") or [])
+        check(ready == "ok" and drawn == b_ids, f"mr-b sees room-b's children ({ready})")
+        completed = True
     finally:
-        for p in reversed(procs):
-            p.terminate()
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        if not failures and not os.environ.get("RUBI_KEEP_TMP"):
+        if browser:
+            browser.close()
+        h.stop(procs)
+        if failures or not completed or os.environ.get("RUBI_KEEP_TMP"):
+            for name in sorted(os.listdir(tmp)):
+                if name.endswith(".log"):
+                    with open(os.path.join(tmp, name)) as f:
+                        print(f"--- {name}\n" + f.read()[-3000:])
+        else:
             shutil.rmtree(tmp, ignore_errors=True)
-    print(f"{0 if failures else 1} passed, {1 if failures else 0} failed")
+    print(f"{len(failures)} failed")
     sys.exit(1 if failures else 0)
 
 
