@@ -2,6 +2,7 @@
 //
 //   rubictl [--target HOST:PORT] [--timeout S] [--token-file F] [--tls-ca F ...] health
 //   rubictl credential new --name N --role robot|teacher|admin [--out-token FILE]
+//                          [--classroom C]... [--robot R]...
 //   rubictl tls new-ca|new-server|new-client ...   (client/rubictl_tls.h)
 //   rubictl models [--model M]
 //   rubictl episode --model M --policy P --tracks FILE --track ID [...]
@@ -344,13 +345,35 @@ bool ValidCredentialName(const std::string& name) {
 }
 
 int CmdCredentialNew(const std::string& name, const std::string& role_name,
-                     const std::string& out_token) {
+                     const std::string& out_token, const std::vector<std::string>& classrooms,
+                     const std::vector<std::string>& robots) {
   if (!ValidCredentialName(name)) {
     return Fail(absl::InvalidArgumentError(absl::StrFormat(
         "--name '%s' must be 1-64 characters of letters, digits, '-', '_' or '.'", name)));
   }
   auto role = rubi::server::ParseRole(role_name);
   if (!role.ok()) return Fail(role.status());
+  for (const auto& [ids, flag] : {std::pair{&classrooms, "--classroom"}, std::pair{&robots, "--robot"}}) {
+    for (const std::string& id : *ids) {
+      if (!ValidCredentialName(id)) {
+        return Fail(absl::InvalidArgumentError(absl::StrFormat(
+            "%s '%s' must be 1-64 characters of letters, digits, '-', '_' or '.'", flag, id)));
+      }
+    }
+  }
+  if (*role == rubi::server::Role::kAdmin && (!classrooms.empty() || !robots.empty())) {
+    return Fail(absl::InvalidArgumentError(
+        "an admin acts on every classroom: drop --classroom / --robot, or use --role teacher"));
+  }
+  if (*role == rubi::server::Role::kTeacher && !robots.empty()) {
+    return Fail(absl::InvalidArgumentError("--robot applies to robot credentials only"));
+  }
+  if (*role != rubi::server::Role::kAdmin && classrooms.empty()) {
+    std::fprintf(stderr,
+                 "warning: no --classroom: this %s may act in every classroom "
+                 "(docs/security.md)\n",
+                 role_name.c_str());
+  }
   auto token = rubi::server::NewToken();
   if (!token.ok()) return Fail(token.status());
   if (!out_token.empty()) {
@@ -369,7 +392,9 @@ int CmdCredentialNew(const std::string& name, const std::string& role_name,
   }
   std::printf(
       "%s",
-      rubi::server::CredentialEntryYaml(name, *role, rubi::server::HashToken(*token)).c_str());
+      rubi::server::CredentialEntryYaml(name, *role, rubi::server::HashToken(*token), classrooms,
+                                        robots)
+          .c_str());
   if (out_token.empty()) {
     std::fprintf(stderr, "token (give it to the client; it is not stored anywhere):\n%s\n",
                  token->c_str());
@@ -399,6 +424,7 @@ int main(int argc, char** argv) {
   rubi::client::AddTlsCommand(app, &tls_args);
 
   std::string cred_name, cred_role, cred_out;
+  std::vector<std::string> cred_classrooms, cred_robots;
   CLI::App* credential = app.add_subcommand("credential", "Make credentials for rubid");
   credential->require_subcommand(1);
   CLI::App* cred_new =
@@ -408,6 +434,10 @@ int main(int argc, char** argv) {
       ->required()
       ->check(CLI::IsMember({"robot", "teacher", "admin"}));
   cred_new->add_option("--out-token", cred_out, "Write the token here (mode 0600, new file)");
+  cred_new->add_option("--classroom", cred_classrooms,
+                       "A classroom this credential may act in (repeat; none = all)");
+  cred_new->add_option("--robot", cred_robots,
+                       "Robot credentials: a robot id it may act as (repeat; none = all)");
 
   CLI::App* health = app.add_subcommand("health", "grpc.health.v1 check of the daemon");
   std::string models_filter;
@@ -477,7 +507,7 @@ int main(int argc, char** argv) {
   CLI::App* unknown_cmd = rubi::client::AddUnknownCommand(app, &unknown_args);
 
   CLI11_PARSE(app, argc, argv);
-  if (cred_new->parsed()) return CmdCredentialNew(cred_name, cred_role, cred_out);
+  if (cred_new->parsed()) return CmdCredentialNew(cred_name, cred_role, cred_out, cred_classrooms, cred_robots);
   if (tls_args.new_ca->parsed() || tls_args.new_server->parsed() || tls_args.new_client->parsed()) {
     return rubi::client::CmdTls(tls_args);
   }

@@ -10,6 +10,7 @@
 #include "models/analytics/timeline.h"
 #include "server/classroom_engine.h"
 #include "server/proto_time.h"
+#include "server/request_limits.h"
 
 namespace rubi::server {
 namespace {
@@ -83,7 +84,9 @@ absl::StatusOr<std::vector<an::TrialCounts>> AnalyticsEngine::Counts(const std::
   return out;
 }
 
-absl::Status AnalyticsEngine::GetRubiGram(const v1::GetRubiGramRequest& req, v1::RubiGram* resp) {
+absl::Status AnalyticsEngine::GetRubiGram(const Caller& caller, const v1::GetRubiGramRequest& req, v1::RubiGram* resp) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
+  if (absl::Status s = caller.CheckClassroom(req.classroom_id()); !s.ok()) return s;
   auto range = ToRange(req.range());
   if (!range.ok()) return range.status();
   if (req.weighting() > v1::RUBIGRAM_WEIGHTING_SECONDS || req.weighting() < 0) {
@@ -150,8 +153,10 @@ absl::Status AnalyticsEngine::GetRubiGram(const v1::GetRubiGramRequest& req, v1:
   return absl::OkStatus();
 }
 
-absl::Status AnalyticsEngine::GetActivityPreferences(const v1::GetActivityPreferencesRequest& req,
+absl::Status AnalyticsEngine::GetActivityPreferences(const Caller& caller, const v1::GetActivityPreferencesRequest& req,
                                                      v1::ActivityPreferences* resp) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
+  if (absl::Status s = caller.CheckClassroom(req.classroom_id()); !s.ok()) return s;
   auto range = ToRange(req.range());
   if (!range.ok()) return range.status();
   auto channel = ToChannel(req.channel());
@@ -177,8 +182,10 @@ absl::Status AnalyticsEngine::GetActivityPreferences(const v1::GetActivityPrefer
   return absl::OkStatus();
 }
 
-absl::Status AnalyticsEngine::CompareWithRatings(const v1::CompareWithRatingsRequest& req,
+absl::Status AnalyticsEngine::CompareWithRatings(const Caller& caller, const v1::CompareWithRatingsRequest& req,
                                                  v1::RatingsComparison* resp) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
+  if (absl::Status s = caller.CheckClassroom(req.classroom_id()); !s.ok()) return s;
   auto range = ToRange(req.range());
   if (!range.ok()) return range.status();
   an::Score score = an::Score::kRawCount;
@@ -237,8 +244,10 @@ absl::Status AnalyticsEngine::CompareWithRatings(const v1::CompareWithRatingsReq
   return absl::OkStatus();
 }
 
-absl::Status AnalyticsEngine::GetExpressionTimeline(const v1::GetExpressionTimelineRequest& req,
+absl::Status AnalyticsEngine::GetExpressionTimeline(const Caller& caller, const v1::GetExpressionTimelineRequest& req,
                                                     v1::ExpressionTimeline* resp) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
+  if (absl::Status s = caller.CheckClassroom(req.classroom_id()); !s.ok()) return s;
   auto range = ToRange(req.range());
   if (!range.ok()) return range.status();
   auto channel = ToChannel(req.channel());

@@ -19,6 +19,7 @@
 #include "absl/status/status.h"
 #include "models/analytics/preferences.h"
 #include "rubi/v1/analytics.pb.h"
+#include "server/caller.h"
 #include "server/store/store.h"
 
 namespace rubi::server {
@@ -27,12 +28,15 @@ class AnalyticsEngine {
  public:
   explicit AnalyticsEngine(Store* store) : store_(store) {}
 
-  absl::Status GetRubiGram(const v1::GetRubiGramRequest& req, v1::RubiGram* out);
-  absl::Status GetActivityPreferences(const v1::GetActivityPreferencesRequest& req,
+  absl::Status GetRubiGram(const Caller& caller, const v1::GetRubiGramRequest& req,
+                           v1::RubiGram* out);
+  absl::Status GetActivityPreferences(const Caller& caller,
+                                      const v1::GetActivityPreferencesRequest& req,
                                       v1::ActivityPreferences* out);
-  absl::Status CompareWithRatings(const v1::CompareWithRatingsRequest& req,
+  absl::Status CompareWithRatings(const Caller& caller, const v1::CompareWithRatingsRequest& req,
                                   v1::RatingsComparison* out);
-  absl::Status GetExpressionTimeline(const v1::GetExpressionTimelineRequest& req,
+  absl::Status GetExpressionTimeline(const Caller& caller,
+                                     const v1::GetExpressionTimelineRequest& req,
                                      v1::ExpressionTimeline* out);
 
  private:

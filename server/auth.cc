@@ -264,8 +264,13 @@ grpc::ServerUnaryReactor* DenyUnary(const Authenticator& auth, grpc::CallbackSer
                                     Audience audience, std::string_view method) {
   absl::Status s = auth.Check(*context, audience, method);
   if (s.ok()) return nullptr;
+  return FinishDenied(context, s);
+}
+
+grpc::ServerUnaryReactor* FinishDenied(grpc::CallbackServerContext* context,
+                                       const absl::Status& status) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  reactor->Finish(ToGrpcStatus(s));
+  reactor->Finish(ToGrpcStatus(status));
   return reactor;
 }
 

@@ -1,10 +1,14 @@
 // Per-role credentials on rubid's API (docs/configuration.md, "Credentials").
 //
 // Contract:
-// - A credentials file is a YAML list of {name, role, token_sha256}; rubid
-//   keeps only the SHA-256 of each token, so the file is not a secret (the
-//   tokens are, and live only with the clients). `rubictl credential new`
-//   makes an entry.
+// - A credentials file is a YAML list of {name, role, token_sha256,
+//   classrooms, robots}; rubid keeps only the SHA-256 of each token, so the
+//   file is not a secret (the tokens are, and live only with the clients).
+//   `rubictl credential new` makes an entry. `classrooms` / `robots` (an id
+//   or a list) are the entry's scope (server/caller.h): omitted on a robot or
+//   teacher entry means every classroom / robot, as before scopes existed,
+//   and rubid warns about each such entry at startup; on an admin entry they
+//   are refused.
 // - A caller sends `authorization: Bearer <token>`. Check() hashes the token
 //   and compares it with every stored hash in constant time (no early exit,
 //   so timing does not tell which entry, if any, came close).
@@ -16,7 +20,10 @@
 //   reflection are never checked.
 // - Answers: no/garbled metadata or an unknown token -> UNAUTHENTICATED; a
 //   known credential of the wrong role -> PERMISSION_DENIED naming the
-//   credential, its role and the roles the method needs. Denials are logged
+//   credential, its role and the roles the method needs. Admit() returns the
+//   admitted Caller; the engines check its scope against the request's
+//   classroom / robot (or the classroom of the person, sighting or activity
+//   it names) and answer PERMISSION_DENIED naming the missing scope. Denials are logged
 //   with the credential's name (never the token) and counted in
 //   rubi_auth_denied_total{reason}.
 // - An Authenticator made by Open() checks nothing (loopback development
@@ -104,6 +111,12 @@ class Authenticator {
 //   if (auto* r = DenyUnary(*auth_, context, Audience::kTeacher, "...")) return r;
 grpc::ServerUnaryReactor* DenyUnary(const Authenticator& auth, grpc::CallbackServerContext* context,
                                     Audience audience, std::string_view method);
+
+// Finishes the call's default reactor with `status` (not OK) and returns it:
+//   auto caller = auth_->Admit(*context, Audience::kTeacher, "...");
+//   if (!caller.ok()) return FinishDenied(context, caller.status());
+grpc::ServerUnaryReactor* FinishDenied(grpc::CallbackServerContext* context,
+                                       const absl::Status& status);
 
 // For synchronous handlers: the check as a grpc::Status (OK when admitted):
 //   if (grpc::Status a = Authorize(*auth_, *ctx, Audience::kTeacher, "..."); !a.ok()) return a;

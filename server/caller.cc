@@ -10,7 +10,8 @@ namespace {
 // A client-supplied id in a message: escaped (no forged lines) and cut.
 std::string Quoted(std::string_view value) {
   constexpr size_t kMax = 64;
-  std::string shown = absl::CHexEscape(absl::string_view(value.data(), std::min(value.size(), kMax)));
+  std::string shown =
+      absl::CHexEscape(absl::string_view(value.data(), std::min(value.size(), kMax)));
   if (value.size() > kMax) shown += "...";
   return "'" + shown + "'";
 }

@@ -7,38 +7,37 @@ namespace rubi::server {
 grpc::ServerUnaryReactor* ClassroomService::StartActivity(grpc::CallbackServerContext* context,
                                                           const v1::StartActivityRequest* request,
                                                           v1::StartActivityResponse* response) {
-  if (auto* r = DenyUnary(*auth_, context, Audience::kRobot, "rubi.v1.Classroom/StartActivity")) {
-    return r;
-  }
+  auto caller = auth_->Admit(*context, Audience::kRobot, "rubi.v1.Classroom/StartActivity");
+  if (!caller.ok()) return FinishDenied(context, caller.status());
   ClassroomEngine* engine = engine_;
-  return OffloadUnary(
-      context, pool_, metrics_, Method::kStartActivity,
-      [engine, request, response] { return engine->StartActivity(*request, response); });
+  return OffloadUnary(context, pool_, metrics_, Method::kStartActivity,
+                      [engine, request, response, caller = *std::move(caller)] {
+                        return engine->StartActivity(caller, *request, response);
+                      });
 }
 
 grpc::ServerUnaryReactor* ClassroomService::EndActivity(grpc::CallbackServerContext* context,
                                                         const v1::EndActivityRequest* request,
                                                         v1::EndActivityResponse* response) {
-  if (auto* r = DenyUnary(*auth_, context, Audience::kRobot, "rubi.v1.Classroom/EndActivity")) {
-    return r;
-  }
+  auto caller = auth_->Admit(*context, Audience::kRobot, "rubi.v1.Classroom/EndActivity");
+  if (!caller.ok()) return FinishDenied(context, caller.status());
   ClassroomEngine* engine = engine_;
-  return OffloadUnary(context, pool_, metrics_, Method::kEndActivity, [engine, request, response] {
-    return engine->EndActivity(*request, response);
-  });
+  return OffloadUnary(context, pool_, metrics_, Method::kEndActivity,
+                      [engine, request, response, caller = *std::move(caller)] {
+                        return engine->EndActivity(caller, *request, response);
+                      });
 }
 
 grpc::ServerUnaryReactor* ClassroomService::ListActivities(grpc::CallbackServerContext* context,
                                                            const v1::ListActivitiesRequest* request,
                                                            v1::ListActivitiesResponse* response) {
-  if (auto* r =
-          DenyUnary(*auth_, context, Audience::kAnyRole, "rubi.v1.Classroom/ListActivities")) {
-    return r;
-  }
+  auto caller = auth_->Admit(*context, Audience::kAnyRole, "rubi.v1.Classroom/ListActivities");
+  if (!caller.ok()) return FinishDenied(context, caller.status());
   ClassroomEngine* engine = engine_;
-  return OffloadUnary(
-      context, pool_, metrics_, Method::kListActivities,
-      [engine, request, response] { return engine->ListActivities(*request, response); });
+  return OffloadUnary(context, pool_, metrics_, Method::kListActivities,
+                      [engine, request, response, caller = *std::move(caller)] {
+                        return engine->ListActivities(caller, *request, response);
+                      });
 }
 
 }  // namespace rubi::server

@@ -4,6 +4,7 @@
 #include <openssl/sha.h>
 
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 
 namespace rubi::server {
 namespace {
@@ -79,9 +80,14 @@ absl::StatusOr<std::string> NewToken() {
   return ToHex(bytes);
 }
 
-std::string CredentialEntryYaml(const std::string& name, Role role, const Sha256& token_sha256) {
-  return absl::StrFormat("- {name: \"%s\", role: %s, token_sha256: %s}\n", name, RoleName(role),
-                         ToHex(token_sha256));
+std::string CredentialEntryYaml(const std::string& name, Role role, const Sha256& token_sha256,
+                                const std::vector<std::string>& classrooms,
+                                const std::vector<std::string>& robots) {
+  std::string scope;
+  if (!classrooms.empty()) scope += ", classrooms: [" + absl::StrJoin(classrooms, ", ") + "]";
+  if (!robots.empty()) scope += ", robots: [" + absl::StrJoin(robots, ", ") + "]";
+  return absl::StrFormat("- {name: \"%s\", role: %s, token_sha256: %s%s}\n", name,
+                         RoleName(role), ToHex(token_sha256), scope);
 }
 
 }  // namespace rubi::server

@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "absl/status/statusor.h"
 
@@ -29,8 +30,10 @@ absl::StatusOr<Sha256> ParseSha256Hex(std::string_view hex);
 absl::StatusOr<std::string> NewToken();
 
 // `- {name: "N", role: R, token_sha256: H}` and a newline: one list entry of
-// a credentials file.
-std::string CredentialEntryYaml(const std::string& name, Role role, const Sha256& token_sha256);
+// a credentials file; `classrooms` / `robots` add its scope (server/caller.h).
+std::string CredentialEntryYaml(const std::string& name, Role role, const Sha256& token_sha256,
+                                const std::vector<std::string>& classrooms = {},
+                                const std::vector<std::string>& robots = {});
 
 }  // namespace rubi::server
 

@@ -8,14 +8,16 @@
 #include "absl/strings/str_format.h"
 #include "absl/synchronization/notification.h"
 #include "server/image_decode.h"
+#include "server/limits.h"
+#include "server/request_limits.h"
 #include "spdlog/spdlog.h"
 
 namespace rubi::server {
 namespace {
 
-constexpr size_t kMaxIdLength = 128;
-constexpr size_t kMaxNameLength = 200;
-constexpr int kMaxEnrollImages = 100;
+// server/limits.h has the limits and their contract.
+constexpr size_t kMaxIdLength = kMaxIdBytes;
+constexpr size_t kMaxNameLength = kMaxNameBytes;
 constexpr int kThumbnailSide = 64;
 
 double MsSince(std::chrono::steady_clock::time_point t) {
@@ -27,7 +29,7 @@ absl::Status CheckId(const std::string& value, const char* field, bool required)
     return absl::InvalidArgumentError(absl::StrFormat("%s is required", field));
   }
   if (value.size() > kMaxIdLength) {
-    return absl::InvalidArgumentError(absl::StrFormat("%s is %d characters long; the limit is %d",
+    return absl::InvalidArgumentError(absl::StrFormat("%s is %d bytes long; the limit is %d",
                                                       field, value.size(), kMaxIdLength));
   }
   return absl::OkStatus();
@@ -127,7 +129,8 @@ void FaceEngine::UpdatePeopleGauge() {
   if (n.ok()) metrics_->SetPeopleEnrolled(*n);
 }
 
-void FaceEngine::AnalyzeFrameAsync(const v1::Frame& frame, v1::FrameAnalysis* out, FrameDone done) {
+void FaceEngine::AnalyzeFrameAsync(const v1::Frame& frame, v1::FrameAnalysis* out, FrameDone done,
+                                   FrameCall call) {
   const auto start = std::chrono::steady_clock::now();
   out->set_sequence(frame.sequence());
   out->set_camera_id(frame.camera_id());
@@ -139,15 +142,33 @@ void FaceEngine::AnalyzeFrameAsync(const v1::Frame& frame, v1::FrameAnalysis* ou
     if (s.ok()) metrics->Stage(FrameStage::kTotal, total_ms / 1000.0);
     return s;
   };
+  if (absl::Status s = call.StillWanted(absl::Now(), "the frame was not analysed"); !s.ok()) {
+    std::move(done)(finish(std::move(s)));
+    return;
+  }
   std::vector<SightingRecord> sightings;
   if (absl::Status s = DoAnalyze(frame, out, &sightings); !s.ok()) {
     std::move(done)(finish(std::move(s)));
     return;
   }
+  if (absl::Status s = call.StillWanted(absl::Now() + kAnswerMargin,
+                                        "the frame was analysed but its sightings were not stored");
+      !s.ok()) {
+    std::move(done)(finish(std::move(s)));
+    return;
+  }
   const auto stored = std::chrono::steady_clock::now();
+  SightingWriter::Admit admit = nullptr;
+  if (call.cancelled || call.deadline != absl::InfiniteFuture()) {
+    admit = [call](absl::Time answer_by) {
+      return call.StillWanted(answer_by + kAnswerMargin,
+                              "the frame was analysed but its sightings were not stored");
+    };
+  }
   store_->AddSightingsAsync(
-      std::move(sightings), [metrics, out, stored, finish, done = std::move(done)](
-                                absl::StatusOr<std::vector<int64_t>> ids) mutable {
+      std::move(sightings),
+      [metrics, out, stored, finish, done = std::move(done)](
+          absl::StatusOr<std::vector<int64_t>> ids) mutable {
         if (!ids.ok()) {
           std::move(done)(finish(ids.status()));
           return;
@@ -158,7 +179,8 @@ void FaceEngine::AnalyzeFrameAsync(const v1::Frame& frame, v1::FrameAnalysis* ou
         }
         metrics->Faces(out->faces_size());
         std::move(done)(finish(absl::OkStatus()));
-      });
+      },
+      std::move(admit));
 }
 
 absl::Status FaceEngine::AnalyzeFrame(const v1::Frame& frame, v1::FrameAnalysis* out) {
@@ -172,14 +194,32 @@ absl::Status FaceEngine::AnalyzeFrame(const v1::Frame& frame, v1::FrameAnalysis*
   return result;
 }
 
+absl::Status CheckFrameScope(const Caller& caller, const v1::Frame& frame) {
+  if (absl::Status s = caller.CheckClassroom(frame.classroom_id()); !s.ok()) return s;
+  return caller.CheckRobot(frame.robot_id());
+}
+
 absl::Status FaceEngine::DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* out,
                                    std::vector<SightingRecord>* sightings_out) {
+  if (absl::Status s = CheckRequestLimits(frame); !s.ok()) return s;
   if (absl::Status s = Available(); !s.ok()) return s;
   if (absl::Status s = CheckId(frame.classroom_id(), "frame.classroom_id", true); !s.ok()) return s;
   for (auto [value, field] : {std::pair{&frame.camera_id(), "frame.camera_id"},
                               std::pair{&frame.robot_id(), "frame.robot_id"},
                               std::pair{&frame.activity_id(), "frame.activity_id"}}) {
     if (absl::Status s = CheckId(*value, field, false); !s.ok()) return s;
+  }
+  if (!frame.activity_id().empty()) {
+    // A frame may name only an activity of its own classroom.
+    auto id = ParseActivityId(frame.activity_id(), "frame.activity_id");
+    if (!id.ok()) return id.status();
+    auto activity = store_->GetActivity(*id);
+    if (!activity.ok()) return activity.status();
+    if (activity->classroom != frame.classroom_id()) {
+      return absl::InvalidArgumentError(
+          absl::StrFormat("frame.activity_id %s is not an activity of classroom %s",
+                          frame.activity_id(), frame.classroom_id()));
+    }
   }
   const absl::Time now = clock_->Now();
   absl::Time capture = now;
@@ -200,8 +240,10 @@ absl::Status FaceEngine::DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* ou
   }
 
   auto t = std::chrono::steady_clock::now();
-  auto bgr = DecodeImage(frame.image(), options_.max_pixels, "frame.image");
+  uint32_t orientation = 1;
+  auto bgr = DecodeImage(frame.image(), options_.max_pixels, "frame.image", &orientation);
   if (!bgr.ok()) return bgr.status();
+  out->set_exif_orientation(orientation);
   const double decode_ms = MsSince(t);
   metrics_->Stage(FrameStage::kDecode, decode_ms / 1000.0);
   out->set_width(static_cast<uint32_t>(bgr->cols));
@@ -284,7 +326,8 @@ absl::Status FaceEngine::DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* ou
 }
 
 absl::StatusOr<std::vector<std::vector<float>>> FaceEngine::EnrollmentFeatures(
-    const google::protobuf::RepeatedPtrField<v1::EnrollmentImage>& images) {
+    const google::protobuf::RepeatedPtrField<v1::EnrollmentImage>& images,
+    std::vector<uint32_t>* orientations) {
   if (images.empty()) {
     return absl::InvalidArgumentError("images is empty: send at least one image of the person");
   }
@@ -297,8 +340,10 @@ absl::StatusOr<std::vector<std::vector<float>>> FaceEngine::EnrollmentFeatures(
   features.reserve(images.size());
   for (int i = 0; i < images.size(); ++i) {
     const std::string field = absl::StrFormat("images[%d].image", i);
-    auto bgr = DecodeImage(images[i].image(), options_.max_pixels, field);
+    uint32_t orientation = 1;
+    auto bgr = DecodeImage(images[i].image(), options_.max_pixels, field, &orientation);
     if (!bgr.ok()) return bgr.status();
+    orientations->push_back(orientation);
     auto f = pipeline_->EnrollmentFeature(*bgr, images[i].is_face_crop());
     if (!f.ok()) {
       return absl::Status(f.status().code(),
@@ -313,9 +358,11 @@ absl::StatusOr<std::vector<std::vector<float>>> FaceEngine::EnrollmentFeatures(
   return features;
 }
 
-absl::Status FaceEngine::EnrollPerson(const v1::EnrollPersonRequest& req, v1::Person* out) {
+absl::Status FaceEngine::EnrollPerson(const Caller& caller, const v1::EnrollPersonRequest& req, v1::Person* out) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   if (absl::Status s = Available(); !s.ok()) return s;
   if (absl::Status s = CheckId(req.classroom_id(), "classroom_id", true); !s.ok()) return s;
+  if (absl::Status s = caller.CheckClassroom(req.classroom_id()); !s.ok()) return s;
   if (req.name().empty()) return absl::InvalidArgumentError("name is required");
   if (req.name().size() > kMaxNameLength) {
     return absl::InvalidArgumentError(absl::StrFormat("name is %d bytes long; the limit is %d",
@@ -333,58 +380,84 @@ absl::Status FaceEngine::EnrollPerson(const v1::EnrollPersonRequest& req, v1::Pe
         "to add images, or choose another name",
         req.classroom_id(), PersonIdString((**existing).id)));
   }
-  auto features = EnrollmentFeatures(req.images());
+  std::vector<uint32_t> orientations;
+  auto features = EnrollmentFeatures(req.images(), &orientations);
   if (!features.ok()) return features.status();
   auto person = store_->AddPerson(req.classroom_id(), req.name(), *role, PipelineName(), *features,
                                   clock_->Now());
   if (!person.ok()) return person.status();
   spdlog::info("enrolled {} in classroom {} from {} image(s)", PersonIdString(person->id),
-               req.classroom_id(), features->size());
+               LogSafe(req.classroom_id()), features->size());
   Rebuild(req.classroom_id());
   UpdatePeopleGauge();
   ToProto(*person, out);
+  for (uint32_t o : orientations) out->add_exif_orientations(o);
   return absl::OkStatus();
 }
 
-absl::Status FaceEngine::AddImages(const v1::AddImagesRequest& req, v1::Person* out) {
+absl::Status FaceEngine::AddImages(const Caller& caller, const v1::AddImagesRequest& req, v1::Person* out) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   if (absl::Status s = Available(); !s.ok()) return s;
   auto id = ParsePersonId(req.person_id(), "person_id");
   if (!id.ok()) return id.status();
-  if (auto p = store_->GetPerson(*id); !p.ok()) return p.status();
-  auto features = EnrollmentFeatures(req.images());
+  auto existing = store_->GetPerson(*id);
+  if (!existing.ok()) return existing.status();
+  if (absl::Status s = caller.CheckClassroom(existing->classroom); !s.ok()) return s;
+  std::vector<uint32_t> orientations;
+  auto features = EnrollmentFeatures(req.images(), &orientations);
   if (!features.ok()) return features.status();
   auto person = store_->AddFeatures(*id, PipelineName(), *features, clock_->Now());
   if (!person.ok()) return person.status();
   Rebuild(person->classroom);
   ToProto(*person, out);
+  for (uint32_t o : orientations) out->add_exif_orientations(o);
   return absl::OkStatus();
 }
 
-absl::Status FaceEngine::ListPeople(const v1::ListPeopleRequest& req, v1::ListPeopleResponse* out) {
+absl::Status FaceEngine::ListPeople(const Caller& caller, const v1::ListPeopleRequest& req, v1::ListPeopleResponse* out) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
+  // No classroom: every classroom the caller may read (all, unscoped).
+  if (req.classroom_id().empty() && !caller.all_classrooms()) {
+    for (const std::string& classroom : caller.classrooms()) {
+      auto people = store_->ListPeople(classroom);
+      if (!people.ok()) return people.status();
+      for (const PersonRecord& p : *people) ToProto(p, out->add_people());
+    }
+    return absl::OkStatus();
+  }
+  if (absl::Status s = caller.CheckClassroom(req.classroom_id()); !s.ok()) return s;
   auto people = store_->ListPeople(req.classroom_id());
   if (!people.ok()) return people.status();
+  if (absl::Status s = CheckListed(static_cast<int64_t>(people->size()), "people",
+                                   kMaxListedPeople, "list one classroom at a time");
+      !s.ok()) {
+    return s;
+  }
   for (const PersonRecord& p : *people) ToProto(p, out->add_people());
   return absl::OkStatus();
 }
 
-absl::Status FaceEngine::DeletePerson(const v1::DeletePersonRequest& req,
+absl::Status FaceEngine::DeletePerson(const Caller& caller, const v1::DeletePersonRequest& req,
                                       v1::DeletePersonResponse* out) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   auto id = ParsePersonId(req.person_id(), "person_id");
   if (!id.ok()) return id.status();
   auto person = store_->GetPerson(*id);
   if (!person.ok()) return person.status();
+  if (absl::Status s = caller.CheckClassroom(person->classroom); !s.ok()) return s;
   auto counts = store_->DeletePerson(*id);
   if (!counts.ok()) return counts.status();
   out->set_features_deleted(static_cast<uint32_t>(counts->features));
   out->set_sightings_deleted(static_cast<uint32_t>(counts->sightings));
-  spdlog::info("deleted {} with {} feature(s) and {} sighting(s)", req.person_id(),
+  spdlog::info("deleted {} with {} feature(s) and {} sighting(s)", LogSafe(req.person_id()),
                counts->features, counts->sightings);
   Rebuild(person->classroom);
   UpdatePeopleGauge();
   return absl::OkStatus();
 }
 
-absl::Status FaceEngine::Relabel(const v1::RelabelRequest& req, v1::RelabelResponse* out) {
+absl::Status FaceEngine::Relabel(const Caller& caller, const v1::RelabelRequest& req, v1::RelabelResponse* out) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   auto sighting = ParseSightingId(req.sighting_id(), "sighting_id");
   if (!sighting.ok()) return sighting.status();
   std::optional<int64_t> person;
@@ -392,6 +465,11 @@ absl::Status FaceEngine::Relabel(const v1::RelabelRequest& req, v1::RelabelRespo
     auto id = ParsePersonId(req.person_id(), "person_id");
     if (!id.ok()) return id.status();
     person = *id;
+  }
+  {
+    auto seen = store_->GetSighting(*sighting);
+    if (!seen.ok()) return seen.status();
+    if (absl::Status s = caller.CheckClassroom(seen->classroom); !s.ok()) return s;
   }
   auto outcome = store_->Relabel(*sighting, person);
   if (!outcome.ok()) return outcome.status();
@@ -465,7 +543,7 @@ std::shared_ptr<const faces::IdentityClassifier> FaceEngine::Train(const std::st
   }
   auto stored = store_->ClassroomFeatures(classroom, PipelineName());
   if (!stored.ok()) {
-    spdlog::error("cannot load the features of classroom {}: {}", classroom,
+    spdlog::error("cannot load the features of classroom {}: {}", LogSafe(classroom),
                   std::string(stored.status().message()));
     return nullptr;
   }
@@ -477,12 +555,12 @@ std::shared_ptr<const faces::IdentityClassifier> FaceEngine::Train(const std::st
   }
   auto classifier = faces::TrainIdentityClassifier(pipeline_->config().identity, enrolled);
   if (!classifier.ok()) {
-    spdlog::error("cannot train the identity classifier of classroom {}: {}", classroom,
+    spdlog::error("cannot train the identity classifier of classroom {}: {}", LogSafe(classroom),
                   std::string(classifier.status().message()));
     return nullptr;
   }
   spdlog::debug("classroom {}: identity classifier over {} feature(s), {} people, threshold {}",
-                classroom, enrolled.size(), (*classifier)->num_people(),
+                LogSafe(classroom), enrolled.size(), (*classifier)->num_people(),
                 (*classifier)->threshold());
   return *classifier;
 }

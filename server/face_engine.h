@@ -49,7 +49,9 @@
 #include "models/faces/pipeline.h"
 #include "rubi/v1/people.pb.h"
 #include "rubi/v1/perception.pb.h"
+#include "server/caller.h"
 #include "server/clock.h"
+#include "server/frame_call.h"
 #include "server/metrics.h"
 #include "server/store/store.h"
 
@@ -71,6 +73,10 @@ absl::StatusOr<std::string> RoleName(v1::Role role);
 void ToProto(const PersonRecord& p, v1::Person* out);
 }  // namespace engine_internal
 
+// A frame may be written only by a robot in the caller's scope, into one of
+// its classrooms (server/caller.h).
+absl::Status CheckFrameScope(const Caller& caller, const v1::Frame& frame);
+
 class FaceEngine {
  public:
   // `pipeline` may be null; then `unavailable_reason` explains why.
@@ -85,21 +91,26 @@ class FaceEngine {
   // sightings are committed (on the store's committer thread; at once, on
   // this thread, when the frame fails or has no face). `out` must stay alive
   // until then; `frame` only during the call. On error `out` may be partial.
+  // `call` says whether the caller still wants the answer: checked before
+  // the analysis, before the store and by the sighting writer right before
+  // the transaction (server/frame_call.h); a frame no longer wanted ends
+  // CANCELLED or DEADLINE_EXCEEDED and stores nothing.
   using FrameDone = absl::AnyInvocable<void(absl::Status) &&>;
-  void AnalyzeFrameAsync(const v1::Frame& frame, v1::FrameAnalysis* out, FrameDone done);
+  void AnalyzeFrameAsync(const v1::Frame& frame, v1::FrameAnalysis* out, FrameDone done,
+                         FrameCall call = {});
   // The same, waiting for the commit (tests, tools).
   absl::Status AnalyzeFrame(const v1::Frame& frame, v1::FrameAnalysis* out);
 
-  absl::Status EnrollPerson(const v1::EnrollPersonRequest& request, v1::Person* out);
-  absl::Status AddImages(const v1::AddImagesRequest& request, v1::Person* out);
-  absl::Status ListPeople(const v1::ListPeopleRequest& request, v1::ListPeopleResponse* out);
-  absl::Status DeletePerson(const v1::DeletePersonRequest& request, v1::DeletePersonResponse* out);
-  absl::Status Relabel(const v1::RelabelRequest& request, v1::RelabelResponse* out);
+  absl::Status EnrollPerson(const Caller& caller, const v1::EnrollPersonRequest& request, v1::Person* out);
+  absl::Status AddImages(const Caller& caller, const v1::AddImagesRequest& request, v1::Person* out);
+  absl::Status ListPeople(const Caller& caller, const v1::ListPeopleRequest& request, v1::ListPeopleResponse* out);
+  absl::Status DeletePerson(const Caller& caller, const v1::DeletePersonRequest& request, v1::DeletePersonResponse* out);
+  absl::Status Relabel(const Caller& caller, const v1::RelabelRequest& request, v1::RelabelResponse* out);
   // Semi-supervised naming of unknown faces (face_engine_unknown.cc): cluster the stored
   // unknown descriptors (models/faces/unknown_clusters.h); label a cluster's sightings.
-  absl::Status ListUnknownClusters(const v1::ListUnknownClustersRequest& request,
+  absl::Status ListUnknownClusters(const Caller& caller, const v1::ListUnknownClustersRequest& request,
                                    v1::ListUnknownClustersResponse* out);
-  absl::Status LabelCluster(const v1::LabelClusterRequest& request, v1::LabelClusterResponse* out);
+  absl::Status LabelCluster(const Caller& caller, const v1::LabelClusterRequest& request, v1::LabelClusterResponse* out);
 
   // Rebuilds the cached classifiers of classrooms whose enrolment version
   // changed in the store since the last call; returns how many. Store errors
@@ -113,8 +124,10 @@ class FaceEngine {
   // Everything up to the store: fills `out` and the sightings to write.
   absl::Status DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* out,
                          std::vector<SightingRecord>* sightings);
+  // `orientations`: the EXIF orientation applied to each image, in order.
   absl::StatusOr<std::vector<std::vector<float>>> EnrollmentFeatures(
-      const google::protobuf::RepeatedPtrField<v1::EnrollmentImage>& images);
+      const google::protobuf::RepeatedPtrField<v1::EnrollmentImage>& images,
+      std::vector<uint32_t>* orientations);
   // Reloads the classroom's features and retrains its classifier.
   void Rebuild(const std::string& classroom) ABSL_LOCKS_EXCLUDED(mu_);
   // `*version`: the classroom's enrolment version the features were read

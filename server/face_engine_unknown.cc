@@ -8,6 +8,8 @@
 #include "absl/strings/str_format.h"
 #include "models/faces/unknown_clusters.h"
 #include "server/face_engine.h"
+#include "server/limits.h"
+#include "server/request_limits.h"
 #include "spdlog/spdlog.h"
 
 namespace rubi::server {
@@ -16,7 +18,7 @@ namespace {
 constexpr uint32_t kDefaultMinSize = 2;
 constexpr uint32_t kDefaultMaxFaces = 2000;
 constexpr int kMaxLabelFeatures = 10;
-constexpr int kMaxLabelSightings = faces::kMaxUnknownClusterFaces;
+static_assert(kMaxLabelSightings == faces::kMaxUnknownClusterFaces);
 
 void SetTimestamp(absl::Time t, google::protobuf::Timestamp* out) {
   const int64_t micros = absl::ToUnixMicros(t);
@@ -60,9 +62,11 @@ absl::Status FaceEngine::UnknownClusteringOn() const {
   return absl::OkStatus();
 }
 
-absl::Status FaceEngine::ListUnknownClusters(const v1::ListUnknownClustersRequest& req,
+absl::Status FaceEngine::ListUnknownClusters(const Caller& caller, const v1::ListUnknownClustersRequest& req,
                                              v1::ListUnknownClustersResponse* out) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   if (absl::Status s = UnknownClusteringOn(); !s.ok()) return s;
+  if (absl::Status s = caller.CheckClassroom(req.classroom_id()); !s.ok()) return s;
   if (absl::Status s = CheckClassroom(store_, req.classroom_id()); !s.ok()) return s;
   const uint32_t min_size = req.min_size() == 0 ? kDefaultMinSize : req.min_size();
   const uint32_t max_faces = req.max_faces() == 0 ? kDefaultMaxFaces : req.max_faces();
@@ -127,9 +131,11 @@ absl::Status FaceEngine::ListUnknownClusters(const v1::ListUnknownClustersReques
   return absl::OkStatus();
 }
 
-absl::Status FaceEngine::LabelCluster(const v1::LabelClusterRequest& req,
+absl::Status FaceEngine::LabelCluster(const Caller& caller, const v1::LabelClusterRequest& req,
                                       v1::LabelClusterResponse* out) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   if (absl::Status s = UnknownClusteringOn(); !s.ok()) return s;
+  if (absl::Status s = caller.CheckClassroom(req.classroom_id()); !s.ok()) return s;
   if (absl::Status s = CheckClassroom(store_, req.classroom_id()); !s.ok()) return s;
   if (req.sighting_ids().empty()) {
     return absl::InvalidArgumentError(
@@ -181,7 +187,7 @@ absl::Status FaceEngine::LabelCluster(const v1::LabelClusterRequest& req,
                                                kMaxLabelFeatures, clock_->Now());
   if (!outcome.ok()) return outcome.status();
   spdlog::info("labelled {} unknown sighting(s) of classroom {} as {}{} (+{} feature(s))",
-               outcome->relabelled, req.classroom_id(), PersonIdString(outcome->person.id),
+               outcome->relabelled, LogSafe(req.classroom_id()), PersonIdString(outcome->person.id),
                outcome->created ? " (new)" : "", outcome->features_added);
   Rebuild(req.classroom_id());
   if (outcome->created) UpdatePeopleGauge();

@@ -24,6 +24,17 @@
 // the shared state is under mu_, and gRPC operations are started outside it.
 // Finish is only called when no analysis is outstanding, so OnDone (which
 // deletes the reactor) never races a pool task.
+//
+// Scheduling and limits: frames go to the pool under the stream's client
+// key (fair across clients, server/worker_pool.h); a frame refused because
+// limits.frame_queue frames wait is answered with RESOURCE_EXHAUSTED in its
+// `error` (FrameQueueFull) and the stream goes on. A frame whose stream was
+// cancelled (or passed its deadline) before or during its analysis is not
+// stored (server/frame_call.h). The stream holds one of its client's
+// limits.streams_per_client slots. With no frame for
+// limits.frame_stream_idle_seconds while rubid waits for one, the idle sweep
+// ends it with DEADLINE_EXCEEDED. The reactor is reference counted
+// (StreamRegistry::Member) and deleted after OnDone once no sweep holds it.
 #ifndef RUBI_SERVER_PERCEPTION_STREAM_H_
 #define RUBI_SERVER_PERCEPTION_STREAM_H_
 
@@ -34,20 +45,33 @@
 #include "absl/time/time.h"
 #include "grpcpp/grpcpp.h"
 #include "rubi/v1/perception.pb.h"
+#include "server/caller.h"
 #include "server/face_engine.h"
+#include "server/frame_call.h"
 #include "server/metrics.h"
+#include "server/stream_registry.h"
 #include "server/worker_pool.h"
 
 namespace rubi::server {
 
-class FrameStreamReactor final : public grpc::ServerBidiReactor<v1::Frame, v1::FrameAnalysis> {
+// The FrameCall of a frame on `context` (null: always wanted).
+FrameCall FrameCallOf(grpc::CallbackServerContext* context);
+// RESOURCE_EXHAUSTED: `pool`'s limits.frame_queue is full (the replica is
+// overloaded; retry with backoff or add replicas).
+absl::Status FrameQueueFull(const WorkerPool& pool);
+
+class FrameStreamReactor final : public grpc::ServerBidiReactor<v1::Frame, v1::FrameAnalysis>,
+                                 public StreamRegistry::Member {
  public:
+  // `caller`: who opened the stream; each frame must be in its scope.
   FrameStreamReactor(FaceEngine* engine, WorkerPool* pool, Metrics* metrics,
-                     v1::DropPolicy default_policy);
+                     v1::DropPolicy default_policy, Caller caller,
+                     grpc::CallbackServerContext* context = nullptr, StreamEnv env = {});
 
   void OnReadDone(bool ok) override;
   void OnWriteDone(bool ok) override;
   void OnDone() override;
+  void SweepIdle(absl::Time now) override;
 
  private:
   void Dispatch(std::unique_ptr<v1::Frame> frame, uint32_t dropped_before);
@@ -59,6 +83,9 @@ class FrameStreamReactor final : public grpc::ServerBidiReactor<v1::Frame, v1::F
   Metrics* metrics_;
   const absl::Time started_at_;
   v1::DropPolicy default_policy_;
+  const Caller caller_;
+  grpc::CallbackServerContext* const context_;  // null: frames are always wanted
+  const StreamEnv env_;
 
   // Touched only by the read path (one read outstanding at a time).
   v1::Frame incoming_;
@@ -74,6 +101,7 @@ class FrameStreamReactor final : public grpc::ServerBidiReactor<v1::Frame, v1::F
   bool reading_ ABSL_GUARDED_BY(mu_) = false;  // a StartRead is outstanding
   bool read_closed_ ABSL_GUARDED_BY(mu_) = false;
   bool finished_ ABSL_GUARDED_BY(mu_) = false;
+  absl::Time last_frame_ ABSL_GUARDED_BY(mu_);  // or the last answer, whichever is later
   grpc::StatusCode final_code_ ABSL_GUARDED_BY(mu_) = grpc::StatusCode::OK;
 };
 

@@ -53,6 +53,62 @@ TEST(CredentialTest, EntryYamlParsesBack) {
   EXPECT_EQ((*creds)[0].token_sha256, HashToken("abc"));
 }
 
+TEST(CredentialTest, ScopedEntriesParseBackAndAdmitWithTheirScope) {
+  const std::string yaml =
+      CredentialEntryYaml("rubi-1", Role::kRobot, HashToken("r"), {"room-1", "room-2"},
+                          {"rubi-1"}) +
+      CredentialEntryYaml("ms-lee", Role::kTeacher, HashToken("t"), {"room-1"}) +
+      "- name: old-robot\n  role: robot\n  token_sha256: " + kAbcSha256 + "\n";
+  auto creds = ParseCredentials(yaml, "c.yaml");
+  ASSERT_TRUE(creds.ok()) << creds.status();
+  ASSERT_EQ(creds->size(), 3u);
+  EXPECT_EQ((*creds)[0].classrooms, (std::set<std::string>{"room-1", "room-2"}));
+  EXPECT_EQ((*creds)[0].robots, (std::set<std::string>{"rubi-1"}));
+  EXPECT_EQ((*creds)[1].classrooms, (std::set<std::string>{"room-1"}));
+  EXPECT_TRUE((*creds)[2].classrooms.empty());  // unscoped: all, with a startup warning
+
+  auto auth = Authenticator::FromCredentials(*std::move(creds), nullptr);
+  const std::string bearer = "Bearer t";
+  auto teacher = auth->AdmitHeader(&bearer, Audience::kTeacher, "rubi.v1.People/ListPeople");
+  ASSERT_TRUE(teacher.ok()) << teacher.status();
+  EXPECT_EQ(teacher->name(), "ms-lee");
+  EXPECT_TRUE(teacher->CheckClassroom("room-1").ok());
+  EXPECT_EQ(teacher->CheckClassroom("room-9").message(),
+            "credential 'ms-lee' may act in classrooms [room-1]; not in classroom 'room-9'");
+  // A forged line in the requested id is escaped in the message.
+  EXPECT_EQ(teacher->CheckClassroom("x\ny").message(),
+            "credential 'ms-lee' may act in classrooms [room-1]; not in classroom 'x\\ny'");
+  const std::string robot_bearer = "Bearer r";
+  auto robot = auth->AdmitHeader(&robot_bearer, Audience::kRobot, "rubi.v1.Perception/X");
+  ASSERT_TRUE(robot.ok());
+  EXPECT_TRUE(robot->CheckRobot("rubi-1").ok());
+  EXPECT_EQ(robot->CheckRobot("rubi-2").code(), absl::StatusCode::kPermissionDenied);
+  const std::string old_bearer = "Bearer abc";
+  auto old = auth->AdmitHeader(&old_bearer, Audience::kRobot, "rubi.v1.Perception/X");
+  ASSERT_TRUE(old.ok());
+  EXPECT_TRUE(old->CheckClassroom("anything").ok());
+  EXPECT_TRUE(old->CheckRobot("anyone").ok());
+}
+
+TEST(CredentialTest, BadScopesAreRefusedNamingTheEntry) {
+  const std::string h = kAbcSha256;
+  auto message = [](const std::string& yaml) {
+    return std::string(ParseCredentials(yaml, "c.yaml").status().message());
+  };
+  EXPECT_EQ(message("- {name: ops, role: admin, token_sha256: " + h + ", classrooms: [r]}"),
+            "c.yaml: entry 1 (name 'ops'): an admin acts on every classroom; remove 'classrooms' "
+            "/ 'robots' or use role teacher");
+  EXPECT_EQ(message("- {name: t, role: teacher, token_sha256: " + h + ", robots: [r]}"),
+            "c.yaml: entry 1 (name 't'): 'robots' applies to robot credentials only");
+  EXPECT_EQ(message("- {name: t, role: teacher, token_sha256: " + h + ", classrooms: []}"),
+            "c.yaml: entry 1 (name 't'): 'classrooms' is an empty list; omit the key for all, or "
+            "name at least one");
+  EXPECT_THAT(message("- {name: t, role: teacher, token_sha256: " + h + ", classrooms: [\"a b\"]}"),
+              HasSubstr("'classrooms' has an id with a character other than"));
+  EXPECT_THAT(message("- {name: t, role: teacher, token_sha256: " + h + ", classrooms: {a: 1}}"),
+              HasSubstr("'classrooms' must be an id or a list of ids"));
+}
+
 TEST(CredentialTest, RoleTable) {
   EXPECT_TRUE(Admits(Audience::kRobot, Role::kRobot));
   EXPECT_FALSE(Admits(Audience::kRobot, Role::kTeacher));
@@ -94,7 +150,7 @@ TEST(CredentialsFileTest, ParseErrorsNameEntryAndKey) {
   EXPECT_EQ(
       err("- {name: a, role: robot, token: x, token_sha256: " + std::string(kAbcSha256) + "}\n"),
       "creds.yaml: entry 1 (name 'a'): unknown key 'token' (valid: name, role, "
-      "token_sha256)");
+      "token_sha256, classrooms, robots)");
   EXPECT_EQ(err(Entry("a", "robot", "abc")),
             "creds.yaml: entry 1 (name 'a'): token_sha256 must be 64 hex digits, got 3 "
             "characters");
