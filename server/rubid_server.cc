@@ -6,6 +6,7 @@
 #include <fstream>
 #include <thread>
 
+#include "absl/strings/escaping.h"
 #include "absl/strings/str_format.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/health_check_service_interface.h"
@@ -47,6 +48,25 @@ absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> MakeServerCredentials(
   options.pem_root_certs = files->client_ca_pem;
   options.pem_key_cert_pairs.push_back({files->private_key_pem, files->cert_chain_pem});
   return grpc::SslServerCredentials(options);
+}
+
+// The store's directory holds the -wal and -journal files, which keep
+// deleted pages until a checkpoint: rubid creates it 0700 (SqliteStore) and
+// warns when an existing one lets others in.
+void WarnIfStoreDirectoryShared(const Config& config) {
+  if (config.store_backend != "sqlite" || config.store_path == ":memory:") return;
+  std::filesystem::path dir = std::filesystem::path(config.store_path).parent_path();
+  if (dir.empty()) dir = ".";
+  std::error_code ec;
+  const auto perms = std::filesystem::status(dir, ec).permissions();
+  if (ec) return;
+  if ((perms & (std::filesystem::perms::group_all | std::filesystem::perms::others_all)) !=
+      std::filesystem::perms::none) {
+    spdlog::warn(
+        "the store's directory {} is open to its group or others (mode {:o}): they can read or "
+        "replace the store's -wal and -journal files; chmod 700 it (docs/data-lifecycle.md)",
+        absl::CHexEscape(dir.string()), static_cast<unsigned>(perms) & 0777u);
+  }
 }
 
 }  // namespace
@@ -111,6 +131,7 @@ absl::Status RubidServer::StartFaces() {
   auto store = OpenStore(so);
   if (!store.ok()) return store.status();
   data_store_ = *std::move(store);
+  WarnIfStoreDirectoryShared(config_);
   std::string unavailable;
   auto pipeline = MakeFacePipeline(config_, &unavailable);
   if (!pipeline.ok()) return pipeline.status();
@@ -151,6 +172,20 @@ absl::Status RubidServer::StartFaces() {
       classroom_engine_.get(), query_pool_.get(), &metrics_, auth_.get());
   analytics_service_ = std::make_unique<AnalyticsService>(
       analytics_engine_.get(), query_pool_.get(), &metrics_, auth_.get());
+  LifecycleOptions lifecycle;
+  lifecycle.retention.sightings = absl::Seconds(config_.retention_sightings_days * 86400.0);
+  lifecycle.retention.thumbnails = absl::Seconds(config_.retention_thumbnail_days * 86400.0);
+  lifecycle.retention.unknown_descriptors = options.unknown_retention;
+  lifecycle.retention.cluster_unknown = config_.cluster_unknown;
+  // One part of an export stays well inside the largest message rubid sends.
+  lifecycle.max_export_bytes =
+      std::min<size_t>(size_t{4} << 20, static_cast<size_t>(config_.max_message_bytes) / 2);
+  FaceEngine* faces = face_engine_.get();
+  lifecycle.on_enrolment_changed = [faces] { faces->RefreshChangedClassrooms(); };
+  lifecycle_engine_ =
+      std::make_unique<LifecycleEngine>(data_store_.get(), &metrics_, clock_, std::move(lifecycle));
+  admin_service_ = std::make_unique<AdminService>(lifecycle_engine_.get(), query_pool_.get(),
+                                                  &metrics_, auth_.get());
   return absl::OkStatus();
 }
 
@@ -218,6 +253,7 @@ absl::StatusOr<std::unique_ptr<RubidServer>> RubidServer::Start(
   builder.RegisterService(s->people_service_.get());
   builder.RegisterService(s->classroom_service_.get());
   builder.RegisterService(s->analytics_service_.get());
+  builder.RegisterService(s->admin_service_.get());
   s->server_ = builder.BuildAndStart();
   if (!s->server_ || s->port_ == 0) {
     s->server_.reset();
@@ -237,6 +273,7 @@ absl::StatusOr<std::unique_ptr<RubidServer>> RubidServer::Start(
   RubidServer* raw = s.get();
   s->reaper_ = std::thread([raw] { raw->ReaperLoop(); });
   s->identity_refresher_ = std::thread([raw] { raw->IdentityRefreshLoop(); });
+  s->retention_ = std::thread([raw] { raw->RetentionLoop(); });
   return s;
 }
 
@@ -257,6 +294,20 @@ void RubidServer::IdentityRefreshLoop() {
   }
 }
 
+// The first run one interval after startup (a restart does not purge at
+// once); a failure is logged and retried at the next interval.
+void RubidServer::RetentionLoop() {
+  const absl::Duration every = absl::Seconds(config_.retention_purge_interval_seconds);
+  while (!stop_reaper_.WaitForNotificationWithTimeout(every)) {
+    auto purged = lifecycle_engine_->RunRetention(kRetentionActor, /*scheduled=*/true);
+    if (!purged.ok()) {
+      spdlog::error("retention purge failed (retried in {} s): {}",
+                    config_.retention_purge_interval_seconds,
+                    std::string(purged.status().message()));
+    }
+  }
+}
+
 void RubidServer::Shutdown() {
   if (shut_down_) return;
   shut_down_ = true;
@@ -274,6 +325,7 @@ void RubidServer::Shutdown() {
   stop_reaper_.Notify();
   if (reaper_.joinable()) reaper_.join();
   if (identity_refresher_.joinable()) identity_refresher_.join();
+  if (retention_.joinable()) retention_.join();
 }
 
 RubidServer::~RubidServer() { Shutdown(); }
