@@ -5,9 +5,12 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "absl/strings/escaping.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/synchronization/notification.h"
 #include "server/image_decode.h"
+#include "server/lifecycle_engine.h"
 #include "server/limits.h"
 #include "server/request_limits.h"
 #include "spdlog/spdlog.h"
@@ -445,8 +448,12 @@ absl::Status FaceEngine::DeletePerson(const Caller& caller, const v1::DeletePers
   auto person = store_->GetPerson(*id);
   if (!person.ok()) return person.status();
   if (absl::Status s = caller.CheckClassroom(person->classroom); !s.ok()) return s;
-  auto counts = store_->DeletePerson(*id);
+  AuditEntry audit =
+      MakeAudit(*clock_, caller.name(), "DeletePerson", PersonIdString(*id),
+                absl::StrCat("classroom=", absl::CHexEscape(person->classroom)));
+  auto counts = store_->DeletePerson(*id, &audit);
   if (!counts.ok()) return counts.status();
+  LogAudit(audit);
   out->set_features_deleted(static_cast<uint32_t>(counts->features));
   out->set_sightings_deleted(static_cast<uint32_t>(counts->sightings));
   spdlog::info("deleted {} with {} feature(s) and {} sighting(s)", LogSafe(req.person_id()),
@@ -471,8 +478,20 @@ absl::Status FaceEngine::Relabel(const Caller& caller, const v1::RelabelRequest&
     if (!seen.ok()) return seen.status();
     if (absl::Status s = caller.CheckClassroom(seen->classroom); !s.ok()) return s;
   }
-  auto outcome = store_->Relabel(*sighting, person);
+  // Back to unknown, the descriptor goes (or, under faces.cluster_unknown,
+  // joins the unknown faces); the audit entry is in the same transaction.
+  Store::RelabelOptions relabel;
+  relabel.keep_unknown_descriptor = options_.cluster_unknown;
+  AuditEntry audit = MakeAudit(*clock_, caller.name(), "Relabel", SightingIdString(*sighting), "");
+  relabel.audit = &audit;
+  std::string from = "unknown";
+  if (auto before = store_->GetSighting(*sighting); before.ok() && before->person_id) {
+    from = PersonIdString(*before->person_id);
+  }
+  audit.details = absl::StrCat("from=", from, " to=", person ? PersonIdString(*person) : "unknown");
+  auto outcome = store_->Relabel(*sighting, person, relabel);
   if (!outcome.ok()) return outcome.status();
+  LogAudit(audit);
   out->set_sighting_id(req.sighting_id());
   out->set_previous_person_id(outcome->previous ? PersonIdString(*outcome->previous) : "");
   out->set_person_id(person ? PersonIdString(*person) : "");
@@ -514,6 +533,12 @@ int FaceEngine::RefreshChangedClassrooms() {
       int64_t& seen = enrolment_versions_[classroom];
       if (seen == version) continue;
       seen = version;
+      if (classifiers_.contains(classroom)) changed.push_back(classroom);
+    }
+    // A classroom whose version vanished was purged (Admin.PurgeClassroom).
+    for (auto& [classroom, seen] : enrolment_versions_) {
+      if (seen == 0 || versions->contains(classroom)) continue;
+      seen = 0;
       if (classifiers_.contains(classroom)) changed.push_back(classroom);
     }
   }

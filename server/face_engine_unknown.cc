@@ -8,6 +8,7 @@
 #include "absl/strings/str_format.h"
 #include "models/faces/unknown_clusters.h"
 #include "server/face_engine.h"
+#include "server/lifecycle_engine.h"
 #include "server/limits.h"
 #include "server/request_limits.h"
 #include "spdlog/spdlog.h"
@@ -183,9 +184,16 @@ absl::Status FaceEngine::LabelCluster(const Caller& caller, const v1::LabelClust
     target.name = req.new_person().name();
     target.role = *role;
   }
+  // The store names the person (target "p_<n>") in the same transaction.
+  AuditEntry audit = MakeAudit(*clock_, caller.name(), "LabelCluster", "",
+                               absl::StrFormat("classroom=%s sightings=%d new_person=%s",
+                                               absl::CHexEscape(req.classroom_id()), ids.size(),
+                                               has_new ? "true" : "false"));
   auto outcome = store_->LabelUnknownSightings(req.classroom_id(), ids, target, PipelineName(),
-                                               kMaxLabelFeatures, clock_->Now());
+                                               kMaxLabelFeatures, clock_->Now(), &audit);
   if (!outcome.ok()) return outcome.status();
+  audit.target = PersonIdString(outcome->person.id);
+  LogAudit(audit);
   spdlog::info("labelled {} unknown sighting(s) of classroom {} as {}{} (+{} feature(s))",
                outcome->relabelled, LogSafe(req.classroom_id()), PersonIdString(outcome->person.id),
                outcome->created ? " (new)" : "", outcome->features_added);
