@@ -46,7 +46,7 @@ class ScopeTest : public SharedFaceServerTest {
       v1::EnrollPersonRequest req;
       req.set_classroom_id(room);
       req.set_name(std::string("child-of-") + room);
-      req.set_role(v1::ROLE_CHILD);
+      req.set_role(v1::ROLE_TODDLER);
       v1::EnrollmentImage* img = req.add_images();
       *img->mutable_image() = Encoded(ReadFile(DemoDir() / "sample1.jpg"));
       img->set_is_face_crop(true);
