@@ -32,6 +32,7 @@ add_library(rubi_server STATIC
   perception_stream.cc
   rubid_server.cc
   proto_time.cc
+  request_limits.cc
   classroom_engine.cc
   classroom_service.cc
   analytics_engine.cc

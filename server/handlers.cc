@@ -13,6 +13,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "server/image_decode.h"
+#include "server/limits.h"
+#include "server/request_limits.h"
 
 namespace rubi::server {
 namespace {
@@ -121,6 +123,7 @@ Handlers::Handlers(const ModelRegistry* models, EpisodeStore* store, Metrics* me
 
 absl::Status Handlers::StartEpisode(const v1::StartEpisodeRequest& req, Access binding,
                                     v1::StartEpisodeResponse* resp) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   auto arm = ArmFromProto(req.arm());
   if (!arm.ok()) return arm.status();
   if (models_->models().empty()) return ModelRegistry::NoModels();
@@ -176,6 +179,8 @@ absl::Status Handlers::StartEpisode(const v1::StartEpisodeRequest& req, Access b
 
 absl::Status Handlers::Observe(const v1::ObserveRequest& req, std::string_view episode_id,
                                Access access, v1::ObserveResponse* resp) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
+  if (absl::Status s = CheckId(episode_id, "episode_id"); !s.ok()) return s;
   auto lease = store_->Acquire(episode_id, access);
   if (!lease.ok()) return lease.status();
   aor::Episode& episode = lease->episode();
@@ -256,6 +261,7 @@ absl::Status Handlers::Observe(const v1::ObserveRequest& req, std::string_view e
 
 absl::Status Handlers::EndEpisode(std::string_view episode_id, Access access, EndReason reason,
                                   v1::EndEpisodeResponse* resp) {
+  if (absl::Status s = CheckId(episode_id, "episode_id"); !s.ok()) return s;
   auto lease = store_->Acquire(episode_id, access);
   if (!lease.ok()) return lease.status();
   absl::Time started = lease->started();
@@ -280,6 +286,7 @@ absl::Status Handlers::EndEpisode(std::string_view episode_id, Access access, En
 
 absl::Status Handlers::GetModelInfo(const v1::GetModelInfoRequest& req,
                                     v1::GetModelInfoResponse* resp) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   std::vector<std::shared_ptr<const aor::ObjectModel>> selected;
   if (req.model().empty()) {
     selected = models_->models();

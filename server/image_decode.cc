@@ -25,8 +25,47 @@ bool IsSof(unsigned char m) {
   return m >= 0xC0 && m <= 0xCF && m != 0xC4 && m != 0xC8 && m != 0xCC;
 }
 
+// The orientation tag (0x0112) of an APP1 payload "Exif\0\0" + TIFF
+// (byte order "II" / "MM", 42, offset of IFD0; IFD0: count, 12-byte
+// entries of tag, type, count, value). 1 when absent, malformed or not 1-8.
+uint32_t ExifOrientation(const unsigned char* p, size_t n) {
+  if (n < 6 + 8 || std::memcmp(p, "Exif\0\0", 6) != 0) return 1;
+  const unsigned char* t = p + 6;
+  const size_t tn = n - 6;
+  bool little;
+  if (t[0] == 'I' && t[1] == 'I') {
+    little = true;
+  } else if (t[0] == 'M' && t[1] == 'M') {
+    little = false;
+  } else {
+    return 1;
+  }
+  auto u16 = [&](size_t at) -> uint32_t {
+    return little ? (uint32_t{t[at + 1]} << 8) | t[at] : Be16(t + at);
+  };
+  auto u32 = [&](size_t at) -> uint32_t {
+    return little ? (uint32_t{t[at + 3]} << 24) | (uint32_t{t[at + 2]} << 16) |
+                        (uint32_t{t[at + 1]} << 8) | t[at]
+                  : Be32(t + at);
+  };
+  if (u16(2) != 42) return 1;
+  const size_t ifd = u32(4);
+  if (ifd > tn || tn - ifd < 2) return 1;
+  const size_t count = u16(ifd);
+  for (size_t i = 0; i < count; ++i) {
+    const size_t e = ifd + 2 + 12 * i;
+    if (e > tn || tn - e < 12) return 1;
+    if (u16(e) != 0x0112) continue;
+    if (u16(e + 2) != 3 || u32(e + 4) != 1) return 1;  // SHORT, one value
+    const uint32_t v = u16(e + 8);
+    return v >= 1 && v <= 8 ? v : 1;
+  }
+  return 1;
+}
+
 absl::StatusOr<ImageHeader> ParseJpeg(const unsigned char* b, size_t n) {
   size_t pos = 2;
+  uint32_t orientation = 1;
   while (true) {
     if (pos >= n) {
       return Bad(absl::StrFormat(
@@ -55,7 +94,11 @@ absl::StatusOr<ImageHeader> ParseJpeg(const unsigned char* b, size_t n) {
       h.height = Be16(b + pos + 3);
       h.width = Be16(b + pos + 5);
       h.channels = b[pos + 7];
+      h.orientation = orientation;
       return h;
+    }
+    if (marker == 0xE1 && orientation == 1 && pos + len <= n) {
+      orientation = ExifOrientation(b + pos + 2, len - 2);
     }
     pos += len;
   }
@@ -107,7 +150,7 @@ absl::Status CheckPixels(uint64_t width, uint64_t height, int64_t max_pixels,
 }
 
 absl::StatusOr<cv::Mat> DecodeEncoded(const std::string& bytes, int64_t max_pixels,
-                                      std::string_view field) {
+                                      std::string_view field, uint32_t* orientation) {
   auto header = ParseImageHeader(bytes);
   if (!header.ok()) {
     return Bad(absl::StrFormat("%s.encoded: %s", field, header.status().message()));
@@ -134,7 +177,8 @@ absl::StatusOr<cv::Mat> DecodeEncoded(const std::string& bytes, int64_t max_pixe
   cv::Mat img;
   try {
     cv::Mat buf(1, static_cast<int>(bytes.size()), CV_8U, const_cast<char*>(bytes.data()));
-    img = cv::imdecode(buf, cv::IMREAD_COLOR);
+    // The stored pixels; the orientation is applied below, by us.
+    img = cv::imdecode(buf, cv::IMREAD_COLOR | cv::IMREAD_IGNORE_ORIENTATION);
   } catch (const cv::Exception& e) {
     return Bad(absl::StrFormat("%s.encoded: cannot decode the %s image: %s", field,
                                header->format == ImageFormat::kJpeg ? "JPEG" : "PNG", e.what()));
@@ -148,7 +192,8 @@ absl::StatusOr<cv::Mat> DecodeEncoded(const std::string& bytes, int64_t max_pixe
     return Bad(absl::StrFormat("%s.encoded: decoded %dx%d but the header says %dx%d", field,
                                img.cols, img.rows, header->width, header->height));
   }
-  return img;
+  if (orientation != nullptr) *orientation = header->orientation;
+  return ApplyExifOrientation(img, header->orientation);
 }
 
 absl::StatusOr<cv::Mat> DecodeRaw(const v1::RawImage& raw, int64_t max_pixels,
@@ -201,6 +246,36 @@ absl::StatusOr<cv::Mat> DecodeRaw(const v1::RawImage& raw, int64_t max_pixels,
 
 }  // namespace
 
+cv::Mat ApplyExifOrientation(const cv::Mat& stored, uint32_t orientation) {
+  cv::Mat out;
+  switch (orientation) {
+    case 2:  // mirrored left-right
+      cv::flip(stored, out, 1);
+      return out;
+    case 3:  // upside down
+      cv::rotate(stored, out, cv::ROTATE_180);
+      return out;
+    case 4:  // mirrored top-bottom
+      cv::flip(stored, out, 0);
+      return out;
+    case 5:  // transposed: the stored row y is the shown column y
+      cv::transpose(stored, out);
+      return out;
+    case 6:  // shown turned 90 degrees clockwise (a phone held upright)
+      cv::rotate(stored, out, cv::ROTATE_90_CLOCKWISE);
+      return out;
+    case 7:  // transversed (transpose across the other diagonal)
+      cv::transpose(stored, out);
+      cv::flip(out, out, -1);
+      return out;
+    case 8:
+      cv::rotate(stored, out, cv::ROTATE_90_COUNTERCLOCKWISE);
+      return out;
+    default:
+      return stored;
+  }
+}
+
 int ChannelsOf(v1::PixelFormat format) {
   switch (format) {
     case v1::PIXEL_FORMAT_GRAY8:
@@ -241,13 +316,14 @@ absl::StatusOr<ImageHeader> ParseImageHeader(std::string_view bytes) {
 }
 
 absl::StatusOr<cv::Mat> DecodeImage(const v1::Image& image, int64_t max_pixels,
-                                    std::string_view field) {
+                                    std::string_view field, uint32_t* orientation) {
+  if (orientation != nullptr) *orientation = 1;
   switch (image.data_case()) {
     case v1::Image::kEncoded:
       if (image.encoded().empty()) {
         return Bad(absl::StrFormat("%s.encoded is empty (0 bytes)", field));
       }
-      return DecodeEncoded(image.encoded(), max_pixels, field);
+      return DecodeEncoded(image.encoded(), max_pixels, field, orientation);
     case v1::Image::kRaw:
       return DecodeRaw(image.raw(), max_pixels, field);
     case v1::Image::DATA_NOT_SET:

@@ -13,6 +13,13 @@ foreach(src ${RUBI_FUZZ_TESTS})
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES LABELS fuzz TIMEOUT 120)
 endforeach()
 
+# limits_walk_test: every field of every request in proto/, oversized, by
+# descriptor (server/limits.h); label fuzz like the rest.
+add_executable(limits_walk_test limits_walk_test.cc)
+target_link_libraries(limits_walk_test PRIVATE rubi_server GTest::gtest_main)
+target_compile_definitions(limits_walk_test PRIVATE RUBI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+gtest_discover_tests(limits_walk_test DISCOVERY_TIMEOUT 30 PROPERTIES LABELS fuzz TIMEOUT 300)
+
 # libFuzzer entry points (LLVMFuzzerTestOneInput) for open-ended runs on a
 # machine with clang: cmake -DCMAKE_CXX_COMPILER=clang++ -DRUBI_LIBFUZZER=ON.
 # Not built by default and not part of CI (no clang there).
