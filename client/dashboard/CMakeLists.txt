@@ -8,6 +8,7 @@ pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 find_package(OpenSSL REQUIRED COMPONENTS SSL Crypto)
 
 add_library(rubi_dashboard STATIC dashboard_api.cc dashboard_page.cc dashboard_session.cc
+  dashboard_users.cc
   dashboard_guard.cc)
 target_include_directories(rubi_dashboard PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(rubi_dashboard PUBLIC rubi_proto gRPC::grpc++ nlohmann_json::nlohmann_json

@@ -4,11 +4,15 @@
 //   rubi-dashboard [--listen 127.0.0.1:8080] [--port-file F] [--target HOST:PORT]
 //                  [--https-cert F --https-key F] [--allowed-host NAME[:PORT]]...
 //                  [--session-lifetime S] [--session-idle-timeout S] [--timeout S]
-//                  [--tls-ca F] [--tls-cert F --tls-key F] [--tls-server-name N]
+//                  [--users-file F] [--tls-ca F] [--tls-cert F --tls-key F]
+//                  [--tls-server-name N]
+//   rubi-dashboard user-entry --name N --token-file F [--iterations I] < password
+//                  prints a --users-file entry (dashboard_users.h)
 //
 // GET  /                      the dashboard when signed in, else the sign-in view
 // GET  /static/{dashboard.css,dashboard.js,login.js}
-// POST /api/login             {"token": "..."} -> session cookie + {"csrf_token", ...}
+// POST /api/login             {"token": "..."} (or, with --users-file, {"username",
+//                             "password"}) -> session cookie + {"csrf_token", ...}
 // GET  /api/session           {"csrf_token", "expires_at", ...} or 401
 // POST /api/logout            ends the session
 // GET  /api/activities        ?classroom=&from=&to=&name=
@@ -36,6 +40,7 @@
 #include <chrono>
 #include <cstdio>
 #include <fstream>
+#include <iostream>
 #include <memory>
 #include <optional>
 #include <string>
@@ -52,6 +57,7 @@
 #include "client/dashboard/dashboard_guard.h"
 #include "client/dashboard/dashboard_page.h"
 #include "client/dashboard/dashboard_session.h"
+#include "client/dashboard/dashboard_users.h"
 #include "client/rubi_client.h"
 #include "client/tls_flags.h"
 #include "httplib.h"
@@ -67,6 +73,7 @@ using rubi::dashboard::Query;
 using rubi::dashboard::Refusal;
 using rubi::dashboard::SessionStore;
 using rubi::dashboard::SessionView;
+using rubi::dashboard::Users;
 
 constexpr size_t kMaxBody = 256 * 1024;
 
@@ -112,8 +119,8 @@ bool Readable(const std::string& path) { return std::ifstream(path).good(); }
 // The routes and their checks; the members outlive the server's threads.
 class Dashboard {
  public:
-  Dashboard(DashboardApi* api, SessionStore* sessions, const HostPolicy* hosts)
-      : api_(api), sessions_(sessions), hosts_(hosts) {}
+  Dashboard(DashboardApi* api, SessionStore* sessions, const HostPolicy* hosts, Users* users)
+      : api_(api), sessions_(sessions), hosts_(hosts), users_(users) {}
 
   void Install(httplib::Server* server) {
     httplib::Headers headers;
@@ -135,8 +142,11 @@ class Dashboard {
 
     server->Get("/", [this](const httplib::Request& req, httplib::Response& res) {
       const bool signed_in = Session(req).has_value();
-      res.set_content(signed_in ? rubi::dashboard::PageHtml() : rubi::dashboard::LoginHtml(),
-                      "text/html; charset=utf-8");
+      if (signed_in) {
+        res.set_content(rubi::dashboard::PageHtml(), "text/html; charset=utf-8");
+      } else {
+        res.set_content(rubi::dashboard::LoginHtml(users_ != nullptr), "text/html; charset=utf-8");
+      }
     });
     Static(server, "/static/dashboard.css", rubi::dashboard::PageCss(), "text/css; charset=utf-8");
     Static(server, "/static/dashboard.js", rubi::dashboard::PageJs(),
@@ -252,15 +262,43 @@ class Dashboard {
                 {"lifetime_seconds", absl::ToInt64Seconds(limits.lifetime)}};
   }
 
+  static bool IsString(const json& doc, const char* key) {
+    return doc.contains(key) && doc[key].is_string();
+  }
+
   void Login(const httplib::Request& req, httplib::Response& res) {
     json doc = json::parse(req.body, nullptr, /*allow_exceptions=*/false);
-    if (doc.is_discarded() || !doc.is_object() || doc.size() != 1 || !doc.contains("token") ||
-        !doc["token"].is_string()) {
+    const bool by_token = doc.is_object() && doc.size() == 1 && IsString(doc, "token");
+    const bool by_password = users_ != nullptr && doc.is_object() && doc.size() == 2 &&
+                             IsString(doc, "username") && IsString(doc, "password");
+    if (!by_token && !by_password) {
       Send(res, DashboardApi::Error(400, "INVALID_ARGUMENT",
-                                    "the body must be {\"token\": \"<your rubid token>\"}"));
+                                    users_ != nullptr
+                                        ? "the body must be {\"token\": \"<your rubid token>\"} or "
+                                          "{\"username\": \"...\", \"password\": \"...\"}"
+                                        : "the body must be {\"token\": \"<your rubid token>\"}"));
       return;
     }
-    const std::string token = doc["token"].get<std::string>();
+    std::string token, user;
+    if (by_token) {
+      token = doc["token"].get<std::string>();
+    } else {
+      user = doc["username"].get<std::string>();
+      auto t = users_->Authenticate(user, doc["password"].get<std::string>(), absl::Now());
+      if (!t.ok()) {
+        const absl::StatusCode code = t.status().code();
+        const int http = code == absl::StatusCode::kResourceExhausted ? 429
+                         : code == absl::StatusCode::kUnavailable     ? 503
+                                                                      : 401;
+        std::fprintf(stderr, "rubi-dashboard: password sign-in refused (HTTP %d) from %s\n", http,
+                     req.remote_addr.c_str());
+        Send(res, DashboardApi::Error(http, absl::StatusCodeToString(code),
+                                      std::string(t.status().message())));
+        return;
+      }
+      token = *t;
+    }
+    // A password sign-in still asks rubid: the stored token may have been revoked.
     HttpReply verdict = api_->VerifyToken(token);
     if (verdict.status != 200) {
       std::fprintf(stderr, "rubi-dashboard: sign-in refused (HTTP %d) from %s\n", verdict.status,
@@ -271,7 +309,7 @@ class Dashboard {
     // A new id on every sign-in (no fixation); a previous session of this browser ends.
     std::string old_id;
     if (Session(req, &old_id)) sessions_->Remove(old_id);
-    auto made = sessions_->Create(token, "", absl::Now());
+    auto made = sessions_->Create(token, user, absl::Now());
     if (!made.ok()) {
       const bool full = made.status().code() == absl::StatusCode::kResourceExhausted;
       Send(res, DashboardApi::Error(full ? 503 : 500, full ? "RESOURCE_EXHAUSTED" : "INTERNAL",
@@ -289,7 +327,31 @@ class Dashboard {
   DashboardApi* api_;
   SessionStore* sessions_;
   const HostPolicy* hosts_;
+  Users* users_;  // nullptr without --users-file
 };
+
+// `rubi-dashboard user-entry`: the password from stdin (one line), the entry on stdout.
+int UserEntry(const std::string& name, const std::string& token_file, int iterations) {
+  if (!Readable(token_file)) {
+    std::fprintf(stderr, "rubi-dashboard: cannot read --token-file %s\n", token_file.c_str());
+    return 2;
+  }
+  std::string password;
+  std::getline(std::cin, password);
+  if (!password.empty() && password.back() == '\r') password.pop_back();
+  if (password.size() < 12) {
+    std::fprintf(stderr, "rubi-dashboard: a password needs at least 12 characters\n");
+    return 2;
+  }
+  auto hash = rubi::dashboard::HashPassword(password, iterations);
+  if (!hash.ok()) {
+    std::fprintf(stderr, "rubi-dashboard: %s\n", std::string(hash.status().message()).c_str());
+    return 2;
+  }
+  std::printf("%s\n",
+              json{{"name", name}, {"password", *hash}, {"token_file", token_file}}.dump().c_str());
+  return 0;
+}
 
 }  // namespace
 
@@ -299,6 +361,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> allowed_hosts;
   double timeout_s = 10.0;
   int64_t lifetime_s = 8 * 3600, idle_s = 30 * 60, max_sessions = 1000;
+  std::string users_file;
   CLI::App app{"rubi-dashboard: the teacher's classroom analytics page, behind a sign-in"};
   app.add_option("--listen", listen,
                  "address HOST:PORT (port 0 picks a free one); beyond loopback needs --https-*");
@@ -320,9 +383,23 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(int64_t{1}, int64_t{1000000}));
   app.add_option("--timeout", timeout_s, "deadline of each rubid call, seconds")
       ->check(CLI::Range(0.1, 600.0));
+  app.add_option("--users-file", users_file,
+                 "JSON users file: also sign in with user name and password (user-entry)");
   rubi::client::TlsFlags tls_flags;
   rubi::client::AddTlsFlags(&app, &tls_flags);
+  std::string entry_name, entry_token_file;
+  int entry_iterations = rubi::dashboard::kDefaultPbkdf2Iterations;
+  CLI::App* entry = app.add_subcommand(
+      "user-entry", "print a --users-file entry; the password is read from stdin (one line)");
+  entry->add_option("--name", entry_name, "the user name teachers type")->required();
+  entry
+      ->add_option("--token-file", entry_token_file,
+                   "file with the teacher's rubid token (rubictl credential new --out-token)")
+      ->required();
+  entry->add_option("--iterations", entry_iterations, "PBKDF2-HMAC-SHA256 iterations")
+      ->check(CLI::Range(rubi::dashboard::kMinPbkdf2Iterations, 100000000));
   CLI11_PARSE(app, argc, argv);
+  if (entry->parsed()) return UserEntry(entry_name, entry_token_file, entry_iterations);
 
   std::string host;
   int port = 0;
@@ -356,6 +433,15 @@ int main(int argc, char** argv) {
   if (!tls.ok()) {
     std::fprintf(stderr, "rubi-dashboard: %s\n", std::string(tls.status().message()).c_str());
     return 2;
+  }
+  std::unique_ptr<Users> users;
+  if (!users_file.empty()) {
+    auto loaded = Users::Load(users_file);
+    if (!loaded.ok()) {
+      std::fprintf(stderr, "rubi-dashboard: %s\n", std::string(loaded.status().message()).c_str());
+      return 2;
+    }
+    users = std::move(*loaded);
   }
 
   // Signals are taken by one thread with sigwait, because httplib's stop()
@@ -405,7 +491,7 @@ int main(int argc, char** argv) {
   DashboardApi api(channel, std::chrono::milliseconds(static_cast<int64_t>(timeout_s * 1000)));
   SessionStore sessions(
       {absl::Seconds(lifetime_s), absl::Seconds(idle_s), static_cast<size_t>(max_sessions)});
-  Dashboard dashboard(&api, &sessions, &*hosts);
+  Dashboard dashboard(&api, &sessions, &*hosts, users.get());
   dashboard.Install(server.get());
 
   if (!port_file.empty()) {
@@ -416,8 +502,9 @@ int main(int argc, char** argv) {
   const std::string url =
       absl::StrCat(https ? "https://" : "http://",
                    host.find(':') != std::string::npos ? "[" + host + "]" : host, ":", port, "/");
-  std::fprintf(stderr, "rubi-dashboard: %s -> rubid %s%s; sign-in with a teacher's rubid token\n",
-               url.c_str(), target.c_str(), tls->enabled ? " over TLS" : "");
+  std::fprintf(stderr, "rubi-dashboard: %s -> rubid %s%s; sign-in with a teacher's rubid token%s\n",
+               url.c_str(), target.c_str(), tls->enabled ? " over TLS" : "",
+               users ? absl::StrCat(" or one of ", users->size(), " user names").c_str() : "");
   if (loopback) {
     std::fprintf(stderr,
                  "rubi-dashboard: exposed on loopback only (every user of this machine reaches the "

@@ -7,6 +7,8 @@
 // view.
 #include "client/dashboard/dashboard_page.h"
 
+#include <string>
+
 namespace rubi::dashboard {
 
 const char* PageHtml() {
@@ -61,14 +63,14 @@ const char* PageHtml() {
 )HTML";
 }
 
-const char* LoginHtml() {
-  return R"HTML(<!doctype html>
+std::string LoginHtml(bool password) {
+  std::string html = R"HTML(<!doctype html>
 <html lang="en"><head><meta charset="utf-8">
 <title>RUBI classroom dashboard - sign in</title>
 <meta name="viewport" content="width=device-width, initial-scale=1">
 <link rel="stylesheet" href="/static/dashboard.css">
 </head>
-<body data-view="login">
+<body data-view="login" data-password="@PASSWORD@">
 <header><h1>RUBI classroom dashboard</h1></header>
 <main class="login"><section>
 <h2>Sign in</h2>
@@ -77,12 +79,23 @@ const char* LoginHtml() {
 <input id="token" name="token" type="password" autocomplete="off" spellcheck="false" required>
 <button id="sign-in" type="submit">Sign in</button>
 </form>
+<form id="password-form" hidden>
+<p class="muted">or with the user name and password your school gave you:</p>
+<label for="username">User name</label>
+<input id="username" name="username" autocomplete="username" spellcheck="false">
+<label for="password">Password</label>
+<input id="password" name="password" type="password" autocomplete="current-password">
+<button id="sign-in-password" type="submit">Sign in</button>
+</form>
 <div id="login-error" class="error"></div>
 <p class="muted">The page shows only the classrooms your credential may see; it keeps you signed in
 until you sign out, after a while without use, or at the end of the day.</p>
 </section></main>
 <script src="/static/login.js"></script></body></html>
 )HTML";
+  const std::string marker = "@PASSWORD@";
+  html.replace(html.find(marker), marker.size(), password ? "on" : "off");
+  return html;
 }
 
 const char* PageCss() {
@@ -381,26 +394,31 @@ api('/api/session').then(s => {
 
 const char* LoginJs() {
   return R"JS('use strict';
-const form = document.getElementById('login-form');
-const error = document.getElementById('login-error');
-form.addEventListener('submit', async ev => {
+const $ = id => document.getElementById(id);
+async function signIn(ev, body, clear) {
   ev.preventDefault();
-  error.textContent = '';
-  const token = document.getElementById('token').value.trim();
+  $('login-error').textContent = '';
   try {
     const r = await fetch('/api/login', {method: 'POST', credentials: 'same-origin',
                                          headers: {'Content-Type': 'application/json'},
-                                         body: JSON.stringify({token: token})});
-    let body = {};
-    try { body = await r.json(); } catch (e) { /* not JSON */ }
-    if (!r.ok) throw new Error((body.code || r.status) + ': ' + (body.error || r.statusText));
-    document.getElementById('token').value = '';
+                                         body: JSON.stringify(body)});
+    let answer = {};
+    try { answer = await r.json(); } catch (e) { /* not JSON */ }
+    if (!r.ok) throw new Error((answer.code || r.status) + ': ' + (answer.error || r.statusText));
+    clear.forEach(id => { $(id).value = ''; });
     location.reload();  // the same URL, now with a session: the dashboard
   } catch (e) {
-    error.textContent = e.message;
+    $('login-error').textContent = e.message;
     document.body.dataset.ready = 'error';
   }
-});
+}
+$('login-form').addEventListener('submit', ev =>
+  signIn(ev, {token: $('token').value.trim()}, ['token']));
+if (document.body.dataset.password === 'on') {
+  $('password-form').hidden = false;
+  $('password-form').addEventListener('submit', ev =>
+    signIn(ev, {username: $('username').value, password: $('password').value}, ['password']));
+}
 document.body.dataset.ready = 'login';
 )JS";
 }

@@ -5,10 +5,12 @@
 // use no inline script or style (the Content-Security-Policy allows only
 // 'self'), so the HTML loads /static/dashboard.css, /static/dashboard.js and
 // /static/login.js.
-// - LoginHtml(): the sign-in view (<body data-view="login">): form
+// - LoginHtml(password): the sign-in view (<body data-view="login">): form
 //   #login-form, password input #token, button #sign-in, #login-error; it
 //   POSTs {"token": ...} to /api/login as application/json and reloads the
-//   same URL on success. Sets data-ready="login" once its script ran.
+//   same URL on success. With `password` also #password-form (#username,
+//   #password, #sign-in-password) posting {"username", "password"}. Sets
+//   data-ready="login" once its script ran.
 // - PageHtml(): the dashboard (<body data-view="dashboard">). It first reads
 //   GET /api/session (the CSRF token for POSTs); then opening
 //   /?classroom=C[&from=T&to=T&activity=NAME] loads every view at once and
@@ -21,10 +23,12 @@
 #ifndef RUBI_CLIENT_DASHBOARD_DASHBOARD_PAGE_H_
 #define RUBI_CLIENT_DASHBOARD_DASHBOARD_PAGE_H_
 
+#include <string>
+
 namespace rubi::dashboard {
 
 const char* PageHtml();
-const char* LoginHtml();
+std::string LoginHtml(bool password);
 const char* PageCss();
 const char* PageJs();
 const char* LoginJs();

@@ -19,9 +19,13 @@ teacher's browser, would try (docs/dashboard.md, "Security model"):
   - teacher A asking for classroom B -> 403 from rubid's scope check;
   - --listen 0.0.0.0 without TLS -> exit 1 naming --https-cert;
   - HTTPS with a `rubictl tls` certificate: works, the cookie is
-    __Host-rubi_session with Secure; 0.0.0.0 with TLS starts and warns.
+    __Host-rubi_session with Secure; 0.0.0.0 with TLS starts and warns;
+  - --users-file: `rubi-dashboard user-entry` stores PBKDF2-HMAC-SHA256 (checked
+    against Python's hashlib), a password sign-in forwards the teacher's own
+    token (still scoped), wrong password = unknown user, 5 failures lock a name.
 Environment: RUBID, RUBICTL, RUBI_DASHBOARD (ctest sets them).
 """
+import hashlib
 import json
 import os
 import re
@@ -200,6 +204,55 @@ def main():
         time.sleep(3)
         r = h.request(iport, "GET", "/api/session", headers={"Cookie": icookie})
         check(r.status == 401, f"idle for 3 s: ended -> 401 ({r})")
+
+        # --- username/password sign-in (--users-file) ---
+        r = h.request(port, "POST", "/api/login",
+                      json.dumps({"username": "ms-a", "password": "x" * 16}), JSON)
+        check(r.status == 400, f"without --users-file a password sign-in -> 400 ({r})")
+        passwords = {"ms-a": "correct horse battery a", "mr-b": "correct horse battery b"}
+        entries = []
+        for name, pw in passwords.items():
+            out = subprocess.run([os.environ["RUBI_DASHBOARD"], "user-entry", "--name", name,
+                                  "--token-file", name + ".token"], input=pw + "\n",
+                                 capture_output=True, text=True, cwd=tmp, timeout=60)
+            check(out.returncode == 0, f"user-entry for {name} ({out.stderr.strip()})")
+            entries.append(json.loads(out.stdout))
+        scheme, iters, salt, key = entries[0]["password"].split("$")
+        check(scheme == "pbkdf2-sha256" and int(iters) >= 100000 and len(salt) == 32
+              and hashlib.pbkdf2_hmac("sha256", passwords["ms-a"].encode(), bytes.fromhex(salt),
+                                      int(iters)).hex() == key,
+              f"the stored password is PBKDF2-HMAC-SHA256 with {iters} iterations and a salt")
+        users_text = json.dumps({"users": entries})
+        check(not any(pw in users_text for pw in passwords.values())
+              and not any(t in users_text for t in tokens.values()),
+              "the users file holds neither a password nor a token")
+        with open(os.path.join(tmp, "users.json"), "w") as f:
+            f.write(users_text)
+        uport = h.start_dashboard(tmp, procs, target,
+                                  ["--users-file", os.path.join(tmp, "users.json")], "users")
+        r = h.request(uport, "GET", "/")
+        check('data-password="on"' in r.body, "the sign-in view offers the password form")
+
+        def pw_login(name, pw):
+            return h.request(uport, "POST", "/api/login",
+                             json.dumps({"username": name, "password": pw}), JSON)
+
+        r = pw_login("ms-a", passwords["ms-a"])
+        pcookie = r.set_cookies[0].split(";", 1)[0] if r.set_cookies else ""
+        check(r.status == 200 and r.json().get("user") == "ms-a" and pcookie,
+              f"ms-a signs in with her password ({r})")
+        r = h.request(uport, "GET", "/api/rubigram?classroom=room-b", headers={"Cookie": pcookie})
+        check(r.status == 403, f"after a password sign-in rubid still scopes ms-a: room-b -> 403 "
+              f"({r})")
+        wrong, unknown = pw_login("ms-a", "wrong password!!"), pw_login("nobody", "whatever123!")
+        check(wrong.status == 401 and unknown.status == 401
+              and wrong.json().get("error") == unknown.json().get("error"),
+              f"a wrong password and an unknown user: the same 401 ({wrong}; {unknown})")
+        guesses = [pw_login("mr-b", "guess guess guess").status for _ in range(5)]
+        check(guesses == [401] * 5, f"5 wrong guesses for mr-b -> 401 each ({guesses})")
+        r = pw_login("mr-b", passwords["mr-b"])
+        check(r.status == 429 and not r.set_cookies,
+              f"after 5 failed guesses the name is locked, even for the right password ({r})")
 
         # --- listening beyond loopback ---
         r = subprocess.run([os.environ["RUBI_DASHBOARD"], "--listen", "0.0.0.0:0",
