@@ -24,6 +24,8 @@ packages=(
   postgresql-15 libpq-dev libpqxx-dev
   # gRPC load balancer in front of rubid replicas (deploy/haproxy)
   haproxy
+  # promtool, which checks the alert rules in deploy/prometheus (tests/deploy)
+  prometheus
   # foreign client test (Python grpcio)
   python3 python3-grpcio python3-grpc-tools
   # teacher dashboard (cpp-httplib) and its headless-browser test
@@ -55,3 +57,15 @@ echo "setup: installing ${#missing[@]} packages: ${missing[*]}"
 export DEBIAN_FRONTEND=noninteractive
 $SUDO apt-get update -qq
 $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+
+# Debian's prometheus package enables and starts a Prometheus server on :9090
+# (on a machine that runs systemd). rubi needs only its promtool, and a server
+# of its own would hold :9090 and fill /var/lib/prometheus; so when this run
+# installed the package, stop and disable that service again. A Prometheus
+# that was installed before is left as it is.
+for p in "${missing[@]}"; do
+  if [ "$p" = prometheus ] && [ -d /run/systemd/system ] && command -v systemctl >/dev/null; then
+    echo "setup: stopping and disabling the prometheus service the package started (only promtool is used)"
+    $SUDO systemctl disable --now prometheus.service || true
+  fi
+done

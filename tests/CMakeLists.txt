@@ -97,3 +97,17 @@ if(TARGET rubi-dashboard AND TARGET rubi-robot-sim)
     TIMEOUT 300 SKIP_RETURN_CODE 77
     ENVIRONMENT "RUBID=$<TARGET_FILE:rubid>;RUBICTL=$<TARGET_FILE:rubictl>;RUBI_DASHBOARD=$<TARGET_FILE:rubi-dashboard>")
 endif()
+
+# Deploy files (tests/deploy, label deploy; docs/operations.md): promtool
+# check rules / check config / test rules on deploy/prometheus
+# (deploy.alert_rules; exits 77 = skipped without promtool, Debian's
+# `prometheus` package), and every rubi_ series the alert rules and the
+# Grafana dashboards name is exported by a real rubid (deploy.metric_names).
+add_test(NAME deploy.alert_rules COMMAND /usr/bin/python3
+  ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_alert_rules.py)
+set_tests_properties(deploy.alert_rules PROPERTIES LABELS deploy TIMEOUT 120
+  SKIP_RETURN_CODE 77 ENVIRONMENT "RUBI_REPO=${PROJECT_SOURCE_DIR}")
+add_test(NAME deploy.metric_names COMMAND /usr/bin/python3
+  ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_metric_names.py)
+set_tests_properties(deploy.metric_names PROPERTIES LABELS deploy TIMEOUT 120
+  SKIP_RETURN_CODE 77 ENVIRONMENT "RUBID=$<TARGET_FILE:rubid>;RUBI_REPO=${PROJECT_SOURCE_DIR}")
