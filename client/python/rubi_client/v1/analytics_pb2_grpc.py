@@ -52,8 +52,9 @@ class AnalyticsServicer(object):
         raise NotImplementedError('Method not implemented!')
 
     def CompareWithRatings(self, request, context):
-        """Errors beyond the common ones: INVALID_ARGUMENT (no judges, a judge with
-        fewer than 3 activities, judges ranking different sets of activities,
+        """Errors beyond the common ones: INVALID_ARGUMENT (no judges, more than 64
+        judges or 64 ranked activities per judge, a judge or activity name over
+        200 bytes - checked before any work -, a judge with fewer than 3 activities, judges ranking different sets of activities,
         a rank outside [1, n] or not finite, a judge ranking every activity
         equally), NOT_FOUND (a ranked activity name that has no trial in the
         range), FAILED_PRECONDITION (no face was seen in any ranked activity).
