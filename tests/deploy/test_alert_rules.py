@@ -5,6 +5,9 @@
 - `promtool check config` on the example prometheus.yml (which loads the rules);
 - `promtool test rules rubi-alerts.test.yml`: the alerts fire on synthetic
   series where they should and stay quiet where they should not;
+- every Grafana dashboard's "expr" under deploy/ is valid PromQL (each is
+  written into a temporary rule file for `promtool check rules`; Grafana's
+  $__rate_interval / $__interval / $__range become fixed durations);
 - and that those checks can fail: a copy of the rules with one threshold
   changed fails the unit tests, a copy with a broken expression fails
   `check rules`.
@@ -14,6 +17,7 @@ it this test exits 77, which CTest reports as skipped.
 
 Run: /usr/bin/python3 tests/deploy/test_alert_rules.py
 """
+import json
 import os
 import shutil
 import subprocess
@@ -49,6 +53,46 @@ def rule_files():
     return found
 
 
+def dashboard_exprs():
+    """[(dashboard path, expr)] for every "expr" in every Grafana dashboard under deploy/."""
+    found = []
+
+    def walk(path, node):
+        if isinstance(node, dict):
+            for k, v in node.items():
+                if k == "expr" and isinstance(v, str):
+                    found.append((path, v))
+                else:
+                    walk(path, v)
+        elif isinstance(node, list):
+            for v in node:
+                walk(path, v)
+
+    for root, _, names in os.walk(os.path.join(REPO, "deploy")):
+        for name in sorted(names):
+            if not name.endswith(".json"):
+                continue
+            path = os.path.join(root, name)
+            with open(path) as f:
+                doc = json.load(f)
+            if isinstance(doc, dict) and "panels" in doc:
+                walk(path, doc)
+    return found
+
+
+GRAFANA_VARIABLES = {"$__rate_interval": "5m", "$__interval": "1m", "$__range": "1h"}
+
+
+def exprs_as_rules(exprs):
+    """A rule file with one recording rule per expression (JSON is YAML)."""
+    rules = []
+    for i, expr in enumerate(exprs):
+        for var, value in GRAFANA_VARIABLES.items():
+            expr = expr.replace(var, value)
+        rules.append({"record": "dashboard:expr_%d" % i, "expr": expr})
+    return json.dumps({"groups": [{"name": "dashboard", "rules": rules}]}, indent=1)
+
+
 class PromtoolTest(unittest.TestCase):
     def test_rule_files_pass_check_rules(self):
         files = rule_files()
@@ -67,6 +111,23 @@ class PromtoolTest(unittest.TestCase):
     def test_alert_unit_tests_pass(self):
         rc, out = promtool("test", "rules", RULES_TEST)
         self.assertEqual(rc, 0, "promtool test rules %s:\n%s" % (RULES_TEST, out))
+
+    def test_dashboard_exprs_are_valid_promql(self):
+        found = dashboard_exprs()
+        self.assertTrue(found, "no Grafana dashboard with expressions under deploy/")
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "dashboard-exprs.yml")
+            for dashboard, expr in found:
+                with open(path, "w") as f:
+                    f.write(exprs_as_rules([expr]))
+                rc, out = promtool("check", "rules", path)
+                self.assertEqual(rc, 0, "%s: %r is not valid PromQL:\n%s" % (
+                    os.path.relpath(dashboard, REPO), expr, out))
+            # ... and the check notices a broken one.
+            with open(path, "w") as f:
+                f.write(exprs_as_rules(["sum by (method (rate(rubi_rpc_requests_total[1m]))"]))
+            rc, out = promtool("check", "rules", path)
+            self.assertNotEqual(rc, 0, out)
 
     def test_unit_tests_catch_a_changed_threshold(self):
         # The error-ratio alert's unit test has a third of Observe calls
