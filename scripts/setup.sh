@@ -28,6 +28,8 @@ packages=(
   prometheus
   # foreign client test (Python grpcio)
   python3 python3-grpcio python3-grpc-tools
+  # the Python client package (client/python): pip installs it from the checkout
+  python3-protobuf python3-pip python3-setuptools python3-wheel
   # teacher dashboard (cpp-httplib) and its headless-browser test
   libcpp-httplib-dev chromium
 )

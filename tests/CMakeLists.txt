@@ -79,6 +79,9 @@ foreach(src ${RUBI_PY_TESTS})
   set_tests_properties(python.${name} PROPERTIES LABELS python TIMEOUT 120
     ENVIRONMENT "RUBID=$<TARGET_FILE:rubid>;RUBICTL=$<TARGET_FILE:rubictl>;RUBI_SIM=$<TARGET_FILE:rubi-sim>;RUBI_PROTO_DIR=${PROJECT_SOURCE_DIR}/proto")
 endforeach()
+# The Python client package (client/python; docs/python-client.md): pip-installs
+# it into a temporary folder and starts four rubids and HAProxy.
+set_tests_properties(python.test_client_package PROPERTIES TIMEOUT 300)
 
 # Teacher dashboard in headless Chromium against a real rubid with scoped
 # teacher credentials + the demo session in two classrooms

@@ -77,7 +77,10 @@ def main():
     frames = folder_frames(args.folder, args.loop) if args.folder else webcam_frames(args.webcam)
     with rubi_client.Client(args.target, token=token, tls_ca=args.tls_ca) as rubi, \
             contextlib.ExitStack() as stack:
-        names = {p.person_id: p.name for p in rubi.people(args.classroom)}
+        try:  # names need a teacher's token; a robot's sees person ids
+            names = {p.person_id: p.name for p in rubi.people(args.classroom)}
+        except rubi_client.PermissionDeniedError:
+            names = {}
         # StartActivity now, EndActivity when the loop ends (also on Ctrl-C).
         activity_id = (stack.enter_context(rubi.activity(args.classroom, args.robot, args.activity))
                        if args.activity else "")
