@@ -9,7 +9,8 @@ teacher's browser, would try (docs/dashboard.md, "Security model"):
   - a Host header not in the allow-list (DNS rebinding) -> 421, even with a
     valid session cookie; no Host -> 421;
   - a cross-site form/text/plain POST -> 415, a foreign Origin -> 403;
-  - a POST without (or with a wrong) X-CSRF-Token -> 403;
+  - a POST without (or with a wrong) X-CSRF-Token -> 403; a request hidden
+    in a refused POST's body is not run;
   - sign-in: an unknown token -> 401, a robot's token -> 403, a teacher's
     token -> a 64-hex session cookie with HttpOnly, SameSite=Strict, Path=/
     (no Secure over HTTP); a new session id on every sign-in;
@@ -30,6 +31,7 @@ import json
 import os
 import re
 import shutil
+import socket
 import subprocess
 import sys
 import tempfile
@@ -163,6 +165,24 @@ def main():
                       {**JSON, **ok_headers, "X-CSRF-Token": csrf})
         check(r.status == 413, f"a 300 KB body -> 413 ({r})")
         headers_ok(r, "a 413")
+        # A refused POST's unread body must not run as a request of its own.
+        inner = (f"POST /api/logout HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nCookie: {cookie}\r\n"
+                 f"Content-Type: application/json\r\nX-CSRF-Token: {csrf}\r\n"
+                 "Content-Length: 2\r\n\r\n{}")
+        raw = (f"POST /api/compare HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n"
+               f"Content-Type: text/plain\r\nContent-Length: {len(inner)}\r\n\r\n{inner}")
+        answers = b""
+        with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
+            s.sendall(raw.encode())
+            try:
+                while chunk := s.recv(65536):
+                    answers += chunk
+            except socket.timeout:
+                pass
+        r = h.request(port, "GET", "/api/session", headers=ok_headers)
+        check(answers.count(b"HTTP/1.1 ") == 1 and b" 415 " in answers and r.status == 200,
+              f"a smuggled logout in a refused body is not run ({answers.count(b'HTTP/1.1 ')} "
+              f"answers; the session answers {r.status})")
         r = h.request(port, "DELETE", "/api/session", headers=ok_headers)
         check(r.status == 405, f"DELETE -> 405 ({r})")
         r = h.request(port, "GET", "/api/nothing", headers=ok_headers)
