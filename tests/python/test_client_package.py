@@ -302,7 +302,8 @@ class TokenTest(unittest.TestCase):
             for name, (role, token) in cls.TOKENS.items():
                 f.write("- {name: %s, role: %s, token_sha256: %s}\n" % (
                     name, role, hashlib.sha256(token.encode()).hexdigest()))
-        cls.proc, cls.log, cls.port = run_rubid("auth", ["--credentials-file", creds])
+        cls.proc, cls.log, cls.port = run_rubid("auth", ["--credentials-file", creds,
+                                                         "--faces", "false"])
 
     @classmethod
     def tearDownClass(cls):
@@ -326,6 +327,20 @@ class TokenTest(unittest.TestCase):
             with self.assertRaises(rubi_client.PermissionDeniedError) as ctx:
                 c.episode("pytoys", arm="right").start()
             self.assertIn("credential 'teacher-1' has role teacher", ctx.exception.message)
+
+    def test_token_on_streams(self):
+        with self.client() as c:
+            with self.assertRaises(rubi_client.UnauthenticatedError):
+                with c.frames("room", "rubi-1", "head") as cam:
+                    cam.send(b"\xff\xd8\xff")
+        # With the robot's token the stream passes the credentials check and
+        # reaches the face services (off on this rubid: answered in-stream).
+        with self.client("robot-1") as c:
+            with c.frames("room", "rubi-1", "head") as cam:
+                cam.send(b"\xff\xd8\xff")
+            (result,) = list(cam.results())
+        self.assertIsInstance(result.error, rubi_client.FailedPreconditionError)
+        self.assertIn("face services are disabled", result.error.message)
 
 
 @unittest.skipUnless(os.path.exists(HAPROXY), "haproxy not installed (scripts/setup.sh)")
