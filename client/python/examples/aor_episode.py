@@ -26,7 +26,8 @@ def main():
     ap.add_argument("--token-file")
     ap.add_argument("--model", help="object model (default: the first rubid serves)")
     ap.add_argument("--arm", default="right", choices=["left", "right"])
-    ap.add_argument("--policy", default="", help="random, sequential, infogain, ... (default: the model's)")
+    ap.add_argument("--policy", default="",
+                    help="random, sequential, infogain, ... (default: the model's)")
     ap.add_argument("--max-steps", type=int, default=6)
     ap.add_argument("--confidence-stop", type=float, default=0.95)
     args = ap.parse_args()

@@ -68,7 +68,8 @@ def main():
     src.add_argument("--folder", help="send the photos of this folder")
     src.add_argument("--webcam", type=int, help="send this OpenCV camera's frames")
     ap.add_argument("--loop", action="store_true", help="repeat the folder until Ctrl-C")
-    ap.add_argument("--fps", type=float, default=5.0, help="frames per second (0: as fast as possible)")
+    ap.add_argument("--fps", type=float, default=5.0,
+                    help="frames per second (0: as fast as possible)")
     ap.add_argument("--policy", default="block", choices=["block", "drop_oldest", "drop_newest"])
     ap.add_argument("--activity", help="run the frames inside this activity (a song)")
     args = ap.parse_args()

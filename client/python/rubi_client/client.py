@@ -4,7 +4,6 @@ from __future__ import annotations
 import collections
 import os
 import re
-import time
 from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
 import grpc
