@@ -508,6 +508,20 @@ class ClassroomTest(unittest.TestCase):
         from rubi_client.v1 import perception_pb2
         frames = [perception_pb2.Image(raw=perception_pb2.RawImage(
             width=8, height=6, format=perception_pb2.PIXEL_FORMAT_GRAY8, pixels=b"\0" * 48))]
+
+        class Pixels:
+            """What rubi_client reads of an OpenCV/numpy image: shape, dtype, tobytes()."""
+            shape, dtype = (6, 8, 3), "uint8"
+
+            def tobytes(self):
+                return bytes(range(144))
+
+        image = rubi_client.to_image(Pixels(), encode=None)
+        self.assertEqual((image.raw.width, image.raw.height, len(image.raw.pixels)), (8, 6, 144))
+        self.assertEqual(image.raw.format, perception_pb2.PIXEL_FORMAT_BGR8)
+        self.assertEqual(rubi_client.to_image(Pixels(), color="rgb", encode=None).raw.format,
+                         perception_pb2.PIXEL_FORMAT_RGB8)
+        frames.append(image)
         if numpy is not None:
             frames.append(numpy.zeros((6, 8, 3), dtype=numpy.uint8))
         with self.client.frames(self.CLASSROOM, self.ROBOT, "arm") as cam:

@@ -156,6 +156,8 @@ class Episode:
         self.summary: Optional[EpisodeSummary] = None
         self.step = 0
         self.ended = False
+        self.end_error: Optional[errors.RubiError] = None
+        """Why EndEpisode failed on an exit caused by an exception (that exception wins)."""
 
     def start(self) -> "Episode":
         """StartEpisode (done by the context manager's enter)."""
