@@ -54,9 +54,10 @@ class AnalyticsServicer(object):
     def CompareWithRatings(self, request, context):
         """Errors beyond the common ones: INVALID_ARGUMENT (no judges, more than 64
         judges or 64 ranked activities per judge, a judge or activity name over
-        200 bytes - checked before any work -, a judge with fewer than 3 activities, judges ranking different sets of activities,
-        a rank outside [1, n] or not finite, a judge ranking every activity
-        equally), NOT_FOUND (a ranked activity name that has no trial in the
+        200 bytes - checked before any work -, a judge with fewer than 3
+        activities, judges ranking different sets of activities, a rank
+        outside [1, n] or not finite, a judge ranking every activity equally),
+        NOT_FOUND (a ranked activity name that has no trial in the
         range), FAILED_PRECONDITION (no face was seen in any ranked activity).
         A channel whose score is equal for every ranked activity is not an
         error: its correlations have defined = false.
