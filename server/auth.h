@@ -15,8 +15,8 @@
 // - Roles: robot, teacher, admin. Audience kRobot (the robot's calls:
 //   ActiveRecognition episodes, Perception, Classroom Start/EndActivity)
 //   admits robot and admin; kTeacher (People, Analytics: children's
-//   identities and derived data) admits teacher and admin; kAnyRole
-//   (GetModelInfo, ListActivities) admits any known credential. Health and
+//   identities and derived data, and ListActivities) admits teacher and
+//   admin; kAnyRole (GetModelInfo) admits any known credential. Health and
 //   reflection are never checked.
 // - Answers: no/garbled metadata or an unknown token -> UNAUTHENTICATED; a
 //   known credential of the wrong role -> PERMISSION_DENIED naming the

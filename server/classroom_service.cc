@@ -31,7 +31,7 @@ grpc::ServerUnaryReactor* ClassroomService::EndActivity(grpc::CallbackServerCont
 grpc::ServerUnaryReactor* ClassroomService::ListActivities(grpc::CallbackServerContext* context,
                                                            const v1::ListActivitiesRequest* request,
                                                            v1::ListActivitiesResponse* response) {
-  auto caller = auth_->Admit(*context, Audience::kAnyRole, "rubi.v1.Classroom/ListActivities");
+  auto caller = auth_->Admit(*context, Audience::kTeacher, "rubi.v1.Classroom/ListActivities");
   if (!caller.ok()) return FinishDenied(context, caller.status());
   ClassroomEngine* engine = engine_;
   return OffloadUnary(context, pool_, metrics_, Method::kListActivities,

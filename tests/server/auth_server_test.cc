@@ -199,5 +199,27 @@ TEST(AuthStartupTest, NoCredentialsOnlyOnLoopback) {
   EXPECT_EQ(StartInProcess(c).status().code(), absl::StatusCode::kNotFound);
 }
 
+// ListActivities is the dashboard's (classroom.proto: teacher credentials);
+// no robot code calls it - a robot learns its activity id from
+// StartActivity - so a robot token is refused.
+TEST_F(AuthServerTest, ListActivitiesIsForTeachers) {
+  auto classroom = v1::Classroom::NewStub(channel_);
+  auto list = [&](const std::string& token) {
+    grpc::ClientContext ctx;
+    Prepare(&ctx, token);
+    v1::ListActivitiesRequest req;
+    req.set_classroom_id("room-1");
+    v1::ListActivitiesResponse resp;
+    return classroom->ListActivities(&ctx, req, &resp);
+  };
+  grpc::Status s = list("robot-token");
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_EQ(s.error_message(),
+            "credential 'robot-1' has role robot; rubi.v1.Classroom needs teacher or admin");
+  // Teachers and admins pass the role check (the classroom is unknown here).
+  EXPECT_EQ(list("teacher-token").error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(list("admin-token").error_code(), grpc::StatusCode::NOT_FOUND);
+}
+
 }  // namespace
 }  // namespace rubi::testing
