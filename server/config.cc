@@ -41,7 +41,7 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   UnknownKeys(root,
               {"listen", "metrics_listen", "port_file", "metrics_port_file", "log_level", "models",
                "models_dir", "episodes", "grpc", "faces", "store", "privacy", "auth", "tls",
-               "retention"},
+               "retention", "limits"},
               "", &unknown);
   YAML::Node episodes = root["episodes"];
   if (episodes && episodes.IsMap()) {
@@ -87,6 +87,10 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   YAML::Node tls = root["tls"];
   if (tls && tls.IsMap()) {
     UnknownKeys(tls, {"cert_file", "key_file", "client_ca_file"}, "tls.", &unknown);
+  }
+  YAML::Node limits = root["limits"];
+  if (limits && limits.IsMap()) {
+    UnknownKeys(limits, {"max_activity_age_days"}, "limits.", &unknown);
   }
   if (!unknown.empty()) {
     return absl::InvalidArgumentError(
@@ -157,6 +161,7 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
     Read(auth, "credentials_file", &c.credentials_file);
     Read(auth, "allow_unauthenticated", &c.allow_unauthenticated);
   }
+  if (limits) Read(limits, "max_activity_age_days", &c.max_activity_age_days);
   if (tls) {
     Read(tls, "cert_file", &c.tls_cert_file);
     Read(tls, "key_file", &c.tls_key_file);
@@ -445,6 +450,10 @@ absl::Status ValidateConfig(const Config& c) {
   if (!kLevels.count(c.log_level)) {
     return bad("log_level \"%s\" is not one of trace, debug, info, warn, error, critical, off",
                c.log_level);
+  }
+  if (!(std::isfinite(c.max_activity_age_days) && c.max_activity_age_days >= 0)) {
+    return bad("limits.max_activity_age_days must be >= 0 (0: no bound), got %g",
+               c.max_activity_age_days);
   }
   if (c.tls_cert_file.empty() != c.tls_key_file.empty()) {
     return bad(

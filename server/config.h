@@ -76,6 +76,9 @@ struct Config {
   std::string tls_key_file;
   std::string tls_client_ca_file;
   bool tls_enabled() const { return !tls_cert_file.empty(); }
+  // limits (server/limits.h): how far in the past an activity may start or
+  // end; 0 = no bound (recorded sessions are imported with their own times).
+  double max_activity_age_days = 0.0;
 };
 
 // Flags as given on the command line; unset ones leave the file's value.

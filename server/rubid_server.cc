@@ -161,7 +161,11 @@ absl::Status RubidServer::StartFaces() {
       auth_.get());
   people_service_ =
       std::make_unique<PeopleService>(face_engine_.get(), pool_.get(), &metrics_, auth_.get());
-  classroom_engine_ = std::make_unique<ClassroomEngine>(data_store_.get());
+  ClassroomEngineOptions classroom_options;
+  classroom_options.max_clock_skew = absl::Seconds(config_.max_clock_skew_seconds);
+  classroom_options.max_activity_age = absl::Hours(24 * config_.max_activity_age_days);
+  classroom_engine_ =
+      std::make_unique<ClassroomEngine>(data_store_.get(), classroom_options, clock_);
   analytics_engine_ = std::make_unique<AnalyticsEngine>(data_store_.get());
   // Store-bound calls wait on the database, not the CPU: more threads than
   // cores, and apart from the frame pool so a dashboard query never queues
