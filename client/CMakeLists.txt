@@ -6,7 +6,7 @@ target_link_libraries(rubi_client PUBLIC rubi_proto gRPC::grpc++ CLI11::CLI11 ab
   absl::statusor absl::strings)
 
 add_executable(rubictl rubictl.cc rubictl_faces.cc rubictl_aor_images.cc rubictl_analytics.cc rubictl_unknown.cc
-  rubictl_tls.cc)
+  rubictl_tls.cc rubictl_admin.cc)
 # rubi_faces brings OpenCV, which reads the image formats the daemon does not take encoded.
 target_link_libraries(rubictl PRIVATE rubi_client rubi_credential rubi_tls rubi_models rubi_faces rubi_aor_learn CLI11::CLI11
   absl::strings absl::str_format absl::time nlohmann_json::nlohmann_json)

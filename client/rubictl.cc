@@ -10,6 +10,7 @@
 //   rubictl run-images --model M --tracks DATASET [...]   (client/rubictl_aor_images.h)
 //   rubictl analytics rubigram|preferences|compare|timeline ...  (client/rubictl_analytics.h)
 //   rubictl unknown list|label ...  (client/rubictl_unknown.h)
+//   rubictl admin purge-expired|purge-classroom|export-person|audit ...  (client/rubictl_admin.h)
 //   rubictl enroll --classroom C --folder DIR [--role toddler|adult|teacher] [--crops]
 //   rubictl analyze --classroom C IMAGE...
 //
@@ -48,6 +49,7 @@
 #include "absl/strings/str_split.h"
 #include "client/rubi_client.h"
 #include "client/rubictl_analytics.h"
+#include "client/rubictl_admin.h"
 #include "client/rubictl_aor_images.h"
 #include "client/rubictl_faces.h"
 #include "client/rubictl_tls.h"
@@ -505,6 +507,8 @@ int main(int argc, char** argv) {
   CLI::App* analytics_cmd = rubi::client::AddAnalyticsCommand(app, &analytics_args);
   rubi::client::UnknownArgs unknown_args;
   CLI::App* unknown_cmd = rubi::client::AddUnknownCommand(app, &unknown_args);
+  rubi::client::AdminArgs admin_args;
+  CLI::App* admin_cmd = rubi::client::AddAdminCommand(app, &admin_args);
 
   CLI11_PARSE(app, argc, argv);
   if (cred_new->parsed()) return CmdCredentialNew(cred_name, cred_role, cred_out, cred_classrooms, cred_robots);
@@ -528,6 +532,7 @@ int main(int argc, char** argv) {
   if (run_images_cmd->parsed()) return rubi::client::CmdRunImages(client, run_images);
   if (analytics_cmd->parsed()) return rubi::client::CmdAnalytics(client, analytics_args);
   if (unknown_cmd->parsed()) return rubi::client::CmdUnknown(client, unknown_args);
+  if (admin_cmd->parsed()) return rubi::client::CmdAdmin(client, admin_args);
   if (enroll->parsed()) {
     return rubi::client::CmdEnroll(client, enroll_classroom, enroll_folder, enroll_role,
                                    enroll_crops);

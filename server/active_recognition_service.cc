@@ -1,5 +1,6 @@
 #include "server/active_recognition_service.h"
 
+#include "server/client_limits.h"
 #include "server/episode_stream.h"
 #include "server/status.h"
 
@@ -23,7 +24,8 @@ grpc::ServerUnaryReactor* ActiveRecognitionService::StartEpisode(
     return r;
   }
   absl::Time started = absl::Now();
-  absl::Status status = handlers_->StartEpisode(*request, Access::kUnary, response);
+  absl::Status status =
+      handlers_->StartEpisode(*request, Access::kUnary, response, ClientKeyOf(*auth_, *context));
   // A load balancer learns which replica holds the episode from this header
   // (deploy/haproxy/haproxy.cfg) and routes the client's later calls, which
   // carry it as request metadata, to the same replica.
@@ -72,7 +74,14 @@ ActiveRecognitionService::StreamEpisode(grpc::CallbackServerContext* context) {
           *auth_, context, Audience::kRobot, "rubi.v1.ActiveRecognition/StreamEpisode")) {
     return r;
   }
-  return new EpisodeStreamReactor(handlers_, metrics_);
+  auto env = OpenStream(streams_, ClientKeyOf(*auth_, *context), metrics_);
+  if (!env.ok()) {
+    metrics_->RecordRpc(Method::kStreamEpisode, ToGrpcStatus(env.status()).error_code(),
+                        absl::ZeroDuration());
+    return new RejectedBidiReactor<v1::EpisodeStreamRequest, v1::EpisodeStreamResponse>(
+        env.status());
+  }
+  return new EpisodeStreamReactor(handlers_, metrics_, *std::move(env));
 }
 
 }  // namespace rubi::server

@@ -13,6 +13,7 @@
 #include "server/auth.h"
 #include "server/handlers.h"
 #include "server/metrics.h"
+#include "server/stream_registry.h"
 
 namespace rubi::server {
 
@@ -23,8 +24,11 @@ inline constexpr char kEpisodeIdMetadata[] = "rubi-episode-id";
 
 class ActiveRecognitionService final : public v1::ActiveRecognition::CallbackService {
  public:
-  ActiveRecognitionService(Handlers* handlers, Metrics* metrics, const Authenticator* auth)
-      : handlers_(handlers), metrics_(metrics), auth_(auth) {}
+  // `streams`: the per-client stream cap and idle sweep StreamEpisode
+  // streams get (server/stream_registry.h); default: neither.
+  ActiveRecognitionService(Handlers* handlers, Metrics* metrics, const Authenticator* auth,
+                           StreamEnv streams = {})
+      : handlers_(handlers), metrics_(metrics), auth_(auth), streams_(std::move(streams)) {}
 
   grpc::ServerUnaryReactor* StartEpisode(grpc::CallbackServerContext* context,
                                          const v1::StartEpisodeRequest* request,
@@ -49,6 +53,7 @@ class ActiveRecognitionService final : public v1::ActiveRecognition::CallbackSer
   Handlers* handlers_;
   Metrics* metrics_;
   const Authenticator* auth_;
+  const StreamEnv streams_;
 };
 
 }  // namespace rubi::server

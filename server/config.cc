@@ -41,7 +41,8 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   UnknownKeys(root,
               {"listen", "metrics_listen", "port_file", "metrics_port_file", "log_level", "models",
                "models_dir", "episodes", "grpc", "faces", "store", "privacy", "auth", "tls",
-               "retention", "limits"},
+               "retention",
+               "limits"},
               "", &unknown);
   YAML::Node episodes = root["episodes"];
   if (episodes && episodes.IsMap()) {
@@ -90,7 +91,10 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   }
   YAML::Node limits = root["limits"];
   if (limits && limits.IsMap()) {
-    UnknownKeys(limits, {"max_activity_age_days"}, "limits.", &unknown);
+    UnknownKeys(limits,
+                {"frame_queue", "streams_per_client", "episodes_per_client",
+                 "frame_stream_idle_seconds", "max_activity_age_days"},
+                "limits.", &unknown);
   }
   if (!unknown.empty()) {
     return absl::InvalidArgumentError(
@@ -161,7 +165,13 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
     Read(auth, "credentials_file", &c.credentials_file);
     Read(auth, "allow_unauthenticated", &c.allow_unauthenticated);
   }
-  if (limits) Read(limits, "max_activity_age_days", &c.max_activity_age_days);
+  if (limits) {
+    Read(limits, "frame_queue", &c.frame_queue);
+    Read(limits, "streams_per_client", &c.streams_per_client);
+    Read(limits, "episodes_per_client", &c.episodes_per_client);
+    Read(limits, "frame_stream_idle_seconds", &c.frame_stream_idle_seconds);
+    Read(limits, "max_activity_age_days", &c.max_activity_age_days);
+  }
   if (tls) {
     Read(tls, "cert_file", &c.tls_cert_file);
     Read(tls, "key_file", &c.tls_key_file);
@@ -255,6 +265,18 @@ std::optional<int> ParseFlags(int argc, char** argv, Flags* flags) {
   app.add_option("--tls-client-ca-file", flags->tls_client_ca_file,
                  "PEM CA certificate(s); clients must present a certificate signed by one "
                  "(mutual TLS)");
+  app.add_option("--frame-queue", flags->frame_queue,
+                 "Frames waiting for analysis before new ones are refused RESOURCE_EXHAUSTED "
+                 "(limits.frame_queue, default 64)");
+  app.add_option("--streams-per-client", flags->streams_per_client,
+                 "Concurrent streams one credential (or connection) may hold; 0: no cap "
+                 "(default 100)");
+  app.add_option("--episodes-per-client", flags->episodes_per_client,
+                 "Open episodes one credential (or connection) may hold; 0: no cap "
+                 "(default 1000)");
+  app.add_option("--frame-stream-idle", flags->frame_stream_idle_seconds,
+                 "Seconds a StreamFrames stream may go without a frame before it is ended; 0: "
+                 "never (default 300)");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -325,6 +347,12 @@ absl::StatusOr<Config> BuildConfig(const Flags& flags) {
   if (flags.tls_cert_file) c.tls_cert_file = *flags.tls_cert_file;
   if (flags.tls_key_file) c.tls_key_file = *flags.tls_key_file;
   if (flags.tls_client_ca_file) c.tls_client_ca_file = *flags.tls_client_ca_file;
+  if (flags.frame_queue) c.frame_queue = *flags.frame_queue;
+  if (flags.streams_per_client) c.streams_per_client = *flags.streams_per_client;
+  if (flags.episodes_per_client) c.episodes_per_client = *flags.episodes_per_client;
+  if (flags.frame_stream_idle_seconds) {
+    c.frame_stream_idle_seconds = *flags.frame_stream_idle_seconds;
+  }
   if (absl::Status s = ValidateConfig(c); !s.ok()) return s;
   return c;
 }
@@ -454,6 +482,23 @@ absl::Status ValidateConfig(const Config& c) {
   if (!(std::isfinite(c.max_activity_age_days) && c.max_activity_age_days >= 0)) {
     return bad("limits.max_activity_age_days must be >= 0 (0: no bound), got %g",
                c.max_activity_age_days);
+  }
+  if (c.frame_queue < 1 || c.frame_queue > 100000) {
+    return bad("limits.frame_queue (--frame-queue) must be in 1..100000, got %d", c.frame_queue);
+  }
+  if (c.streams_per_client < 0) {
+    return bad("limits.streams_per_client (--streams-per-client) must be >= 0 (0: no cap), got %d",
+               c.streams_per_client);
+  }
+  if (c.episodes_per_client < 0) {
+    return bad(
+        "limits.episodes_per_client (--episodes-per-client) must be >= 0 (0: no cap), got %d",
+        c.episodes_per_client);
+  }
+  if (!(std::isfinite(c.frame_stream_idle_seconds) && c.frame_stream_idle_seconds >= 0)) {
+    return bad(
+        "limits.frame_stream_idle_seconds (--frame-stream-idle) must be >= 0 (0: never), got %g",
+        c.frame_stream_idle_seconds);
   }
   if (c.tls_cert_file.empty() != c.tls_key_file.empty()) {
     return bad(

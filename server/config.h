@@ -79,6 +79,16 @@ struct Config {
   // limits (server/limits.h): how far in the past an activity may start or
   // end; 0 = no bound (recorded sessions are imported with their own times).
   double max_activity_age_days = 0.0;
+  // limits: scheduling and per-client caps (docs/configuration.md "Limits").
+  // Frames waiting for a worker, per replica; past it RESOURCE_EXHAUSTED.
+  int64_t frame_queue = 64;
+  // Concurrent streams (StreamFrames + StreamEpisode) and open episodes per
+  // client (credential, or connection without credentials); 0: no cap.
+  int64_t streams_per_client = 100;
+  int64_t episodes_per_client = 1000;
+  // A StreamFrames stream with no frame for this long is ended; 0: never.
+  // (StreamEpisode streams use episodes.idle_timeout_seconds.)
+  double frame_stream_idle_seconds = 300.0;
 };
 
 // Flags as given on the command line; unset ones leave the file's value.
@@ -104,6 +114,8 @@ struct Flags {
   std::optional<std::string> credentials_file;
   std::optional<bool> allow_unauthenticated;
   std::optional<std::string> tls_cert_file, tls_key_file, tls_client_ca_file;
+  std::optional<int64_t> frame_queue, streams_per_client, episodes_per_client;
+  std::optional<double> frame_stream_idle_seconds;
 };
 
 // Parses argv. Returns nullopt to go on; otherwise the process exit code

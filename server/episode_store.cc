@@ -91,14 +91,22 @@ bool IsWellFormedEpisodeId(std::string_view id) {
   return true;
 }
 
+struct EpisodeStore::Owners {
+  absl::Mutex mu;
+  absl::flat_hash_map<std::string, size_t> open ABSL_GUARDED_BY(mu);
+};
+
 struct EpisodeStore::Entry {
-  Entry(std::string id_in, std::unique_ptr<aor::Episode> ep, bool stream, absl::Time now)
+  Entry(std::string id_in, std::unique_ptr<aor::Episode> ep, bool stream, absl::Time now,
+        std::string owner_in)
       : id(std::move(id_in)),
+        owner(std::move(owner_in)),
         started(now),
         stream_bound(stream),
         last_used_ns(absl::ToUnixNanos(now)),
         episode(std::move(ep)) {}
   const std::string id;
+  const std::string owner;  // empty: not counted
   const absl::Time started;
   const bool stream_bound;
   // Read by Sweep without taking `mu`.
@@ -129,7 +137,10 @@ const std::string& EpisodeStore::Lease::id() const { return entry_->id; }
 absl::Time EpisodeStore::Lease::started() const { return entry_->started; }
 
 EpisodeStore::EpisodeStore(EpisodeStoreOptions options, const Clock* clock, EpisodeStoreHooks hooks)
-    : options_(options), clock_(clock), hooks_(std::move(hooks)) {
+    : options_(options),
+      clock_(clock),
+      hooks_(std::move(hooks)),
+      owners_(std::make_unique<Owners>()) {
   if (options_.shards < 1) options_.shards = 1;
   for (int i = 0; i < options_.shards; ++i) shards_.push_back(std::make_unique<Shard>());
 }
@@ -140,8 +151,14 @@ EpisodeStore::Shard& EpisodeStore::ShardFor(std::string_view id) const {
   return *shards_[absl::Hash<absl::string_view>{}(AV(id)) % shards_.size()];
 }
 
+size_t EpisodeStore::owned_by(std::string_view owner) const {
+  absl::MutexLock lock(&owners_->mu);
+  auto it = owners_->open.find(AV(owner));
+  return it == owners_->open.end() ? 0 : it->second;
+}
+
 absl::StatusOr<std::string> EpisodeStore::Insert(std::unique_ptr<aor::Episode> episode,
-                                                 Access binding) {
+                                                 Access binding, std::string_view owner) {
   if (count_.fetch_add(1, std::memory_order_relaxed) >= options_.capacity) {
     count_.fetch_sub(1, std::memory_order_relaxed);
     return absl::ResourceExhaustedError(absl::StrFormat(
@@ -149,8 +166,24 @@ absl::StatusOr<std::string> EpisodeStore::Insert(std::unique_ptr<aor::Episode> e
         "episodes.capacity",
         options_.capacity));
   }
-  auto entry = std::make_shared<Entry>(NewEpisodeId(instance_), std::move(episode),
-                                       binding == Access::kStream, clock_->Now());
+  if (!owner.empty()) {
+    absl::MutexLock lock(&owners_->mu);
+    size_t& n = owners_->open[AV(owner)];
+    if (options_.per_owner > 0 && n >= options_.per_owner) {
+      const size_t held = n;
+      count_.fetch_sub(1, std::memory_order_relaxed);
+      if (hooks_.on_owner_limit) hooks_.on_owner_limit();
+      return absl::ResourceExhaustedError(absl::StrFormat(
+          "%s already holds %d open episodes, the most one client may hold "
+          "(limits.episodes_per_client); end finished episodes (EndEpisode, or close their "
+          "streams), or raise limits.episodes_per_client (--episodes-per-client)",
+          owner, held));
+    }
+    ++n;
+  }
+  auto entry =
+      std::make_shared<Entry>(NewEpisodeId(instance_), std::move(episode),
+                              binding == Access::kStream, clock_->Now(), std::string(owner));
   std::string id = entry->id;
   {
     Shard& shard = ShardFor(id);
@@ -232,6 +265,11 @@ void EpisodeStore::RemoveLocked(Entry& entry, EndReason reason, absl::Time at) {
     }
   }
   count_.fetch_sub(1, std::memory_order_relaxed);
+  if (!entry.owner.empty()) {
+    absl::MutexLock lock(&owners_->mu);
+    auto it = owners_->open.find(entry.owner);
+    if (it != owners_->open.end() && --it->second == 0) owners_->open.erase(it);
+  }
   if (hooks_.on_end) hooks_.on_end(reason);
 }
 

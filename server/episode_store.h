@@ -14,12 +14,15 @@
 //   (TryLock) instead of queueing: one client drives an episode at a time.
 // - Unary-driven episodes expire after `idle_timeout` without a request.
 //   Sweep() (called by the server's reaper thread) and every lookup enforce
-//   this. Stream-bound episodes are exempt from idle expiry: they live exactly
-//   as long as their stream, which closes them (EndReason::kStreamClosed);
-//   gRPC keepalive/cancellation is what reclaims a dead stream's episode.
+//   this. Stream-bound episodes are exempt from idle expiry here: they live
+//   exactly as long as their stream, which closes them (EndReason::
+//   kStreamClosed); the stream itself ends after `idle_timeout` without a
+//   message (server/episode_stream.h, EndReason::kExpired), and gRPC
+//   cancellation reclaims a dead stream's episode.
 // - Unary access to a stream-bound episode is FAILED_PRECONDITION.
-// - At most `capacity` episodes are open; Insert beyond it is
-//   RESOURCE_EXHAUSTED.
+// - At most `capacity` episodes are open, and at most `per_owner` per owner
+//   (the client key of server/client_limits.h; 0: no per-owner cap); Insert
+//   beyond either is RESOURCE_EXHAUSTED naming the limit to raise.
 // - Closed ids (ended, expired, stream closed) are remembered in a bounded
 //   FIFO of tombstones so NOT_FOUND can say what happened and when; ids that
 //   fell out of it (or never existed) get the generic NOT_FOUND.
@@ -52,6 +55,7 @@ enum class Access { kUnary, kStream };
 struct EpisodeStoreOptions {
   absl::Duration idle_timeout = absl::Seconds(60);
   size_t capacity = 10000;
+  size_t per_owner = 0;  // limits.episodes_per_client; 0: no cap
   size_t tombstones = 100000;  // ~100 bytes each
   int shards = 16;
 };
@@ -59,6 +63,7 @@ struct EpisodeStoreOptions {
 struct EpisodeStoreHooks {
   std::function<void()> on_start;
   std::function<void(EndReason)> on_end;
+  std::function<void()> on_owner_limit;  // an Insert refused by per_owner
 };
 
 // "ep_" + 32 hex digits from getrandom(2).
@@ -95,7 +100,11 @@ class EpisodeStore {
   EpisodeStore& operator=(const EpisodeStore&) = delete;
 
   // Stores `episode` under a fresh id. `binding` kStream marks it stream-bound.
-  absl::StatusOr<std::string> Insert(std::unique_ptr<aor::Episode> episode, Access binding);
+  // `owner`: who opened it (counted against per_owner; empty: nobody).
+  absl::StatusOr<std::string> Insert(std::unique_ptr<aor::Episode> episode, Access binding,
+                                     std::string_view owner = {});
+  // Open episodes of `owner`.
+  size_t owned_by(std::string_view owner) const;
 
   // INVALID_ARGUMENT (malformed id), NOT_FOUND (unknown, ended, expired),
   // FAILED_PRECONDITION (unary access to a stream-bound episode), ABORTED
@@ -127,6 +136,8 @@ class EpisodeStore {
   const std::string instance_ = NewInstanceId();
   std::vector<std::unique_ptr<Shard>> shards_;
   std::atomic<size_t> count_{0};
+  struct Owners;
+  std::unique_ptr<Owners> owners_;
 };
 
 }  // namespace rubi::server

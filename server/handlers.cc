@@ -122,7 +122,7 @@ Handlers::Handlers(const ModelRegistry* models, EpisodeStore* store, Metrics* me
       max_image_pixels_(max_image_pixels) {}
 
 absl::Status Handlers::StartEpisode(const v1::StartEpisodeRequest& req, Access binding,
-                                    v1::StartEpisodeResponse* resp) {
+                                    v1::StartEpisodeResponse* resp, std::string_view owner) {
   if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   auto arm = ArmFromProto(req.arm());
   if (!arm.ok()) return arm.status();
@@ -159,7 +159,7 @@ absl::Status Handlers::StartEpisode(const v1::StartEpisodeRequest& req, Access b
   std::string policy = ep.policy_name();
   std::optional<aor::ActionChoice> first_action = ep.first_action();
 
-  auto id = store_->Insert(*std::move(episode), binding);
+  auto id = store_->Insert(*std::move(episode), binding, owner);
   if (!id.ok()) return id.status();
 
   const aor::AngleRange& range = (*model)->arm_range[static_cast<int>(*arm)];
@@ -171,9 +171,10 @@ absl::Status Handlers::StartEpisode(const v1::StartEpisodeRequest& req, Access b
   resp->set_max_steps(static_cast<uint32_t>(options.max_steps));
   resp->set_min_angle(range.min_angle);
   resp->set_max_angle(range.max_angle);
-  // Stream-bound episodes live as long as their stream: no idle timeout.
-  resp->set_idle_timeout_seconds(
-      binding == Access::kStream ? 0.0 : absl::ToDoubleSeconds(store_->idle_timeout()));
+  // Unary: idle time between requests; a stream-bound episode ends with its
+  // stream, which ends after the same time without a message
+  // (server/episode_stream.h).
+  resp->set_idle_timeout_seconds(absl::ToDoubleSeconds(store_->idle_timeout()));
   return absl::OkStatus();
 }
 

@@ -40,8 +40,9 @@ class Handlers {
            int default_max_steps, int64_t max_image_pixels = 4096 * 4096);
 
   // `binding` kStream marks the new episode as owned by the calling stream.
+  // `owner`: the caller's client key (limits.episodes_per_client).
   absl::Status StartEpisode(const v1::StartEpisodeRequest& request, Access binding,
-                            v1::StartEpisodeResponse* response);
+                            v1::StartEpisodeResponse* response, std::string_view owner = {});
   // `episode_id` is the request's (unary) or the stream's own episode.
   absl::Status Observe(const v1::ObserveRequest& request, std::string_view episode_id,
                        Access access, v1::ObserveResponse* response);

@@ -82,6 +82,10 @@ FrameOutcome FrameOutcomeOf(absl::StatusCode code) {
       return FrameOutcome::kResourceExhausted;
     case absl::StatusCode::kFailedPrecondition:
       return FrameOutcome::kFailedPrecondition;
+    case absl::StatusCode::kDeadlineExceeded:
+      return FrameOutcome::kDeadlineExceeded;
+    case absl::StatusCode::kCancelled:
+      return FrameOutcome::kCancelled;
     default:
       return FrameOutcome::kInternal;
   }
@@ -144,7 +148,8 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()) {
                      .Help("Frames analysed (AnalyzeFrame and StreamFrames), by outcome")
                      .Register(*registry_);
   constexpr const char* kOutcomes[kNumFrameOutcomes] = {
-      "ok", "invalid_argument", "resource_exhausted", "failed_precondition", "internal"};
+      "ok",       "invalid_argument",  "resource_exhausted", "failed_precondition",
+      "internal", "deadline_exceeded", "cancelled"};
   for (int i = 0; i < kNumFrameOutcomes; ++i) frames_[i] = &frames.Add({{"outcome", kOutcomes[i]}});
   faces_ = &prometheus::BuildCounter()
                 .Name("rubi_faces_total")
@@ -186,6 +191,31 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()) {
   constexpr const char* kPurgedKinds[kNumPurged] = {"sightings", "thumbnails", "unknown_faces",
                                                     "people",    "features",   "activities"};
   for (int i = 0; i < kNumPurged; ++i) purged_[i] = &purged.Add({{"what", kPurgedKinds[i]}});
+  frames_shed_ = &prometheus::BuildCounter()
+                      .Name("rubi_frames_shed_total")
+                      .Help("Frames refused RESOURCE_EXHAUSTED because limits.frame_queue frames "
+                            "were waiting (the replica is overloaded)")
+                      .Register(*registry_)
+                      .Add({});
+  frame_queue_depth_ = &prometheus::BuildGauge()
+                            .Name("rubi_frame_queue_depth")
+                            .Help("Frames and enrolments waiting for a frame worker")
+                            .Register(*registry_)
+                            .Add({});
+  auto& limited = prometheus::BuildCounter()
+                      .Name("rubi_client_limit_refused_total")
+                      .Help("Streams and episodes refused by the per-client caps, by limit")
+                      .Register(*registry_);
+  client_limit_refused_[static_cast<int>(ClientLimit::kStreams)] =
+      &limited.Add({{"limit", "streams"}});
+  client_limit_refused_[static_cast<int>(ClientLimit::kEpisodes)] =
+      &limited.Add({{"limit", "episodes"}});
+  auto& idle = prometheus::BuildCounter()
+                   .Name("rubi_streams_idle_closed_total")
+                   .Help("Streams ended because no message arrived for their idle timeout")
+                   .Register(*registry_);
+  streams_idle_closed_[static_cast<int>(IdleStream::kEpisode)] = &idle.Add({{"stream", "episode"}});
+  streams_idle_closed_[static_cast<int>(IdleStream::kFrames)] = &idle.Add({{"stream", "frames"}});
 }
 
 Metrics::~Metrics() = default;
@@ -199,6 +229,14 @@ void Metrics::StreamFramesDropped(int n) { stream_dropped_->Increment(n); }
 void Metrics::AuthDenied(AuthDenial reason) { auth_denied_[static_cast<int>(reason)]->Increment(); }
 void Metrics::RowsPurged(Purged what, int64_t n) {
   if (n > 0) purged_[static_cast<int>(what)]->Increment(static_cast<double>(n));
+}
+void Metrics::FrameShed() { frames_shed_->Increment(); }
+void Metrics::SetFrameQueueDepth(size_t n) { frame_queue_depth_->Set(static_cast<double>(n)); }
+void Metrics::ClientLimitRefused(ClientLimit limit) {
+  client_limit_refused_[static_cast<int>(limit)]->Increment();
+}
+void Metrics::StreamIdleClosed(IdleStream stream) {
+  streams_idle_closed_[static_cast<int>(stream)]->Increment();
 }
 void Metrics::SetPeopleEnrolled(int64_t n) { people_enrolled_->Set(static_cast<double>(n)); }
 
@@ -254,6 +292,7 @@ EpisodeStoreHooks Metrics::StoreHooks() {
   EpisodeStoreHooks hooks;
   hooks.on_start = [this] { EpisodeStarted(); };
   hooks.on_end = [this](EndReason reason) { EpisodeEnded(reason); };
+  hooks.on_owner_limit = [this] { ClientLimitRefused(ClientLimit::kEpisodes); };
   return hooks;
 }
 

@@ -9,7 +9,15 @@
 //   rubi_observations_total{belief_update}    naive_bayes | dirichlet
 //   rubi_models_loaded
 //   rubi_frames_total{outcome}                analysed frames: ok | invalid_argument |
-//                                             resource_exhausted | failed_precondition | internal
+//                                             resource_exhausted | failed_precondition | internal |
+//                                             deadline_exceeded | cancelled (not analysed, or
+//                                             analysed and not stored: server/frame_call.h)
+//   rubi_frames_shed_total                    frames refused because limits.frame_queue frames
+//                                             were waiting (RESOURCE_EXHAUSTED, overloaded)
+//   rubi_frame_queue_depth                    frames (and enrolments) waiting for a worker
+//   rubi_client_limit_refused_total{limit}    streams | episodes refused by the per-client caps
+//   rubi_streams_idle_closed_total{stream}    episode | frames streams ended after no message
+//                                             for their idle timeout
 //   rubi_faces_total                          faces analysed
 //   rubi_frame_stage_seconds{stage}           decode | detect | landmarks | identity |
 //                                             expression | store | total
@@ -80,9 +88,11 @@ enum class FrameOutcome {
   kInvalidArgument,
   kResourceExhausted,
   kFailedPrecondition,
-  kInternal
+  kInternal,
+  kDeadlineExceeded,
+  kCancelled,
 };
-inline constexpr int kNumFrameOutcomes = 5;
+inline constexpr int kNumFrameOutcomes = 7;
 FrameOutcome FrameOutcomeOf(absl::StatusCode code);
 
 enum class AuthDenial { kMissing, kUnknownToken, kRole };
@@ -90,6 +100,9 @@ inline constexpr int kNumAuthDenials = 3;
 
 enum class Purged { kSightings, kThumbnails, kUnknownFaces, kPeople, kFeatures, kActivities };
 inline constexpr int kNumPurged = 6;
+
+enum class ClientLimit { kStreams, kEpisodes };
+enum class IdleStream { kEpisode, kFrames };
 
 enum class FrameStage { kDecode, kDetect, kLandmarks, kIdentity, kExpression, kStore, kTotal };
 inline constexpr int kNumFrameStages = 7;
@@ -117,6 +130,10 @@ class Metrics {
   void SetPeopleEnrolled(int64_t n);
   void AuthDenied(AuthDenial reason);
   void RowsPurged(Purged what, int64_t n);
+  void FrameShed();
+  void SetFrameQueueDepth(size_t n);
+  void ClientLimitRefused(ClientLimit limit);
+  void StreamIdleClosed(IdleStream stream);
 
   // Text exposition format, as /metrics would serve it.
   std::string Scrape() const;
@@ -141,6 +158,10 @@ class Metrics {
   prometheus::Gauge* people_enrolled_ = nullptr;
   std::array<prometheus::Counter*, kNumAuthDenials> auth_denied_{};
   std::array<prometheus::Counter*, kNumPurged> purged_{};
+  prometheus::Counter* frames_shed_ = nullptr;
+  prometheus::Gauge* frame_queue_depth_ = nullptr;
+  std::array<prometheus::Counter*, 2> client_limit_refused_{};
+  std::array<prometheus::Counter*, 2> streams_idle_closed_{};
 };
 
 }  // namespace rubi::server

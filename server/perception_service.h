@@ -15,19 +15,24 @@
 #include "server/auth.h"
 #include "server/face_engine.h"
 #include "server/metrics.h"
+#include "server/stream_registry.h"
 #include "server/worker_pool.h"
 
 namespace rubi::server {
 
 class PerceptionService final : public v1::Perception::CallbackService {
  public:
+  // `streams`: the per-client stream cap and idle sweep StreamFrames
+  // streams get (server/stream_registry.h); default: neither.
   PerceptionService(FaceEngine* engine, WorkerPool* pool, Metrics* metrics,
-                    v1::DropPolicy default_policy, const Authenticator* auth)
+                    v1::DropPolicy default_policy, const Authenticator* auth,
+                    StreamEnv streams = {})
       : engine_(engine),
         pool_(pool),
         metrics_(metrics),
         default_policy_(default_policy),
-        auth_(auth) {}
+        auth_(auth),
+        streams_(std::move(streams)) {}
 
   grpc::ServerUnaryReactor* AnalyzeFrame(grpc::CallbackServerContext* context,
                                          const v1::Frame* request,
@@ -41,6 +46,7 @@ class PerceptionService final : public v1::Perception::CallbackService {
   Metrics* metrics_;
   v1::DropPolicy default_policy_;
   const Authenticator* auth_;
+  const StreamEnv streams_;
 };
 
 class PeopleService final : public v1::People::CallbackService {

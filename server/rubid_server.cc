@@ -154,11 +154,24 @@ absl::Status RubidServer::StartFaces() {
   options.unknown_retention = absl::Seconds(config_.unknown_retention_days * 86400.0);
   face_engine_ = std::make_unique<FaceEngine>(*std::move(pipeline), unavailable, data_store_.get(),
                                               &metrics_, clock_, options);
-  pool_ = std::make_unique<WorkerPool>(workers);
+  // Frames are scheduled fairly across clients, at most limits.frame_queue
+  // waiting (server/worker_pool.h).
+  WorkerPoolOptions pool_options;
+  pool_options.threads = workers;
+  pool_options.max_queued = static_cast<size_t>(config_.frame_queue);
+  pool_options.on_depth = [this](size_t n) { metrics_.SetFrameQueueDepth(n); };
+  pool_ = std::make_unique<WorkerPool>(std::move(pool_options));
+  StreamEnv frame_streams;
+  frame_streams.limits = stream_limits_.get();
+  frame_streams.registry = &streams_;
+  frame_streams.clock = clock_;
+  frame_streams.idle_timeout = config_.frame_stream_idle_seconds > 0
+                                   ? absl::Seconds(config_.frame_stream_idle_seconds)
+                                   : absl::InfiniteDuration();
   perception_service_ = std::make_unique<PerceptionService>(
       face_engine_.get(), pool_.get(), &metrics_,
       config_.stream_drop_policy == "wait" ? v1::DROP_POLICY_WAIT : v1::DROP_POLICY_DROP_OLDEST,
-      auth_.get());
+      auth_.get(), frame_streams);
   people_service_ =
       std::make_unique<PeopleService>(face_engine_.get(), pool_.get(), &metrics_, auth_.get());
   ClassroomEngineOptions classroom_options;
@@ -229,11 +242,18 @@ absl::StatusOr<std::unique_ptr<RubidServer>> RubidServer::Start(
   store_options.idle_timeout = absl::Seconds(config.idle_timeout_seconds);
   store_options.capacity = static_cast<size_t>(config.max_episodes);
   store_options.tombstones = static_cast<size_t>(config.tombstones);
+  store_options.per_owner = static_cast<size_t>(config.episodes_per_client);
+  s->stream_limits_ = std::make_unique<StreamLimits>(config.streams_per_client);
   s->store_ = std::make_unique<EpisodeStore>(store_options, clock, s->metrics_.StoreHooks());
   s->handlers_ = std::make_unique<Handlers>(s->models_.get(), s->store_.get(), &s->metrics_, clock,
                                             config.default_max_steps, config.max_pixels);
-  s->service_ =
-      std::make_unique<ActiveRecognitionService>(s->handlers_.get(), &s->metrics_, s->auth_.get());
+  StreamEnv episode_streams;
+  episode_streams.limits = s->stream_limits_.get();
+  episode_streams.registry = &s->streams_;
+  episode_streams.clock = clock;
+  episode_streams.idle_timeout = store_options.idle_timeout;
+  s->service_ = std::make_unique<ActiveRecognitionService>(s->handlers_.get(), &s->metrics_,
+                                                           s->auth_.get(), episode_streams);
   if (absl::Status st = s->StartFaces(); !st.ok()) return st;
 
   grpc::EnableDefaultHealthCheckService(true);
@@ -282,9 +302,18 @@ absl::StatusOr<std::unique_ptr<RubidServer>> RubidServer::Start(
 }
 
 void RubidServer::ReaperLoop() {
-  while (!stop_reaper_.WaitForNotificationWithTimeout(absl::Seconds(1))) {
+  // Every second, or four times per idle timeout when that is shorter, so a
+  // stream ends within a quarter of its timeout after it expired.
+  absl::Duration shortest = absl::Seconds(config_.idle_timeout_seconds);
+  if (config_.frame_stream_idle_seconds > 0) {
+    shortest = std::min(shortest, absl::Seconds(config_.frame_stream_idle_seconds));
+  }
+  const absl::Duration every =
+      std::clamp(shortest / 4, absl::Milliseconds(10), absl::Seconds(1));
+  while (!stop_reaper_.WaitForNotificationWithTimeout(every)) {
     size_t expired = store_->Sweep();
     if (expired > 0) spdlog::debug("expired {} idle episode(s)", expired);
+    streams_.Sweep(clock_->Now());
   }
 }
 

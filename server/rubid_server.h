@@ -41,6 +41,7 @@
 #include "server/model_registry.h"
 #include "server/perception_service.h"
 #include "server/store/store.h"
+#include "server/stream_registry.h"
 #include "server/worker_pool.h"
 
 namespace rubi::server {
@@ -57,6 +58,9 @@ class RubidServer {
   Metrics& metrics() { return metrics_; }
   EpisodeStore& store() { return *store_; }
   Store& data_store() { return *data_store_; }
+  // Open streams under the idle sweep; waiting frames (tests).
+  size_t open_streams() const { return streams_.size(); }
+  size_t frames_queued() const { return pool_ ? pool_->queued() : 0; }
   FaceEngine& face_engine() { return *face_engine_; }
   LifecycleEngine& lifecycle_engine() { return *lifecycle_engine_; }
   const ModelRegistry& models() const { return *models_; }
@@ -77,6 +81,10 @@ class RubidServer {
   const Clock* clock_;
   Metrics metrics_;
   std::unique_ptr<Authenticator> auth_;
+  // Per-client stream caps and the idle sweep of open streams
+  // (server/stream_registry.h); outlive every stream reactor.
+  std::unique_ptr<StreamLimits> stream_limits_;
+  StreamRegistry streams_;
   std::unique_ptr<EpisodeStore> store_;
   std::unique_ptr<Handlers> handlers_;
   std::unique_ptr<ActiveRecognitionService> service_;

@@ -343,7 +343,8 @@ TEST_F(ServiceTest, StreamingWholeEpisode) {
   ASSERT_TRUE(stream->Read(&resp));
   ASSERT_TRUE(resp.has_started());
   const std::string id = resp.started().episode_id();
-  EXPECT_DOUBLE_EQ(resp.started().idle_timeout_seconds(), 0.0);  // lives with the stream
+  // The stream ends after this long without a message (stream_limits_test.cc).
+  EXPECT_DOUBLE_EQ(resp.started().idle_timeout_seconds(), 60.0);
 
   // A unary client cannot drive a stream-bound episode.
   ExpectObserveError(id, {1, 1, 1}, 1.0, grpc::StatusCode::FAILED_PRECONDITION,
@@ -356,8 +357,8 @@ TEST_F(ServiceTest, StreamingWholeEpisode) {
   EXPECT_EQ(resp.error().code(), 3);
   EXPECT_THAT(resp.error().message(), HasSubstr("belief has 2 entries"));
 
-  // Even long idle does not expire a stream-bound episode.
-  clock_.Advance(absl::Hours(1));
+  // Idle for less than the idle timeout (60 s) does not end the stream.
+  clock_.Advance(absl::Seconds(50));
   ASSERT_TRUE(stream->Write(ObserveMsg({0.1f, 0.1f, 0.8f}, 1.0)));
   ASSERT_TRUE(stream->Read(&resp));
   ASSERT_TRUE(resp.has_observed()) << resp.DebugString();
