@@ -32,6 +32,11 @@ store:
   path: /var/lib/rubi/rubi.db  # SQLite (WAL): people, features, activities, sightings
 privacy:
   store_thumbnails: false      # no face image is ever written unless this is true
+retention:                     # docs/data-lifecycle.md; 0 days keeps that kind forever
+  sightings_days: 365          # a school year and its summer
+  thumbnail_days: 30           # only with privacy.store_thumbnails
+  # unknown_descriptor_days: 14  # = faces.unknown_retention_days above (give one of the two)
+  purge_interval_seconds: 3600 # the scheduled purge; rubictl admin purge-expired runs it now
 auth:
   # Required here because listen is not loopback; `rubictl credential new --name robot-1
   # --role robot --out-token robot-1.token >> /etc/rubi/credentials.yaml` adds an entry.
