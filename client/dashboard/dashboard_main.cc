@@ -131,6 +131,9 @@ class Dashboard {
     // Header-only checks, before httplib reads a body.
     server->set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
       std::optional<Refusal> r = rubi::dashboard::CheckMethod(req.method);
+      if (!r && req.get_header_value_count("Host") > 1) {
+        r = Refusal{421, "MISDIRECTED_REQUEST", "the request has more than one Host header"};
+      }
       if (!r) r = hosts_->CheckHost(Header(req, "Host"));
       if (!r) r = hosts_->CheckOrigin(Header(req, "Origin"));
       if (!r) r = rubi::dashboard::CheckJsonBody(req.method, Header(req, "Content-Type"));

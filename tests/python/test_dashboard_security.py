@@ -131,6 +131,12 @@ def main():
             check(r.status == 421 and "Host" in r.json().get("error", ""),
                   f"Host {host} -> 421 even with a session ({r})")
         headers_ok(r, "a 421")
+        with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
+            s.sendall((f"GET /api/session HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n"
+                       f"Host: evil.example\r\nCookie: {cookie}\r\nConnection: close\r\n\r\n"
+                       ).encode())
+            answer = s.makefile("rb").readline()
+        check(b" 421 " in answer, f"two Host headers -> 421 ({answer!r})")
         r = h.request(port, "GET", "/api/session", headers={"Cookie": cookie, "Host": None})
         check(r.status == 421, f"no Host header -> 421 ({r})")
         r = h.request(port, "GET", "/api/session", headers=ok_headers, host=f"localhost:{port}")
