@@ -32,5 +32,7 @@ USER rubi
 VOLUME ["/var/lib/rubi"]
 # gRPC API and Prometheus metrics.
 EXPOSE 50051 9464
-HEALTHCHECK --interval=30s --timeout=5s CMD ["rubictl", "--target", "127.0.0.1:50051", "health"]
+# rubid serves TLS (rubid.yaml): the check trusts the mounted CA; the server certificate names
+# 127.0.0.1 (README.md, "First start").
+HEALTHCHECK --interval=30s --timeout=5s CMD ["rubictl", "--target", "127.0.0.1:50051", "--tls-ca", "/etc/rubi/tls/ca.crt", "health"]
 ENTRYPOINT ["rubid", "--config", "/etc/rubi/rubid.yaml"]

@@ -2,7 +2,8 @@
 # Before the first start: create the credentials (hashes only) and the tokens, e.g.
 #   rubictl credential new --name robot-1 --role robot --out-token robot-1.token >> deploy/docker/credentials.yaml
 #   rubictl credential new --name dashboard --role teacher --out-token dashboard.token >> deploy/docker/credentials.yaml
-# The robot and the dashboard then connect to <host>:50051 with --token-file.
+# and the TLS files (README.md, "First start": rubictl tls new-ca / new-server into ./tls).
+# The robot and the dashboard then connect to <host>:50051 with --token-file and --tls-ca ca.crt.
 # Grafana on :3000 (admin password from GRAFANA_ADMIN_PASSWORD), Prometheus on 127.0.0.1:9090.
 name: rubi
 services:
@@ -17,9 +18,9 @@ services:
     volumes:
       - rubi-data:/var/lib/rubi
       - ./credentials.yaml:/etc/rubi/credentials.yaml:ro
-      # TLS: server.crt, server.key (owned by the container's rubi user, mode 0600), ca.crt;
-      # then uncomment `tls:` in rubid.yaml.
-      # - ./tls:/etc/rubi/tls:ro
+      # TLS (on by default, rubid.yaml): server.crt, server.key (owned by the container's rubi
+      # user, mode 0600) and ca.crt, made once by README.md's "First start".
+      - ./tls:/etc/rubi/tls:ro
     stop_grace_period: 10s
   prometheus:
     image: prom/prometheus:v2.48.1

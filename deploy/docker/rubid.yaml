@@ -14,9 +14,11 @@ privacy:
   store_thumbnails: false
 auth:
   credentials_file: /etc/rubi/credentials.yaml
-# TLS (docs/configuration.md "TLS"): mount rubictl tls new-server's files at /etc/rubi/tls
-# (compose.yaml) and uncomment; add client_ca_file for mutual TLS.
-# tls:
-#   cert_file: /etc/rubi/tls/server.crt
-#   key_file: /etc/rubi/tls/server.key
-#   client_ca_file: /etc/rubi/tls/ca.crt
+# TLS is on: tokens, frames and children's identities never cross the LAN in clear. The files
+# are made once before the first start (deploy/docker/README.md, "First start": rubictl tls
+# new-ca / new-server) in deploy/docker/tls/, which compose.yaml mounts at /etc/rubi/tls; without
+# them rubid refuses to start ("cannot read tls.cert_file ..."). Add client_ca_file for mutual TLS.
+tls:
+  cert_file: /etc/rubi/tls/server.crt
+  key_file: /etc/rubi/tls/server.key
+#  client_ca_file: /etc/rubi/tls/ca.crt

@@ -222,6 +222,11 @@ TEST(ConfigTest, ContainerConfigIsValid) {
   Config open = *c;
   open.credentials_file.clear();
   EXPECT_FALSE(ValidateAuthExposure(open).ok());
+  // TLS by default (deploy/docker/README.md "First start" makes the files).
+  EXPECT_TRUE(c->tls_enabled());
+  EXPECT_EQ(c->tls_cert_file, "/etc/rubi/tls/server.crt");
+  EXPECT_EQ(c->tls_key_file, "/etc/rubi/tls/server.key");
+  EXPECT_FALSE(TokensInClear(*c));
 }
 
 // server/rubid.example.yaml, the documented deployment file, parses and turns TLS on.
