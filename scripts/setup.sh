@@ -32,6 +32,10 @@ packages=(
   python3-protobuf python3-pip python3-setuptools python3-wheel
   # teacher dashboard (cpp-httplib) and its headless-browser test
   libcpp-httplib-dev chromium
+  # deployment tests (tests/deploy): the .deb (cpack + dpkg-shlibdeps), its systemd unit
+  # (systemd-analyze), containers (dockerd started by the test, base images from debootstrap,
+  # Debian's docker-compose)
+  dpkg-dev systemd docker.io debootstrap docker-compose
 )
 
 # Node.js + npm fetch the pinned face-api weights (scripts/fetch-face-models.sh)

@@ -71,6 +71,7 @@ endforeach()
 # processes (tests/fault, label fault); docs/testing.md.
 add_subdirectory(fuzz)
 add_subdirectory(fault)
+add_subdirectory(deploy)
 
 file(GLOB RUBI_PY_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/test_*.py)
 foreach(src ${RUBI_PY_TESTS})
