@@ -174,15 +174,12 @@ HttpReply DashboardApi::VerifyToken(const std::string& token) const {
     return Error(401, "UNAUTHENTICATED", "rubid does not accept this token: " + s.error_message());
   }
   if (s.error_code() == grpc::StatusCode::PERMISSION_DENIED) {
-    // server/auth.cc words a role denial "credential 'x' has role robot; ...";
-    // any other denial is about classroom scope: a valid, scoped teacher.
-    if (s.error_message().find(" has role ") != std::string::npos) {
-      return Error(403, "PERMISSION_DENIED",
-                   "this credential may not use the dashboard (it needs a teacher or admin "
-                   "token): " +
-                       s.error_message());
-    }
-    return {200, "{}"};
+    // ListPeople without a classroom lists the caller's own classrooms, so a
+    // denial here is about the role (a robot's token), never about scope.
+    return Error(403, "PERMISSION_DENIED",
+                 "this credential may not use the dashboard (it needs a teacher or admin "
+                 "token): " +
+                     s.error_message());
   }
   return FromGrpc(s, resp);
 }
