@@ -569,11 +569,11 @@ TEST(SqliteStoreMigrationTest, VersionThreeBackfillsThePresenceOfExistingSightin
     ann = p->id;
   }
   // Make the file a version-2 store holding sightings the triggers never saw
-  // (and without v4's unknown_faces and v5, which the reopen adds again).
+  // (and without v4's unknown_faces, v5 and v6, which the reopen adds again).
   ASSERT_TRUE(testing::ExecRawSql(
                   *options,
                   "DROP TRIGGER unknown_faces_named; DROP TABLE unknown_faces; "
-                  "DROP TABLE enrolment_versions; "
+                  "DROP TABLE enrolment_versions; DROP TABLE audit_log; "
                   "DROP TRIGGER sighting_presence_insert; DROP TRIGGER sighting_presence_delete; "
                   "DROP TRIGGER sighting_presence_update; DROP TABLE sighting_presence; "
                   "DELETE FROM schema_migrations WHERE version >= 3;")
