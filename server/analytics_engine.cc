@@ -9,6 +9,7 @@
 #include "models/analytics/rubigram.h"
 #include "models/analytics/timeline.h"
 #include "server/classroom_engine.h"
+#include "server/limits.h"
 #include "server/proto_time.h"
 #include "server/request_limits.h"
 
@@ -128,6 +129,12 @@ absl::Status AnalyticsEngine::GetRubiGram(const Caller& caller, const v1::GetRub
                                                                         : an::Weighting::kIntervals;
   options.min_support = req.min_support();
   const an::RubiGram g = an::ComputeRubiGram(*table, options);
+  if (absl::Status s = CheckListed(static_cast<int64_t>(g.nodes.size()), "people (RubiGram nodes)",
+                                   kMaxRubiGramNodes,
+                                   "raise min_support or narrow range and ask again");
+      !s.ok()) {
+    return s;
+  }
   resp->set_weighting(options.weighting == an::Weighting::kSeconds
                           ? v1::RUBIGRAM_WEIGHTING_SECONDS
                           : v1::RUBIGRAM_WEIGHTING_INTERVALS);
@@ -166,7 +173,13 @@ absl::Status AnalyticsEngine::GetActivityPreferences(const Caller& caller, const
   if (!counts.ok()) return counts.status();
   resp->set_channel(FromChannel(*channel));
   resp->set_threshold(threshold);
-  for (const auto& p : an::ComputePreferences(*counts, *channel)) {
+  const auto preferences = an::ComputePreferences(*counts, *channel);
+  if (absl::Status s = CheckListed(static_cast<int64_t>(preferences.size()), "activity names",
+                                   kMaxPreferenceActivities, "narrow range and ask again");
+      !s.ok()) {
+    return s;
+  }
+  for (const auto& p : preferences) {
     auto* o = resp->add_activities();
     o->set_name(p.name);
     o->set_kind(static_cast<v1::ActivityKind>(p.kind));

@@ -7,6 +7,13 @@
 //   Store::ExpressionCounts for preferences and ratings,
 //   Store::ChannelSamples for timelines) -> models/analytics -> response.
 //
+// Limits (server/limits.h), before any store read: every string and
+// repeated field of the request (CheckRequestLimits; CompareWithRatings at
+// most kMaxJudges judges of kMaxRanksPerJudge activities, names at most
+// kMaxNameBytes), INVALID_ARGUMENT naming the field. Responses: a RubiGram
+// of more than kMaxRubiGramNodes people and preferences over more than
+// kMaxPreferenceActivities activity names are RESOURCE_EXHAUSTED saying how
+// to ask for less.
 // Cost grows with the number of activities and (activity, person) pairs,
 // not with stored frames. Unknown classroom: NOT_FOUND; reversed range and
 // bad parameters: INVALID_ARGUMENT naming the field; store failures as the

@@ -68,6 +68,11 @@ inline constexpr int kMaxBeliefEntries = 4096;
 // ---- responses (entries) ----
 inline constexpr int kMaxListedActivities = 10000;
 inline constexpr int kMaxListedPeople = 10000;
+// GetRubiGram: nodes (people seen); the edges are every pair, 124,750 at
+// 500 nodes (about 6 MB, under the 8 MiB message limit).
+inline constexpr int kMaxRubiGramNodes = 500;
+// GetActivityPreferences: distinct activity names in the range.
+inline constexpr int kMaxPreferenceActivities = 10000;
 
 // ---- messages and logs ----
 inline constexpr size_t kMaxEchoBytes = 64;

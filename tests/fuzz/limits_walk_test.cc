@@ -516,13 +516,42 @@ TEST_F(LimitsWalk, FourThousandJudgesAreRefusedAtOnce) {
   EXPECT_LT(seconds, 1.0);
 }
 
-// At the limits (64 judges, 64 activities each) the comparison is cheap:
-// the refusal is about the request's shape, not a guard against slowness
-// the limits still allow.
+// At the limits (64 judges ranking 64 activities that ran, 2,016 judge
+// pairs) the comparison is computed and answered quickly: what the limits
+// allow is cheap.
 TEST_F(LimitsWalk, JudgesAtTheLimitAnswerQuickly) {
+  server::Store& store = server_->data_store();
+  const absl::Time t0 = absl::FromUnixSeconds(1650000000);
+  ASSERT_TRUE(store.AddPerson("room-judges", "Cy", "toddler", "deep", {}, absl::Now()).ok());
+  for (int a = 0; a < server::kMaxRanksPerJudge; ++a) {
+    analytics::Activity act;
+    act.classroom = "room-judges";
+    act.robot = "rubi-judges";
+    act.name = absl::StrCat("activity-", a);
+    act.kind = analytics::ActivityKind::kGame;
+    act.start = t0 + absl::Seconds(100 * a);
+    auto started = store.StartActivity(act);
+    ASSERT_TRUE(started.ok()) << started.status();
+    std::vector<server::SightingRecord> rows;
+    for (int k = 0; k <= a % 5; ++k) {
+      server::SightingRecord r;
+      r.classroom = "room-judges";
+      r.robot = "rubi-judges";
+      r.camera = "cam0";
+      r.capture_time = act.start + absl::Seconds(10 + k);
+      const float joy = k % 2 == 0 ? 0.99f : 0.2f;
+      r.expressions = {0.0f, 0.0f, 0.0f, joy, 0.0f, 0.0f, 1.0f - joy};
+      r.pipeline = "deep";
+      rows.push_back(r);
+    }
+    ASSERT_TRUE(store.AddSightings(rows).ok());
+    auto id = server::ParseActivityId(started->id);
+    ASSERT_TRUE(id.ok());
+    ASSERT_TRUE(store.EndActivity(*id, act.start + absl::Seconds(60)).ok());
+  }
   auto stub = v1::Analytics::NewStub(channel_);
   v1::CompareWithRatingsRequest req;
-  req.set_classroom_id("room-1");
+  req.set_classroom_id("room-judges");
   for (int j = 0; j < server::kMaxJudges; ++j) {
     v1::JudgeRanking* r = req.add_judges();
     r->set_judge(absl::StrCat("judge-", j));
@@ -532,14 +561,14 @@ TEST_F(LimitsWalk, JudgesAtTheLimitAnswerQuickly) {
   }
   grpc::ClientContext ctx;
   v1::RatingsComparison resp;
-  const auto t0 = std::chrono::steady_clock::now();
+  const auto t1 = std::chrono::steady_clock::now();
   grpc::Status s = stub->CompareWithRatings(&ctx, req, &resp);
   const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  // No activity ran in room-1, so the answer is NOT_FOUND for the ranked names, after the
-  // request passed every limit.
-  EXPECT_NE(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << s.error_message();
-  EXPECT_NE(s.error_code(), grpc::StatusCode::INTERNAL) << s.error_message();
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(resp.activities_size(), server::kMaxRanksPerJudge);
+  EXPECT_EQ(resp.judge_pairs_size(), server::kMaxJudges * (server::kMaxJudges - 1) / 2);
+  std::printf("CompareWithRatings at the limits (64 judges x 64 activities): %.3f s\n", seconds);
   EXPECT_LT(seconds, 2.0);
 }
 
@@ -656,6 +685,59 @@ TEST_F(LimitsWalk, ListActivitiesIsCapped) {
   s = stub->ListActivities(&narrow, req, &resp);
   ASSERT_TRUE(s.ok()) << s.error_message();
   EXPECT_EQ(resp.activities_size(), 500);
+}
+
+// A RubiGram has an edge for every pair of people seen: more than
+// kMaxRubiGramNodes nodes is RESOURCE_EXHAUSTED, and min_support narrows it.
+TEST_F(LimitsWalk, RubiGramIsCapped) {
+  server::Store& store = server_->data_store();
+  const absl::Time t0 = absl::FromUnixSeconds(1600000000);
+  const int n = server::kMaxRubiGramNodes + 1;
+  std::vector<server::SightingRecord> rows;
+  for (int i = 0; i < n; ++i) {
+    auto p =
+        store.AddPerson("room-gram", absl::StrCat("child-", i), "toddler", "deep", {}, absl::Now());
+    ASSERT_TRUE(p.ok()) << p.status();
+    server::SightingRecord r;
+    r.person_id = p->id;
+    r.classroom = "room-gram";
+    r.robot = "rubi-gram";
+    r.camera = "cam0";
+    r.capture_time = t0 + absl::Seconds(10);
+    r.expressions = {0.1f, 0.1f, 0.1f, 0.1f, 0.1f, 0.1f, 0.4f};
+    r.pipeline = "deep";
+    rows.push_back(r);
+  }
+  analytics::Activity a;
+  a.classroom = "room-gram";
+  a.robot = "rubi-gram";
+  a.name = "game";
+  a.kind = analytics::ActivityKind::kGame;
+  a.start = t0;
+  auto started = store.StartActivity(a);
+  ASSERT_TRUE(started.ok()) << started.status();
+  ASSERT_TRUE(store.AddSightings(rows).ok());
+  auto id = server::ParseActivityId(started->id);
+  ASSERT_TRUE(id.ok());
+  ASSERT_TRUE(store.EndActivity(*id, t0 + absl::Seconds(60)).ok());
+
+  auto stub = v1::Analytics::NewStub(channel_);
+  v1::GetRubiGramRequest req;
+  req.set_classroom_id("room-gram");
+  grpc::ClientContext ctx;
+  v1::RubiGram resp;
+  grpc::Status s = stub->GetRubiGram(&ctx, req, &resp);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_EQ(
+      s.error_message(),
+      absl::StrCat(n, " people (RubiGram nodes) match; a response holds at most ",
+                   server::kMaxRubiGramNodes, ": raise min_support or narrow range and ask again"));
+  req.set_min_support(2);  // everyone was seen in one interval only
+  grpc::ClientContext narrow;
+  s = stub->GetRubiGram(&narrow, req, &resp);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(resp.nodes_size(), 0);
+  EXPECT_EQ(resp.total_intervals(), 1u);
 }
 
 }  // namespace
