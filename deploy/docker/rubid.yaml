@@ -3,7 +3,7 @@
 # docs/configuration.md "Credentials"); without it rubid refuses to start.
 listen: 0.0.0.0:50051
 metrics_listen: 0.0.0.0:9464
-models: [/usr/share/rubi/models/aor]   # add your own trained model directories here
+models_dir: /usr/share/rubi/models/aor   # every model folder under it (build-images.sh RUBI_AOR_MODELS; or mount one)
 faces:
   enabled: auto
   faceapi_dir: /usr/share/rubi/models/face-api

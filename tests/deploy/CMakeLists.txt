@@ -9,3 +9,9 @@ add_test(NAME deploy.deb_package COMMAND /usr/bin/python3
   ${CMAKE_CURRENT_SOURCE_DIR}/test_deb_package.py)
 set_tests_properties(deploy.deb_package PROPERTIES LABELS deploy TIMEOUT 300
   SKIP_RETURN_CODE 77 ENVIRONMENT "${RUBI_DEPLOY_ENV}")
+# Measured on 2 cores: ~5-7 minutes from a cold start (debootstrap ~1 min, image builds with
+# apt installs ~3 min, the .deb in debian:12 ~1 min, compose ~1 min).
+add_test(NAME deploy.containers COMMAND /usr/bin/python3
+  ${CMAKE_CURRENT_SOURCE_DIR}/test_containers.py)
+set_tests_properties(deploy.containers PROPERTIES LABELS deploy TIMEOUT 1500
+  SKIP_RETURN_CODE 77 RUN_SERIAL TRUE ENVIRONMENT "${RUBI_DEPLOY_ENV}")
