@@ -732,5 +732,57 @@ TEST_F(AdminServiceTest, TheScheduledPurgeRunsAsRetention) {
               HasSubstr("rubi_purged_rows_total{what=\"sightings\"} 1"));
 }
 
+TEST_F(AdminServiceTest, RubictlAdminSubcommands) {
+  Store& store = server_->data_store();
+  auto ann = store.AddPerson("room", "Ann", "toddler", "deep", {Descriptor(1)}, clock_.Now());
+  ASSERT_TRUE(ann.ok());
+  ASSERT_TRUE(store.AddSightings({Sighting(ann->id, "room", clock_.Now(), Descriptor(2))}).ok());
+  const std::filesystem::path token = dir_ / "ops.token";
+  std::ofstream(token) << "admin-token\n";
+  const std::string ctl = absl::StrCat(RUBICTL_PATH, " --target 127.0.0.1:", server_->port(),
+                                       " --token-file ", token.string(), " admin ");
+  const std::filesystem::path out = dir_ / "ann.json";
+  auto r = testing::RunCommand(
+      absl::StrCat(ctl, "export-person ", PersonIdString(ann->id), " -o ", out.string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("1 sighting(s)"));
+  EXPECT_EQ(std::filesystem::status(out).permissions() & std::filesystem::perms::all,
+            std::filesystem::perms::owner_read | std::filesystem::perms::owner_write);
+  const Json doc = Json::parse(testing::ReadWholeFile(out.string()));
+  EXPECT_EQ(doc["person"]["name"], "Ann");
+  EXPECT_EQ(doc["sightings"][0]["descriptor"].get<std::vector<float>>(), Descriptor(2));
+  // An existing file is never overwritten.
+  r = testing::RunCommand(
+      absl::StrCat(ctl, "export-person ", PersonIdString(ann->id), " -o ", out.string()));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+
+  r = testing::RunCommand(ctl + "purge-classroom room");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("--yes"));
+  EXPECT_EQ(*store.CountPeople(), 1);
+  r = testing::RunCommand(ctl + "purge-classroom room --yes");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("1 person(s)"));
+  EXPECT_EQ(*store.CountPeople(), 0);
+  r = testing::RunCommand(ctl + "purge-classroom room --yes");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("nothing is stored about classroom"));
+
+  r = testing::RunCommand(ctl + "purge-expired");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("sightings captured before"));
+
+  r = testing::RunCommand(ctl + "audit");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("ops ExportPerson " + PersonIdString(ann->id)));
+  EXPECT_THAT(r.output, HasSubstr("ops PurgeClassroom room"));
+  EXPECT_THAT(r.output, HasSubstr("ops PurgeExpired retention"));
+  r = testing::RunCommand(ctl + "audit --limit 1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("(more: --after-id"));
+  r = testing::RunCommand(ctl + "audit --since yesterday");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+}
+
 }  // namespace
 }  // namespace rubi::server
