@@ -144,10 +144,11 @@ int ExportPerson(RubiClient& client, const AdminArgs& a) {
     unlink(a.out.c_str());
     return 1;
   }
-  std::printf("exported %s: %zu sighting(s), %zu feature(s), %zu audit entr(ies) in %d part(s) "
-              "to %s (mode 0600)\n",
-              a.person.c_str(), doc["sightings"].size(), doc["enrolment"]["features"].size(),
-              doc["audit"].size(), parts, a.out.c_str());
+  std::printf(
+      "exported %s: %zu sighting(s), %zu feature(s), %zu audit entr(ies) in %d part(s) "
+      "to %s (mode 0600)\n",
+      a.person.c_str(), doc["sightings"].size(), doc["enrolment"]["features"].size(),
+      doc["audit"].size(), parts, a.out.c_str());
   return 0;
 }
 

@@ -41,8 +41,7 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   UnknownKeys(root,
               {"listen", "metrics_listen", "port_file", "metrics_port_file", "log_level", "models",
                "models_dir", "episodes", "grpc", "faces", "store", "privacy", "auth", "tls",
-               "retention",
-               "limits"},
+               "retention", "limits"},
               "", &unknown);
   YAML::Node episodes = root["episodes"];
   if (episodes && episodes.IsMap()) {
@@ -76,10 +75,10 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
   }
   YAML::Node retention = root["retention"];
   if (retention && retention.IsMap()) {
-    UnknownKeys(retention,
-                {"sightings_days", "thumbnail_days", "unknown_descriptor_days",
-                 "purge_interval_seconds"},
-                "retention.", &unknown);
+    UnknownKeys(
+        retention,
+        {"sightings_days", "thumbnail_days", "unknown_descriptor_days", "purge_interval_seconds"},
+        "retention.", &unknown);
   }
   YAML::Node auth = root["auth"];
   if (auth && auth.IsMap()) {

@@ -43,8 +43,10 @@ Json Floats(const std::vector<float>& v) {
 }
 
 Json PersonJson(const PersonRecord& p) {
-  return Json{{"person_id", PersonIdString(p.id)}, {"classroom_id", p.classroom},
-              {"name", p.name},                    {"role", p.role},
+  return Json{{"person_id", PersonIdString(p.id)},
+              {"classroom_id", p.classroom},
+              {"name", p.name},
+              {"role", p.role},
               {"enrolled_at", Rfc3339(p.enrolled_at)}};
 }
 
@@ -143,9 +145,9 @@ absl::StatusOr<PurgeCounts> LifecycleEngine::RunRetention(std::string_view actor
                                     std::pair{"thumbnails_before", cutoffs.thumbnails_before},
                                     std::pair{"unknown_before", cutoffs.unknown_before}}) {
     absl::StrAppend(&details, details.empty() ? "" : " ", key, "=",
-                    !cutoff                               ? "never"
+                    !cutoff                             ? "never"
                     : *cutoff == absl::InfiniteFuture() ? "all"
-                                                          : Rfc3339(*cutoff));
+                                                        : Rfc3339(*cutoff));
   }
   cutoffs.audit_when_nothing_purged = !scheduled;
   AuditEntry audit = MakeAudit(*clock_, actor, "PurgeExpired", "retention", details);
@@ -158,11 +160,13 @@ absl::StatusOr<PurgeCounts> LifecycleEngine::RunRetention(std::string_view actor
   }
   if (out != nullptr) {
     ToProto(*counts, out->mutable_purged());
-    if (cutoffs.sightings_before) FromTime(*cutoffs.sightings_before, out->mutable_sightings_before());
+    if (cutoffs.sightings_before)
+      FromTime(*cutoffs.sightings_before, out->mutable_sightings_before());
     if (cutoffs.thumbnails_before) {
       FromTime(*cutoffs.thumbnails_before, out->mutable_thumbnails_before());
     }
-    if (r.cluster_unknown) FromTime(*cutoffs.unknown_before, out->mutable_unknown_descriptors_before());
+    if (r.cluster_unknown)
+      FromTime(*cutoffs.unknown_before, out->mutable_unknown_descriptors_before());
   }
   return counts;
 }
@@ -199,8 +203,7 @@ absl::Status LifecycleEngine::PurgeClassroom(const Caller& caller,
   return absl::OkStatus();
 }
 
-absl::Status LifecycleEngine::ExportPerson(const Caller& caller,
-                                           const v1::ExportPersonRequest& req,
+absl::Status LifecycleEngine::ExportPerson(const Caller& caller, const v1::ExportPersonRequest& req,
                                            v1::ExportPersonResponse* out) {
   auto person_id = ParsePersonId(req.person_id(), "person_id");
   if (!person_id.ok()) return person_id.status();
@@ -253,8 +256,8 @@ absl::Status LifecycleEngine::ExportPerson(const Caller& caller,
       size_t need = Dump(j).size() + 1;
       Json activity;
       const std::string& aid = s.record.activity_id;
-      const bool new_activity = !aid.empty() && activities.count(aid) == 0 &&
-                                page_activities.count(aid) > 0;
+      const bool new_activity =
+          !aid.empty() && activities.count(aid) == 0 && page_activities.count(aid) > 0;
       if (new_activity) {
         activity = ActivityJson(*page_activities[aid]);
         need += Dump(activity).size() + 1;
@@ -293,11 +296,10 @@ absl::Status LifecycleEngine::ExportPerson(const Caller& caller,
   out->set_next_after_sighting_id(complete ? "" : SightingIdString(last));
   out->set_sightings(static_cast<uint32_t>(count));
 
-  AuditEntry entry =
-      MakeAudit(*clock_, caller.name(), "ExportPerson", PersonIdString(*person_id),
-                absl::StrFormat("after=%s sightings=%d complete=%s",
-                                after == 0 ? "start" : SightingIdString(after), count,
-                                complete ? "true" : "false"));
+  AuditEntry entry = MakeAudit(*clock_, caller.name(), "ExportPerson", PersonIdString(*person_id),
+                               absl::StrFormat("after=%s sightings=%d complete=%s",
+                                               after == 0 ? "start" : SightingIdString(after),
+                                               count, complete ? "true" : "false"));
   if (auto id = store_->AppendAudit(entry); !id.ok()) {
     // An export nobody can account for must not leave: refuse it.
     out->Clear();
@@ -319,8 +321,8 @@ absl::Status LifecycleEngine::ListAuditLog(const Caller&, const v1::ListAuditLog
     return absl::InvalidArgumentError("after_id is out of range");
   }
   const absl::Time since = req.has_since() ? ToTime(req.since()) : absl::InfinitePast();
-  auto entries = store_->ListAudit(since, static_cast<int64_t>(req.after_id()),
-                                   static_cast<int>(limit) + 1);
+  auto entries =
+      store_->ListAudit(since, static_cast<int64_t>(req.after_id()), static_cast<int>(limit) + 1);
   if (!entries.ok()) return entries.status();
   out->set_more(entries->size() > limit);
   if (entries->size() > limit) entries->resize(limit);

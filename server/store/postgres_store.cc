@@ -899,14 +899,14 @@ absl::Status PostgresStore::VacuumAfterDeletion(absl::string_view what, absl::st
   // VACUUM cannot run in a transaction: an autocommit statement. It removes
   // the dead row versions and their index entries so the space is reused;
   // PostgreSQL does not zero it, nor its WAL (docs/data-lifecycle.md).
-  absl::Status s = Run(Mode::kStatement, "vacuuming after a deletion",
-                       [&](pqxx::transaction_base& txn) {
-                         txn.exec(absl::StrCat("VACUUM ", tables));
-                         return absl::OkStatus();
-                       });
+  absl::Status s =
+      Run(Mode::kStatement, "vacuuming after a deletion", [&](pqxx::transaction_base& txn) {
+        txn.exec(absl::StrCat("VACUUM ", tables));
+        return absl::OkStatus();
+      });
   if (s.ok()) return s;
-  return absl::Status(s.code(), absl::StrFormat("store: %s but VACUUM failed: %s", what,
-                                                s.message()));
+  return absl::Status(s.code(),
+                      absl::StrFormat("store: %s but VACUUM failed: %s", what, s.message()));
 }
 
 absl::StatusOr<std::vector<StoredFeature>> PostgresStore::ClassroomFeatures(

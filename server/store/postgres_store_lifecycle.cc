@@ -45,20 +45,20 @@ absl::StatusOr<PurgeCounts> PostgresStore::PurgeExpired(const RetentionCutoffs& 
           const int64_t presence_before =
               Int(txn.exec("SELECT COUNT(*) FROM sighting_presence")[0][0]);
           // The descriptors first, so they are counted (the cascade would not be).
-          counts.unknown_faces += run(
-              "DELETE FROM unknown_faces WHERE sighting_id IN "
-              "(SELECT id FROM sightings WHERE capture_time < $1)",
-              *cutoffs.sightings_before);
+          counts.unknown_faces +=
+              run("DELETE FROM unknown_faces WHERE sighting_id IN "
+                  "(SELECT id FROM sightings WHERE capture_time < $1)",
+                  *cutoffs.sightings_before);
           counts.sightings =
               run("DELETE FROM sightings WHERE capture_time < $1", *cutoffs.sightings_before);
           counts.presence_rows =
               presence_before - Int(txn.exec("SELECT COUNT(*) FROM sighting_presence")[0][0]);
         }
         if (cutoffs.thumbnails_before) {
-          counts.thumbnails = run(
-              "UPDATE sightings SET thumbnail = NULL WHERE thumbnail IS NOT NULL AND "
-              "capture_time < $1",
-              *cutoffs.thumbnails_before);
+          counts.thumbnails =
+              run("UPDATE sightings SET thumbnail = NULL WHERE thumbnail IS NOT NULL AND "
+                  "capture_time < $1",
+                  *cutoffs.thumbnails_before);
         }
         if (cutoffs.unknown_before) {
           counts.unknown_faces +=
@@ -88,14 +88,13 @@ absl::StatusOr<PurgeCounts> PostgresStore::PurgeClassroom(const std::string& cla
   auto purged = Call(
       Mode::kWrite, "purging a classroom",
       [&](pqxx::transaction_base& txn) -> absl::StatusOr<PurgeCounts> {
-        const bool known =
-            txn.exec_params1(
-                   "SELECT EXISTS(SELECT 1 FROM people WHERE classroom = $1) OR "
-                   "EXISTS(SELECT 1 FROM activities WHERE classroom = $1) OR "
-                   "EXISTS(SELECT 1 FROM sightings WHERE classroom = $1) OR "
-                   "EXISTS(SELECT 1 FROM enrolment_versions WHERE classroom = $1)",
-                   pg::Str(classroom))[0]
-                .as<bool>();
+        const bool known = txn.exec_params1(
+                                  "SELECT EXISTS(SELECT 1 FROM people WHERE classroom = $1) OR "
+                                  "EXISTS(SELECT 1 FROM activities WHERE classroom = $1) OR "
+                                  "EXISTS(SELECT 1 FROM sightings WHERE classroom = $1) OR "
+                                  "EXISTS(SELECT 1 FROM enrolment_versions WHERE classroom = $1)",
+                                  pg::Str(classroom))[0]
+                               .as<bool>();
         if (!known) return NothingStoredAboutClassroomError(classroom);
         // The people first, locked against concurrent frames and labelling
         // (a frame naming one of them then fails its foreign key alone).
@@ -112,12 +111,12 @@ absl::StatusOr<PurgeCounts> PostgresStore::PurgeClassroom(const std::string& cla
         counts.unknown_faces = run(
             "DELETE FROM unknown_faces WHERE classroom = $1 OR sighting_id IN (SELECT s.id FROM "
             "sightings s JOIN people p ON p.id = s.person_id WHERE p.classroom = $1)");
-        counts.sightings = run(
-            "DELETE FROM sightings WHERE classroom = $1 OR person_id IN (SELECT id FROM people "
-            "WHERE classroom = $1)");
-        counts.features = run(
-            "DELETE FROM features WHERE person_id IN (SELECT id FROM people WHERE classroom = "
-            "$1)");
+        counts.sightings =
+            run("DELETE FROM sightings WHERE classroom = $1 OR person_id IN (SELECT id FROM people "
+                "WHERE classroom = $1)");
+        counts.features =
+            run("DELETE FROM features WHERE person_id IN (SELECT id FROM people WHERE classroom = "
+                "$1)");
         counts.people = run("DELETE FROM people WHERE classroom = $1");
         counts.activities = run("DELETE FROM activities WHERE classroom = $1");
         run("DELETE FROM enrolment_versions WHERE classroom = $1");
@@ -190,10 +189,10 @@ absl::StatusOr<PersonExport> PostgresStore::ExportPerson(int64_t person_id,
           out.sightings.push_back(std::move(e));
         }
         if (!activity_ids.empty()) {
-          for (const pqxx::row& q : txn.exec_params(
-                   "SELECT id, classroom, robot, name, kind, start_time, end_time FROM "
-                   "activities WHERE id = ANY($1::int8[]) ORDER BY id",
-                   pg::Int8Array({activity_ids.begin(), activity_ids.end()}))) {
+          for (const pqxx::row& q :
+               txn.exec_params("SELECT id, classroom, robot, name, kind, start_time, end_time FROM "
+                               "activities WHERE id = ANY($1::int8[]) ORDER BY id",
+                               pg::Int8Array({activity_ids.begin(), activity_ids.end()}))) {
             analytics::Activity a;
             a.id = ActivityIdString(Int(q[0]));
             a.classroom = Text(q[1]);
@@ -223,19 +222,19 @@ absl::StatusOr<int64_t> PostgresStore::AppendAudit(const AuditEntry& entry) {
               });
 }
 
-absl::StatusOr<std::vector<AuditEntry>> PostgresStore::ListAudit(absl::Time since,
-                                                                 int64_t after_id, int limit) {
-  return Call(Mode::kStatement, "reading the audit log",
-              [&](pqxx::transaction_base& txn) -> absl::StatusOr<std::vector<AuditEntry>> {
-                std::vector<AuditEntry> out;
-                for (const pqxx::row& r : txn.exec_params(
-                         absl::StrCat(kAuditColumns,
-                                      "WHERE time >= $1 AND id > $2 ORDER BY id LIMIT $3"),
-                         StoreMicros(since), after_id, limit)) {
-                  out.push_back(ReadAudit(r));
-                }
-                return out;
-              });
+absl::StatusOr<std::vector<AuditEntry>> PostgresStore::ListAudit(absl::Time since, int64_t after_id,
+                                                                 int limit) {
+  return Call(
+      Mode::kStatement, "reading the audit log",
+      [&](pqxx::transaction_base& txn) -> absl::StatusOr<std::vector<AuditEntry>> {
+        std::vector<AuditEntry> out;
+        for (const pqxx::row& r : txn.exec_params(
+                 absl::StrCat(kAuditColumns, "WHERE time >= $1 AND id > $2 ORDER BY id LIMIT $3"),
+                 StoreMicros(since), after_id, limit)) {
+          out.push_back(ReadAudit(r));
+        }
+        return out;
+      });
 }
 
 }  // namespace rubi::server

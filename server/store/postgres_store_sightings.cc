@@ -347,47 +347,48 @@ absl::StatusOr<RelabelOutcome> PostgresStore::Relabel(int64_t sighting_id,
                                                       std::optional<int64_t> person_id,
                                                       const RelabelOptions& options) {
   bool cleared = false;
-  auto relabelled = Call(
-      Mode::kWrite, "relabelling a sighting",
-      [&](pqxx::transaction_base& txn) -> absl::StatusOr<RelabelOutcome> {
-        RelabelOutcome out;
-        cleared = false;
-        const pqxx::result s = txn.exec_prepared("lock_sighting", sighting_id);
-        if (s.empty()) return SightingNotFoundError(sighting_id);
-        if (!s[0][0].is_null()) out.previous = Int(s[0][0]);
-        out.classroom = Text(s[0][1]);
-        if (person_id) {
-          auto person = pg::GetPersonIn(txn, *person_id, true);
-          if (!person.ok()) return person.status();
-          if (person->classroom != out.classroom) {
-            return absl::InvalidArgumentError(absl::StrFormat(
-                "person %s is enrolled in classroom \"%s\" but sighting %s is from "
-                "classroom \"%s\"",
-                PersonIdString(*person_id), person->classroom, SightingIdString(sighting_id),
-                out.classroom));
-          }
-          txn.exec_prepared("relabel", sighting_id, *person_id);
-        } else {
-          txn.exec_prepared("relabel", sighting_id, nullptr);
-          // An unknown face keeps no descriptor in sightings; under
-          // faces.cluster_unknown it joins the unknown faces (its own frame
-          // key: the frame's other faces are not known any more).
-          if (options.keep_unknown_descriptor) {
-            txn.exec_params(
-                "INSERT INTO unknown_faces (sighting_id, classroom, frame_key, pipeline, "
-                "capture_time, descriptor) SELECT id, classroom, id, pipeline, capture_time, "
-                "feature FROM sightings WHERE id = $1 AND feature IS NOT NULL "
-                "ON CONFLICT (sighting_id) DO UPDATE SET descriptor = excluded.descriptor",
-                sighting_id);
-          }
-          cleared = txn.exec_params("UPDATE sightings SET feature = NULL WHERE id = $1 AND "
-                                    "feature IS NOT NULL",
-                                    sighting_id)
-                        .affected_rows() > 0;
-        }
-        pg::InsertAuditIn(txn, options.audit);
-        return out;
-      });
+  auto relabelled =
+      Call(Mode::kWrite, "relabelling a sighting",
+           [&](pqxx::transaction_base& txn) -> absl::StatusOr<RelabelOutcome> {
+             RelabelOutcome out;
+             cleared = false;
+             const pqxx::result s = txn.exec_prepared("lock_sighting", sighting_id);
+             if (s.empty()) return SightingNotFoundError(sighting_id);
+             if (!s[0][0].is_null()) out.previous = Int(s[0][0]);
+             out.classroom = Text(s[0][1]);
+             if (person_id) {
+               auto person = pg::GetPersonIn(txn, *person_id, true);
+               if (!person.ok()) return person.status();
+               if (person->classroom != out.classroom) {
+                 return absl::InvalidArgumentError(absl::StrFormat(
+                     "person %s is enrolled in classroom \"%s\" but sighting %s is from "
+                     "classroom \"%s\"",
+                     PersonIdString(*person_id), person->classroom, SightingIdString(sighting_id),
+                     out.classroom));
+               }
+               txn.exec_prepared("relabel", sighting_id, *person_id);
+             } else {
+               txn.exec_prepared("relabel", sighting_id, nullptr);
+               // An unknown face keeps no descriptor in sightings; under
+               // faces.cluster_unknown it joins the unknown faces (its own frame
+               // key: the frame's other faces are not known any more).
+               if (options.keep_unknown_descriptor) {
+                 txn.exec_params(
+                     "INSERT INTO unknown_faces (sighting_id, classroom, frame_key, pipeline, "
+                     "capture_time, descriptor) SELECT id, classroom, id, pipeline, capture_time, "
+                     "feature FROM sightings WHERE id = $1 AND feature IS NOT NULL "
+                     "ON CONFLICT (sighting_id) DO UPDATE SET descriptor = excluded.descriptor",
+                     sighting_id);
+               }
+               cleared = txn.exec_params(
+                                "UPDATE sightings SET feature = NULL WHERE id = $1 AND "
+                                "feature IS NOT NULL",
+                                sighting_id)
+                             .affected_rows() > 0;
+             }
+             pg::InsertAuditIn(txn, options.audit);
+             return out;
+           });
   if (!relabelled.ok()) return relabelled;
   if (cleared && !options.keep_unknown_descriptor) {
     if (absl::Status s = VacuumAfterDeletion("the sighting was relabelled", "sightings"); !s.ok()) {

@@ -266,9 +266,9 @@ absl::StatusOr<std::unique_ptr<Store>> SqliteStore::Open(const StoreOptions& opt
       std::filesystem::permissions(parent, std::filesystem::perms::owner_all,
                                    std::filesystem::perm_options::replace, ec);
       if (ec) {
-        return absl::UnavailableError(absl::StrFormat(
-            "cannot restrict the store's directory %s to its owner (chmod 700): %s",
-            parent.string(), ec.message()));
+        return absl::UnavailableError(
+            absl::StrFormat("cannot restrict the store's directory %s to its owner (chmod 700): %s",
+                            parent.string(), ec.message()));
       }
     }
   }
@@ -491,8 +491,7 @@ absl::StatusOr<int64_t> SqliteStore::CountPeople() {
   return q.ColInt(0);
 }
 
-absl::StatusOr<DeleteCounts> SqliteStore::DeletePerson(int64_t person_id,
-                                                       const AuditEntry* audit) {
+absl::StatusOr<DeleteCounts> SqliteStore::DeletePerson(int64_t person_id, const AuditEntry* audit) {
   absl::MutexLock lock(&mu_);
   Txn txn(db_);
   if (!txn.begun()) return Error("beginning a transaction");

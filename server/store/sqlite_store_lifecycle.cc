@@ -54,10 +54,10 @@ absl::StatusOr<PurgeCounts> SqliteStore::PurgeExpired(const RetentionCutoffs& cu
     auto presence_before = presence_rows();
     if (!presence_before.ok()) return presence_before.status();
     // The descriptors first, so they are counted (the cascade would not be).
-    auto u = run(
-        "DELETE FROM unknown_faces WHERE sighting_id IN "
-        "(SELECT id FROM sightings WHERE capture_time < ?1)",
-        *cutoffs.sightings_before, "purging the descriptors of expired sightings");
+    auto u =
+        run("DELETE FROM unknown_faces WHERE sighting_id IN "
+            "(SELECT id FROM sightings WHERE capture_time < ?1)",
+            *cutoffs.sightings_before, "purging the descriptors of expired sightings");
     if (!u.ok()) return u.status();
     counts.unknown_faces += *u;
     auto n = run("DELETE FROM sightings WHERE capture_time < ?1", *cutoffs.sightings_before,
@@ -149,8 +149,7 @@ absl::StatusOr<PurgeCounts> SqliteStore::PurgeClassroom(const std::string& class
   return counts;
 }
 
-absl::StatusOr<PersonExport> SqliteStore::ExportPerson(int64_t person_id,
-                                                       int64_t after_sighting_id,
+absl::StatusOr<PersonExport> SqliteStore::ExportPerson(int64_t person_id, int64_t after_sighting_id,
                                                        int max_sightings) {
   // One connection under one mutex: every read below sees the same state.
   absl::MutexLock lock(&mu_);

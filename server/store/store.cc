@@ -70,10 +70,10 @@ std::string AppendPurgeCounts(const std::string& details, const PurgeCounts& c) 
 }
 
 absl::Status NothingStoredAboutClassroomError(std::string_view classroom) {
-  return absl::NotFoundError(absl::StrCat(
-      "nothing is stored about classroom '",
-      absl::CHexEscape(absl::string_view(classroom.data(), classroom.size())),
-      "': no people, activities or sightings (already purged, or a typo)"));
+  return absl::NotFoundError(
+      absl::StrCat("nothing is stored about classroom '",
+                   absl::CHexEscape(absl::string_view(classroom.data(), classroom.size())),
+                   "': no people, activities or sightings (already purged, or a typo)"));
 }
 
 int64_t StoreMicros(absl::Time t) {

@@ -117,8 +117,7 @@ class Store {
   // transaction, with `audit` (when not null) in the same transaction; then
   // removes what the backend can of the deleted bytes (SQLite: secure_delete
   // and a WAL checkpoint(TRUNCATE); PostgreSQL: VACUUM of the tables).
-  virtual absl::StatusOr<DeleteCounts> DeletePerson(int64_t person_id,
-                                                    const AuditEntry* audit) = 0;
+  virtual absl::StatusOr<DeleteCounts> DeletePerson(int64_t person_id, const AuditEntry* audit) = 0;
   absl::StatusOr<DeleteCounts> DeletePerson(int64_t person_id) {
     return DeletePerson(person_id, nullptr);
   }

@@ -142,17 +142,17 @@ TEST_P(LifecycleTest, ExportPersonHoldsEverythingStoredAboutThePerson) {
   song.start = t0;
   auto started = store_->StartActivity(song);
   ASSERT_TRUE(started.ok()) << started.status();
-  SightingRecord with_thumb = Sighting(ann->id, "room", t0 + absl::Seconds(1), Descriptor(10),
-                                       started->id);
+  SightingRecord with_thumb =
+      Sighting(ann->id, "room", t0 + absl::Seconds(1), Descriptor(10), started->id);
   with_thumb.thumbnail = std::string("\xff\xd8 jpeg \x00 bytes", 15);
-  auto ids = store_->AddSightings({with_thumb,
-                                   Sighting(ann->id, "room", t0 + absl::Seconds(2), Descriptor(11)),
-                                   Sighting(ben->id, "room", t0 + absl::Seconds(3), Descriptor(12))});
+  auto ids = store_->AddSightings(
+      {with_thumb, Sighting(ann->id, "room", t0 + absl::Seconds(2), Descriptor(11)),
+       Sighting(ben->id, "room", t0 + absl::Seconds(3), Descriptor(12))});
   ASSERT_TRUE(ids.ok()) << ids.status();
   // Ben's sighting was Ann: a relabel the export must show.
-  AuditEntry relabel = MakeAudit(clock_, "teacher-1", "Relabel", SightingIdString((*ids)[2]),
-                                 absl::StrCat("from=", PersonIdString(ben->id),
-                                              " to=", PersonIdString(ann->id)));
+  AuditEntry relabel =
+      MakeAudit(clock_, "teacher-1", "Relabel", SightingIdString((*ids)[2]),
+                absl::StrCat("from=", PersonIdString(ben->id), " to=", PersonIdString(ann->id)));
   Store::RelabelOptions ro;
   ro.audit = &relabel;
   ASSERT_TRUE(store_->Relabel((*ids)[2], ann->id, ro).ok());
@@ -177,9 +177,9 @@ TEST_P(LifecycleTest, ExportPersonHoldsEverythingStoredAboutThePerson) {
   ASSERT_EQ(doc["sightings"].size(), 3u);
   std::vector<std::string> sighting_ids;
   for (const auto& s : doc["sightings"]) sighting_ids.push_back(s["sighting_id"]);
-  EXPECT_EQ(sighting_ids, (std::vector<std::string>{SightingIdString((*ids)[0]),
-                                                    SightingIdString((*ids)[1]),
-                                                    SightingIdString((*ids)[2])}));
+  EXPECT_EQ(sighting_ids,
+            (std::vector<std::string>{SightingIdString((*ids)[0]), SightingIdString((*ids)[1]),
+                                      SightingIdString((*ids)[2])}));
   const Json& first = doc["sightings"][0];
   EXPECT_EQ(first["activity_id"], started->id);
   EXPECT_EQ(first["descriptor"].get<std::vector<float>>(), Descriptor(10));
@@ -261,20 +261,21 @@ TEST_P(LifecycleTest, PurgeClassroomRemovesEverythingOfItAndNothingElse) {
     a.start = t0;
     auto started = store_->StartActivity(a);
     ASSERT_TRUE(started.ok()) << started.status();
-    SightingRecord unknown = Sighting(std::nullopt, room, t0 + absl::Seconds(2), Descriptor(3),
-                                      started->id);
+    SightingRecord unknown =
+        Sighting(std::nullopt, room, t0 + absl::Seconds(2), Descriptor(3), started->id);
     unknown.keep_unknown_descriptor = true;
-    ASSERT_TRUE(store_
-                    ->AddSightings({Sighting(p->id, room, t0 + absl::Seconds(1), Descriptor(2),
-                                             started->id),
-                                    unknown})
-                    .ok());
+    ASSERT_TRUE(
+        store_
+            ->AddSightings(
+                {Sighting(p->id, room, t0 + absl::Seconds(1), Descriptor(2), started->id), unknown})
+            .ok());
   }
   auto before = [&](const std::string& table, const std::string& room) {
     return Raw(absl::StrCat("SELECT COUNT(*) FROM ", table, " WHERE classroom = '", room, "'"));
   };
-  const std::vector<std::string> tables = {"people",       "sightings",         "activities",
-                                           "unknown_faces", "sighting_presence", "enrolment_versions"};
+  const std::vector<std::string> tables = {
+      "people",        "sightings",         "activities",
+      "unknown_faces", "sighting_presence", "enrolment_versions"};
   for (const auto& t : tables) ASSERT_GT(before(t, "gone"), 0) << t;  // the check can fail
   std::map<std::string, int64_t> kept_before;
   for (const auto& t : tables) kept_before[t] = before(t, "kept");
@@ -394,8 +395,8 @@ TEST_P(LifecycleTest, RelabelToUnknownDropsTheDescriptorUnlessUnknownFacesAreKep
       {Sighting(ann->id, "room", t, Descriptor(2)), Sighting(ann->id, "room", t, Descriptor(3))});
   ASSERT_TRUE(ids.ok());
   auto with_feature = [&](int64_t id) {
-    return Raw(absl::StrCat("SELECT COUNT(*) FROM sightings WHERE feature IS NOT NULL AND id = ",
-                            id));
+    return Raw(
+        absl::StrCat("SELECT COUNT(*) FROM sightings WHERE feature IS NOT NULL AND id = ", id));
   };
   ASSERT_EQ(with_feature((*ids)[0]), 1);
   ASSERT_TRUE(store_->Relabel((*ids)[0], std::nullopt).ok());
@@ -494,9 +495,9 @@ class LeftBehindTest : public ::testing::Test {
     ASSERT_TRUE(s.ok()) << s.status();
     store_ = *std::move(s);
     // Someone else in another classroom, so the file is not empty after.
-    ASSERT_TRUE(store_->AddPerson("other", "Someone", "adult", "deep", {Descriptor(90)},
-                                  clock_.Now())
-                    .ok());
+    ASSERT_TRUE(
+        store_->AddPerson("other", "Someone", "adult", "deep", {Descriptor(90)}, clock_.Now())
+            .ok());
     auto p = store_->AddPerson("room", kName, "toddler", "deep", {Descriptor(1)}, clock_.Now());
     ASSERT_TRUE(p.ok()) << p.status();
     person_ = p->id;
@@ -639,8 +640,8 @@ class AdminServiceTest : public ::testing::Test {
     auto s = RubidServer::Start(c, *std::move(models), &clock_);
     ASSERT_TRUE(s.ok()) << s.status();
     server_ = *std::move(s);
-    admin_ = v1::Admin::NewStub(grpc::CreateChannel(
-        "127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials()));
+    admin_ = v1::Admin::NewStub(grpc::CreateChannel("127.0.0.1:" + std::to_string(server_->port()),
+                                                    grpc::InsecureChannelCredentials()));
   }
   void TearDown() override {
     server_.reset();
@@ -721,7 +722,8 @@ TEST_F(AdminServiceTest, TheScheduledPurgeRunsAsRetention) {
                                  Sighting(ann->id, "room", clock_.Now(), Descriptor(3))})
                   .ok());
   const absl::Time deadline = absl::Now() + absl::Seconds(10);
-  while (*store.CountSightings() > 1 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(50));
+  while (*store.CountSightings() > 1 && absl::Now() < deadline)
+    absl::SleepFor(absl::Milliseconds(50));
   EXPECT_EQ(*store.CountSightings(), 1);
   auto audit = store.ListAudit(absl::InfinitePast(), 0, 10);
   ASSERT_TRUE(audit.ok());
