@@ -58,3 +58,11 @@ target_link_libraries(rubi_loadgen PUBLIC rubi_client rubi_proto nlohmann_json::
   PRIVATE yaml-cpp ${OpenCV_LIBS})
 add_executable(rubi-loadgen loadgen_main.cc)
 target_link_libraries(rubi-loadgen PRIVATE rubi_loadgen CLI11::CLI11)
+
+# rubi-bench-fairness: a small-frame client's p99 alone vs while another client floods big frames
+# (loadtest/fairness.h, shared with tests/server/frame_scheduling_test.cc).
+add_executable(rubi-bench-fairness bench_fairness.cc)
+target_include_directories(rubi-bench-fairness PRIVATE ${PROJECT_SOURCE_DIR})
+target_include_directories(rubi-bench-fairness SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(rubi-bench-fairness PRIVATE rubi_proto gRPC::grpc++ CLI11::CLI11
+  ${OpenCV_LIBS} Threads::Threads)

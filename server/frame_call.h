@@ -33,16 +33,17 @@ struct FrameCall {
   // CANCELLED or DEADLINE_EXCEEDED saying what was skipped (`stage`: "it
   // was not analysed", "its sightings were not stored").
   absl::Status StillWanted(absl::Time answer_by, std::string_view stage) const {
-    if (cancelled && cancelled()) {
-      return absl::CancelledError(
-          absl::StrFormat("the call was cancelled by the client; %s", stage));
-    }
+    // First: gRPC also marks a call cancelled once its deadline passed.
     if (answer_by >= deadline) {
       return absl::DeadlineExceededError(absl::StrFormat(
           "the call's deadline (%.0f ms after rubid received the frame) passed or would pass "
           "before the answer; %s. Give frames a longer deadline, send smaller frames, or add "
           "replicas if rubid is overloaded",
           absl::ToDoubleMilliseconds(deadline - received), stage));
+    }
+    if (cancelled && cancelled()) {
+      return absl::CancelledError(
+          absl::StrFormat("the call was cancelled by the client; %s", stage));
     }
     return absl::OkStatus();
   }
