@@ -9,7 +9,8 @@ log_level: info                # trace | debug | info | warn | error | critical 
 models:
   - /var/lib/rubi/models/sim-toys
 episodes:
-  idle_timeout_seconds: 60     # unary episodes untouched this long are dropped
+  idle_timeout_seconds: 60     # unary episodes untouched this long are dropped; a StreamEpisode
+                               # stream with no message this long ends DEADLINE_EXCEEDED
   capacity: 10000              # open episodes; more -> RESOURCE_EXHAUSTED
   default_max_steps: 6         # when StartEpisode leaves max_steps at 0
   tombstones: 100000           # closed ids remembered for precise NOT_FOUND messages
@@ -49,3 +50,8 @@ tls:
   cert_file: /etc/rubi/server.crt
   key_file: /etc/rubi/server.key  # mode 0600 (rubid warns otherwise)
   # client_ca_file: /etc/rubi/ca.crt   # mutual TLS: clients need a certificate from this CA
+limits:                        # docs/configuration.md, "Limits"
+  frame_queue: 64              # frames waiting per replica; more -> RESOURCE_EXHAUSTED (overloaded)
+  streams_per_client: 100      # concurrent streams per credential (or connection); 0: no cap
+  episodes_per_client: 1000    # open episodes per credential (or connection); 0: no cap
+  frame_stream_idle_seconds: 300  # a StreamFrames stream with no frame this long is ended
