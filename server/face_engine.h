@@ -30,6 +30,15 @@
 // the last ones seen and rebuilds the cached classrooms whose version moved. Rebuilds are
 // serialised (rebuild_mu_) so an older snapshot never replaces a newer one.
 //
+// Limits (server/limits.h) come first in every call, before the face models
+// are asked for: CheckRequestLimits on the whole request (ids kMaxIdBytes,
+// names kMaxNameBytes, at most kMaxEnrollImages images), INVALID_ARGUMENT
+// naming the field; ListPeople answers at most kMaxListedPeople people
+// (RESOURCE_EXHAUSTED). Images are decoded with their EXIF orientation
+// applied (server/image_decode.h); the orientation used is returned in
+// FrameAnalysis.exif_orientation and Person.exif_orientations. Client
+// values in log lines go through LogSafe.
+//
 // Without a pipeline (faces disabled, or weights missing under
 // faces.enabled: auto) the face calls answer FAILED_PRECONDITION with
 // unavailable_reason. Names never appear in logs. Thread-safe.

@@ -173,9 +173,8 @@ absl::Status FaceEngine::LabelCluster(const Caller& caller, const v1::LabelClust
     if (req.new_person().name().empty()) {
       return absl::InvalidArgumentError("new_person.name is required");
     }
-    if (req.new_person().name().size() > 200) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "new_person.name is %d bytes long; the limit is 200", req.new_person().name().size()));
+    if (absl::Status s = CheckName(req.new_person().name(), "new_person.name"); !s.ok()) {
+      return s;
     }
     auto role = engine_internal::RoleName(req.new_person().role());
     if (!role.ok()) {

@@ -55,11 +55,12 @@ std::string FieldPath(const std::string& parent, const Message& message, const F
   return parent.empty() ? std::string(f.name()) : absl::StrCat(parent, ".", f.name());
 }
 
-absl::Status CheckString(const std::string& value, const FieldDescriptor& f,
-                         const std::string& path) {
+// `path` is only built for a refusal (the common case allocates nothing).
+template <typename Path>
+absl::Status CheckString(const std::string& value, const FieldDescriptor& f, Path path) {
   auto limit = FieldLimit(f, /*count=*/false);
-  if (!limit) return absl::OkStatus();
-  return CheckLength(value, path, static_cast<size_t>(*limit));
+  if (!limit || value.size() <= static_cast<size_t>(*limit)) return absl::OkStatus();
+  return CheckLength(value, path(), static_cast<size_t>(*limit));
 }
 
 absl::Status Check(const Message& message, const std::string& parent, int depth) {
@@ -72,28 +73,27 @@ absl::Status Check(const Message& message, const std::string& parent, int depth)
   r->ListFields(message, &fields);
   std::string scratch;
   for (const FieldDescriptor* f : fields) {
-    const std::string path = FieldPath(parent, message, *f);
+    const auto path = [&] { return FieldPath(parent, message, *f); };
     if (f->is_repeated()) {
       const int n = r->FieldSize(message, f);
       const CountLimit* own = nullptr;
       if (auto it = CountFields().find(f->full_name()); it != CountFields().end()) {
         own = &it->second;
       }
-      if (absl::Status s =
-              CheckCount(n, path, own ? own->limit : kMaxRepeatedDefault, own ? own->hint : "");
-          !s.ok()) {
-        return s;
-      }
+      const int64_t limit = own ? own->limit : kMaxRepeatedDefault;
+      if (n > limit) return CheckCount(n, path(), limit, own ? own->hint : "");
       if (f->cpp_type() == FieldDescriptor::CPPTYPE_STRING) {
         for (int i = 0; i < n; ++i) {
           const std::string& v = r->GetRepeatedStringReference(message, f, i, &scratch);
-          if (absl::Status s = CheckString(v, *f, absl::StrCat(path, "[", i, "]")); !s.ok()) {
+          if (absl::Status s =
+                  CheckString(v, *f, [&] { return absl::StrCat(path(), "[", i, "]"); });
+              !s.ok()) {
             return s;
           }
         }
       } else if (f->cpp_type() == FieldDescriptor::CPPTYPE_MESSAGE) {
         for (int i = 0; i < n; ++i) {
-          const std::string element = f->is_map() ? path : absl::StrCat(path, "[", i, "]");
+          const std::string element = f->is_map() ? path() : absl::StrCat(path(), "[", i, "]");
           if (absl::Status s = Check(r->GetRepeatedMessage(message, f, i), element, depth + 1);
               !s.ok()) {
             return s;
@@ -108,7 +108,7 @@ absl::Status Check(const Message& message, const std::string& parent, int depth)
         return s;
       }
     } else if (f->cpp_type() == FieldDescriptor::CPPTYPE_MESSAGE) {
-      if (absl::Status s = Check(r->GetMessage(message, f), path, depth + 1); !s.ok()) return s;
+      if (absl::Status s = Check(r->GetMessage(message, f), path(), depth + 1); !s.ok()) return s;
     }
   }
   return absl::OkStatus();

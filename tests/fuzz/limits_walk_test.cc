@@ -47,6 +47,7 @@
 #include "grpcpp/generic/generic_stub.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
+#include "rubi/v1/active_recognition.pb.h"
 #include "rubi/v1/analytics.grpc.pb.h"
 #include "rubi/v1/classroom.grpc.pb.h"
 #include "server/limits.h"
@@ -738,6 +739,25 @@ TEST_F(LimitsWalk, RubiGramIsCapped) {
   ASSERT_TRUE(s.ok()) << s.error_message();
   EXPECT_EQ(resp.nodes_size(), 0);
   EXPECT_EQ(resp.total_intervals(), 1u);
+}
+
+// The check runs on every request, Observe included (tens of thousands per
+// second): one ObserveRequest with a 136-label belief costs microseconds.
+TEST(RequestLimitsCost, ObserveRequestIsCheapToCheck) {
+  v1::ObserveRequest req;
+  req.set_episode_id(std::string(32, 'a'));
+  req.set_wrist_angle(0.5);
+  for (int i = 0; i < 136; ++i) req.mutable_belief()->add_probabilities(1.0f / 136);
+  constexpr int kCalls = 200000;
+  const auto t0 = std::chrono::steady_clock::now();
+  int refused = 0;
+  for (int i = 0; i < kCalls; ++i) refused += !server::CheckRequestLimits(req).ok();
+  const double ns =
+      std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - t0).count() /
+      kCalls;
+  EXPECT_EQ(refused, 0);
+  std::printf("CheckRequestLimits(ObserveRequest, 136 labels): %.0f ns per call\n", ns);
+  EXPECT_LT(ns, 20000.0);
 }
 
 }  // namespace
