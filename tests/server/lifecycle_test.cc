@@ -24,6 +24,7 @@
 #include "rubi/v1/admin.grpc.pb.h"
 #include "rubi/v1/people.grpc.pb.h"
 #include "server/clock.h"
+#include "server/config.h"
 #include "server/credential.h"
 #include "server/face_engine.h"
 #include "server/lifecycle_engine.h"
@@ -618,6 +619,33 @@ TEST(StoreDirectoryTest, ANewStoreDirectoryIsOwnerOnly) {
             std::filesystem::perms::owner_read | std::filesystem::perms::owner_write);
   std::error_code ec;
   std::filesystem::remove_all(dir, ec);
+}
+
+TEST(RetentionConfigTest, KeysParseValidateAndTheOldNameMustAgree) {
+  auto c = ParseConfigYaml(
+      "retention:\n  sightings_days: 0\n  thumbnail_days: 7\n  unknown_descriptor_days: 3\n"
+      "  purge_interval_seconds: 60\n",
+      "test.yaml");
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->retention_sightings_days, 0);
+  EXPECT_EQ(c->retention_thumbnail_days, 7);
+  EXPECT_EQ(c->unknown_retention_days, 3);
+  EXPECT_EQ(c->retention_purge_interval_seconds, 60);
+  EXPECT_TRUE(ValidateConfig(*c).ok());
+  EXPECT_EQ(Config().retention_sightings_days, 365);
+  auto both = ParseConfigYaml(
+      "faces:\n  unknown_retention_days: 14\nretention:\n  unknown_descriptor_days: 3\n",
+      "test.yaml");
+  EXPECT_EQ(both.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(both.status().message(), HasSubstr("are one setting"));
+  EXPECT_EQ(ParseConfigYaml("retention:\n  sightings_dayz: 1\n", "t").status().code(),
+            absl::StatusCode::kInvalidArgument);
+  Config bad;
+  bad.retention_sightings_days = -1;
+  EXPECT_THAT(ValidateConfig(bad).message(), HasSubstr("retention.sightings_days"));
+  bad = Config();
+  bad.retention_purge_interval_seconds = 0;
+  EXPECT_THAT(ValidateConfig(bad).message(), HasSubstr("retention.purge_interval_seconds"));
 }
 
 // ---- rubi.v1.Admin end to end ----
