@@ -32,7 +32,8 @@ services:
       - ${RUBI_SECRETS:-.}/tls:/etc/rubi/tls:ro
       - ${RUBI_SECRETS:-.}/pg-password:/etc/rubi/pg-password:ro
     depends_on:
-      - postgres
+      postgres:
+        condition: service_healthy
     stop_grace_period: 10s
   postgres:
     build:

@@ -132,14 +132,17 @@ class Dockerd:
 
 
 def wait_health(port, ca, seconds=60):
+    """Polls health; `port` is a number or a callable (a restarted container gets a new port)."""
     deadline = time.monotonic() + seconds
-    last = None
+    last, p = None, None
     while time.monotonic() < deadline:
-        last = run([RUBICTL, "--target", "127.0.0.1:%d" % port, "--tls-ca", ca, "--timeout", "2", "health"])
-        if last.returncode == 0 and "SERVING" in last.stdout:
-            return True, last.stdout.strip()
+        p = port() if callable(port) else port
+        if p:
+            last = run([RUBICTL, "--target", "127.0.0.1:%d" % p, "--tls-ca", ca, "--timeout", "2", "health"])
+            if last.returncode == 0 and "SERVING" in last.stdout:
+                return True, "127.0.0.1:%d %s" % (p, last.stdout.strip())
         time.sleep(1)
-    return False, (last.stdout + last.stderr).strip() if last else "no attempt"
+    return False, (last.stdout + last.stderr).strip() if last else "no published port"
 
 
 def published_port(name, container_port):
@@ -293,11 +296,11 @@ def test_compose(tmp):
         if not check(r.returncode == 0, "docker-compose up (rubid, PostgreSQL, Prometheus)"):
             print(r.stdout[-2000:] + r.stderr[-2000:])
             return
-        ports = run(compose + ["port", "rubid", "50051"]).stdout.strip()
-        pport = run(compose + ["port", "prometheus", "9090"]).stdout.strip()
-        port = int(ports.rsplit(":", 1)[1]) if ":" in ports else None
-        prom = int(pport.rsplit(":", 1)[1]) if ":" in pport else None
-        ok, out = wait_health(port, ca, 90) if port else (False, "no port")
+        def service_port(service, port):
+            out = run(compose + ["port", service, str(port)]).stdout.strip()
+            return int(out.rsplit(":", 1)[1]) if ":" in out else None
+
+        ok, out = wait_health(lambda: service_port("rubid", 50051), ca, 90)
         check(ok, "compose: rubictl health through the published port: %s" % out)
         logs = run(compose + ["logs", "--no-color", "rubid"]).stdout
         check("store postgres" in logs or "postgres (" in logs, "compose: rubid uses the PostgreSQL store")
@@ -305,14 +308,15 @@ def test_compose(tmp):
             print(logs[-3000:])
         up, series = None, []
         deadline = time.monotonic() + 90
-        while prom and time.monotonic() < deadline:
+        while time.monotonic() < deadline:
+            prom = service_port("prometheus", 9090)
             try:
                 res = prom_query(prom, 'up{job="rubid"}')
                 up = res[0]["value"][1] if res else None
                 series = prom_query(prom, 'count by (__name__) ({__name__=~"rubi_.+", job="rubid"})')
                 if up == "1" and series:
                     break
-            except (OSError, ValueError, KeyError):
+            except (OSError, ValueError, KeyError, TypeError):
                 pass
             time.sleep(2)
         check(up == "1", "Prometheus: up{job=\"rubid\"} = %s" % up)
@@ -320,6 +324,29 @@ def test_compose(tmp):
         check(len(names) > 0, "Prometheus has %d rubi_ series scraped from rubid (%s ...)" % (len(names), ", ".join(names[:3])))
     finally:
         run(compose + ["down", "-v", "--timeout", "10"], timeout=180)
+
+
+def test_compose_missing_secret(tmp):
+    """compose with a secrets folder lacking pg-password: PostgreSQL exits naming the file."""
+    sec = os.path.join(tmp, "compose-missing")
+    os.makedirs(sec)
+    compose = ["docker-compose", "-f", os.path.join(REPO, "deploy", "docker", "compose.yaml"),
+               "-p", "rubitestbad"]
+    env.update({"RUBI_SECRETS": sec})
+    try:
+        run(compose + ["up", "-d", "--no-build", "postgres"], timeout=120)
+        logs, state = "", ""
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            logs = run(compose + ["logs", "--no-color", "postgres"]).stdout
+            if "cannot read the password file" in logs:
+                break
+            time.sleep(1)
+        line = next((l for l in logs.splitlines() if "cannot read" in l), logs.strip()[-200:])
+        check("/run/secrets/pg-password" in line,
+              "compose without pg-password: PostgreSQL exits naming it: %s" % line.strip())
+    finally:
+        run(compose + ["down", "-v", "--timeout", "5"], timeout=120)
 
 
 def main():
@@ -342,6 +369,7 @@ def main():
                 timed(".deb in debian:12", lambda: test_deb_in_fresh_debian(tmp))
                 if os.environ.get("RUBI_SKIP_COMPOSE") != "1":
                     timed("compose", lambda: test_compose(tmp))
+                    timed("compose, missing secret", lambda: test_compose_missing_secret(tmp))
         finally:
             d.stop()
             shutil.rmtree(os.path.join(tmp, "dockerd"), ignore_errors=True)

@@ -12,4 +12,6 @@ ENV PGDATA=/var/lib/rubi-postgres/data POSTGRES_PASSWORD_FILE=/run/secrets/pg-pa
 USER postgres
 VOLUME ["/var/lib/rubi-postgres"]
 EXPOSE 5432
+# healthy once it accepts connections (compose starts rubid after that)
+HEALTHCHECK --interval=2s --timeout=3s --retries=60 CMD ["/usr/lib/postgresql/15/bin/pg_isready", "-q", "-h", "127.0.0.1", "-p", "5432"]
 ENTRYPOINT ["/usr/local/bin/rubi-postgres"]
