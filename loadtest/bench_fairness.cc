@@ -59,10 +59,11 @@ int main(int argc, char** argv) {
   o.big_image.assign(std::istreambuf_iterator<char>(in), {});
   o.small_image.assign(jpeg.begin(), jpeg.end());
 
-  std::printf("small frame %dx%d (%zu bytes), big frame %dx%d (%zu bytes); %d samples x %d rounds, "
-              "flood %d in flight\n",
-              small.cols, small.rows, o.small_image.size(), big.cols, big.rows,
-              o.big_image.size(), o.samples, o.rounds, o.flood_calls);
+  std::printf(
+      "small frame %dx%d (%zu bytes), big frame %dx%d (%zu bytes); %d samples x %d rounds, "
+      "flood %d in flight\n",
+      small.cols, small.rows, o.small_image.size(), big.cols, big.rows, o.big_image.size(),
+      o.samples, o.rounds, o.flood_calls);
   rubi::loadgen::FairnessResult r = rubi::loadgen::MeasureFairness(o);
   std::printf("robot p50 solo %.1f ms, flooded %.1f ms\n", r.solo_p50_ms, r.flooded_p50_ms);
   std::printf("robot p99 solo %.1f ms, flooded %.1f ms, ratio %.2f (goal <= 2)\n", r.solo_p99_ms,

@@ -31,7 +31,7 @@ struct FairnessOptions {
   int samples = 40;  // robot frames per phase and round
   int rounds = 2;
   int flood_calls = 4;
-  std::chrono::milliseconds gap{20};           // between the robot's frames
+  std::chrono::milliseconds gap{20};            // between the robot's frames
   std::chrono::milliseconds flood_warmup{300};  // flood running before the robot measures
   std::chrono::seconds call_timeout{30};
 };

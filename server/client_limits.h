@@ -52,11 +52,11 @@ class StreamLimits {
     absl::MutexLock lock(&mu_);
     int64_t& n = open_[key];
     if (per_client_ > 0 && n >= per_client_) {
-      return absl::ResourceExhaustedError(absl::StrFormat(
-          "%s already holds %d open streams, the most one client may hold "
-          "(limits.streams_per_client); close streams it no longer uses, or raise "
-          "limits.streams_per_client (--streams-per-client)",
-          key, n));
+      return absl::ResourceExhaustedError(
+          absl::StrFormat("%s already holds %d open streams, the most one client may hold "
+                          "(limits.streams_per_client); close streams it no longer uses, or raise "
+                          "limits.streams_per_client (--streams-per-client)",
+                          key, n));
     }
     ++n;
     return absl::OkStatus();

@@ -55,7 +55,7 @@ enum class Access { kUnary, kStream };
 struct EpisodeStoreOptions {
   absl::Duration idle_timeout = absl::Seconds(60);
   size_t capacity = 10000;
-  size_t per_owner = 0;  // limits.episodes_per_client; 0: no cap
+  size_t per_owner = 0;        // limits.episodes_per_client; 0: no cap
   size_t tombstones = 100000;  // ~100 bytes each
   int shards = 16;
 };

@@ -36,8 +36,7 @@ namespace rubi::server {
 template <typename T>
 class FairQueue {
  public:
-  FairQueue(int workers, absl::Duration recent)
-      : workers_(std::max(1, workers)), recent_(recent) {}
+  FairQueue(int workers, absl::Duration recent) : workers_(std::max(1, workers)), recent_(recent) {}
 
   void Push(const std::string& client, T item) {
     Client& c = clients_[client];

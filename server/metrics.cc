@@ -193,8 +193,9 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()) {
   for (int i = 0; i < kNumPurged; ++i) purged_[i] = &purged.Add({{"what", kPurgedKinds[i]}});
   frames_shed_ = &prometheus::BuildCounter()
                       .Name("rubi_frames_shed_total")
-                      .Help("Frames refused RESOURCE_EXHAUSTED because limits.frame_queue frames "
-                            "were waiting (the replica is overloaded)")
+                      .Help(
+                          "Frames refused RESOURCE_EXHAUSTED because limits.frame_queue frames "
+                          "were waiting (the replica is overloaded)")
                       .Register(*registry_)
                       .Add({});
   frame_queue_depth_ = &prometheus::BuildGauge()

@@ -308,8 +308,7 @@ void RubidServer::ReaperLoop() {
   if (config_.frame_stream_idle_seconds > 0) {
     shortest = std::min(shortest, absl::Seconds(config_.frame_stream_idle_seconds));
   }
-  const absl::Duration every =
-      std::clamp(shortest / 4, absl::Milliseconds(10), absl::Seconds(1));
+  const absl::Duration every = std::clamp(shortest / 4, absl::Milliseconds(10), absl::Seconds(1));
   while (!stop_reaper_.WaitForNotificationWithTimeout(every)) {
     size_t expired = store_->Sweep();
     if (expired > 0) spdlog::debug("expired {} idle episode(s)", expired);

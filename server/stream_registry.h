@@ -15,9 +15,8 @@
 
 #include <atomic>
 #include <cstddef>
-#include <vector>
-
 #include <string>
+#include <vector>
 
 #include "absl/container/flat_hash_set.h"
 #include "absl/status/statusor.h"

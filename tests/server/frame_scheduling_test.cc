@@ -58,9 +58,7 @@ class FrameSchedulingTest : public SharedFaceServerTest {
     EXPECT_TRUE(n.ok()) << n.status();
     return n.ok() ? *n : -1;
   }
-  double FramesFinished() {
-    return SumSeries(server_->metrics().Scrape(), "rubi_frames_total");
-  }
+  double FramesFinished() { return SumSeries(server_->metrics().Scrape(), "rubi_frames_total"); }
   // Waits until `n` more frames than `before` finished on the server.
   void AwaitFrames(double before, int n) {
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
@@ -119,8 +117,8 @@ TEST_F(FrameSchedulingTest, FramesPastTheirDeadlineAreNotStored) {
     senders.emplace_back([&, i] {
       grpc::ClientContext ctx;
       ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(200));
-      status[i] = stub->AnalyzeFrame(&ctx, MakeFrame(Encoded(big_), "deadline-room", i),
-                                     &answers[i]);
+      status[i] =
+          stub->AnalyzeFrame(&ctx, MakeFrame(Encoded(big_), "deadline-room", i), &answers[i]);
     });
     std::this_thread::sleep_for(std::chrono::milliseconds(25));
   }
@@ -174,8 +172,7 @@ TEST_F(FrameSchedulingTest, CancelledFramesAreNotAnalysedOrStored) {
           ctx.TryCancel();
         });
       }
-      status[i] = stub->AnalyzeFrame(&ctx, MakeFrame(Encoded(big_), "cancel-room", i),
-                                     &answers[i]);
+      status[i] = stub->AnalyzeFrame(&ctx, MakeFrame(Encoded(big_), "cancel-room", i), &answers[i]);
       if (canceller.joinable()) canceller.join();
     });
   }

@@ -30,9 +30,8 @@ TEST(FairQueueTest, RoundRobinAcrossClientsNotFifo) {
   q.Push("small", 100);
   q.Push("small", 101);
   // FIFO would hand out big:0..3 before small:100.
-  EXPECT_EQ(PopAll(q, kT0),
-            (std::vector<std::string>{"big:0", "small:100", "big:1", "small:101", "big:2",
-                                      "big:3"}));
+  EXPECT_EQ(PopAll(q, kT0), (std::vector<std::string>{"big:0", "small:100", "big:1", "small:101",
+                                                      "big:2", "big:3"}));
   EXPECT_TRUE(q.empty());
 }
 
