@@ -42,9 +42,12 @@ bool ClassroomKnownIn(pqxx::transaction_base& txn, const std::string& classroom,
   return r[0].as<bool>();
 }
 
-uint64_t CountActivitySightingsIn(pqxx::transaction_base& txn, const std::string& activity_id) {
-  return static_cast<uint64_t>(Int(txn.exec_params1(
-      "SELECT COUNT(*) FROM sightings WHERE activity_id = $1", pg::Str(activity_id))[0]));
+// Within the activity's classroom: a range of sightings_by_activity
+// (classroom, activity_id, ...).
+uint64_t CountActivitySightingsIn(pqxx::transaction_base& txn, const analytics::Activity& a) {
+  return static_cast<uint64_t>(Int(
+      txn.exec_params1("SELECT COUNT(*) FROM sightings WHERE classroom = $1 AND activity_id = $2",
+                       pg::Str(a.classroom), pg::Str(a.id))[0]));
 }
 
 }  // namespace
@@ -121,7 +124,7 @@ absl::StatusOr<ActivityRecord> PostgresStore::EndActivity(int64_t activity_id, a
                 txn.exec_params("UPDATE activities SET end_time = $2 WHERE id = $1", activity_id,
                                 absl::ToUnixMicros(end));
                 out.activity.end = end;
-                out.sightings = CountActivitySightingsIn(txn, out.activity.id);
+                out.sightings = CountActivitySightingsIn(txn, out.activity);
                 return out;
               });
 }
@@ -138,7 +141,8 @@ absl::StatusOr<std::vector<ActivityRecord>> PostgresStore::ListActivities(
         const std::string sql = absl::StrCat(
             "SELECT a.id, a.classroom, a.robot, a.name, a.kind, a.start_time, a.end_time",
             count_sightings
-                ? ", (SELECT COUNT(*) FROM sightings s WHERE s.activity_id = 'a_' || a.id)"
+                ? ", (SELECT COUNT(*) FROM sightings s WHERE s.classroom = a.classroom AND "
+                  "s.activity_id = 'a_' || a.id)"
                 : "",
             " FROM activities a WHERE a.classroom = $1 AND a.start_time < $3 AND "
             "(a.end_time IS NULL OR a.end_time > $2 OR (a.end_time = a.start_time AND "
