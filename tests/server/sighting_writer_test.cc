@@ -143,5 +143,58 @@ TEST(SightingWriterTest, AFailedCommitReachesEveryWaiterOfItsBatch) {
   EXPECT_EQ(calls, 2);
 }
 
+// A submission whose admit refuses right before the transaction completes
+// with that status and is not written; the others of its batch are.
+TEST(SightingWriterTest, AdmitRefusalSkipsTheRowsAndAnswersWithItsStatus) {
+  absl::Notification first_entered, release;
+  std::vector<size_t> rows_written;
+  SightingWriter writer([&](std::span<const std::vector<SightingRecord>* const> batch) {
+    if (rows_written.empty()) {
+      first_entered.Notify();
+      release.WaitForNotification();
+    }
+    std::vector<Ids> out;
+    size_t n = 0;
+    for (const auto* rows : batch) {
+      n += rows->size();
+      out.push_back(std::vector<int64_t>(rows->size(), 7));
+    }
+    rows_written.push_back(n);
+    return out;
+  });
+  absl::BlockingCounter answered(3);
+  writer.Submit({Row(1, "a_1", 0)}, [&](Ids) { answered.DecrementCount(); });
+  first_entered.WaitForNotification();
+  Ids refused = std::vector<int64_t>(), admitted = absl::UnknownError("not answered");
+  absl::Time asked_with = absl::InfinitePast();
+  writer.Submit(
+      {Row(1, "a_1", 1), Row(2, "a_1", 1)},
+      [&](Ids ids) {
+        refused = std::move(ids);
+        answered.DecrementCount();
+      },
+      [&](absl::Time answer_by) {
+        asked_with = answer_by;
+        return absl::DeadlineExceededError("too late");
+      });
+  writer.Submit(
+      {Row(3, "a_1", 2)},
+      [&](Ids ids) {
+        admitted = std::move(ids);
+        answered.DecrementCount();
+      },
+      [](absl::Time) { return absl::OkStatus(); });
+  const absl::Time before_release = absl::Now();
+  release.Notify();
+  answered.Wait();
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kDeadlineExceeded);
+  EXPECT_THAT(refused.status().message(), HasSubstr("too late"));
+  EXPECT_GE(asked_with, before_release) << "admit is asked right before the transaction";
+  ASSERT_TRUE(admitted.ok()) << admitted.status();
+  EXPECT_THAT(*admitted, ElementsAre(7));
+  EXPECT_THAT(rows_written, ElementsAre(1u, 1u)) << "the refused submission's 2 rows were written";
+}
+
 }  // namespace
 }  // namespace rubi::server
