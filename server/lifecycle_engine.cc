@@ -9,6 +9,7 @@
 #include "absl/strings/str_format.h"
 #include "nlohmann/json.hpp"
 #include "server/proto_time.h"
+#include "server/request_limits.h"
 #include "spdlog/spdlog.h"
 
 namespace rubi::server {
@@ -171,14 +172,17 @@ absl::StatusOr<PurgeCounts> LifecycleEngine::RunRetention(std::string_view actor
   return counts;
 }
 
-absl::Status LifecycleEngine::PurgeExpired(const Caller& caller, const v1::PurgeExpiredRequest&,
+absl::Status LifecycleEngine::PurgeExpired(const Caller& caller,
+                                           const v1::PurgeExpiredRequest& req,
                                            v1::PurgeResponse* out) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   return RunRetention(caller.name(), false, out).status();
 }
 
 absl::Status LifecycleEngine::PurgeClassroom(const Caller& caller,
                                              const v1::PurgeClassroomRequest& req,
                                              v1::PurgeResponse* out) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   const std::string& classroom = req.classroom_id();
   if (classroom.empty()) return absl::InvalidArgumentError("classroom_id is required");
   if (classroom.size() > kMaxClassroomIdBytes) {
@@ -205,6 +209,7 @@ absl::Status LifecycleEngine::PurgeClassroom(const Caller& caller,
 
 absl::Status LifecycleEngine::ExportPerson(const Caller& caller, const v1::ExportPersonRequest& req,
                                            v1::ExportPersonResponse* out) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   auto person_id = ParsePersonId(req.person_id(), "person_id");
   if (!person_id.ok()) return person_id.status();
   int64_t after = 0;
@@ -311,6 +316,7 @@ absl::Status LifecycleEngine::ExportPerson(const Caller& caller, const v1::Expor
 
 absl::Status LifecycleEngine::ListAuditLog(const Caller&, const v1::ListAuditLogRequest& req,
                                            v1::ListAuditLogResponse* out) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   const uint32_t limit = req.limit() == 0 ? kDefaultAuditLimit : req.limit();
   if (limit > kMaxAuditLimit) {
     return absl::InvalidArgumentError(absl::StrFormat(

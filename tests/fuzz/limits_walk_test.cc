@@ -70,7 +70,7 @@ constexpr int64_t kMaxHwmGrowthMiB = 512;
 constexpr int kMaxDepth = 5;
 const std::set<std::string> kLimitedServices = {"rubi.v1.ActiveRecognition", "rubi.v1.Perception",
                                                 "rubi.v1.People", "rubi.v1.Classroom",
-                                                "rubi.v1.Analytics"};
+                                                "rubi.v1.Analytics", "rubi.v1.Admin"};
 
 fs::path FaceApiDir() { return fs::path(RUBI_SOURCE_DIR) / "var/models/face-api"; }
 bool HaveFaceModels() {
@@ -439,10 +439,10 @@ TEST_F(LimitsWalk, EveryFieldOfEveryRequestByDescriptor) {
       }
     }
   }
-  // Every method of the five original services is walked (and any added since).
+  // Every method of the six services is walked (and any added since).
   for (const char* m : {"/rubi.v1.Classroom/StartActivity", "/rubi.v1.Analytics/CompareWithRatings",
                         "/rubi.v1.People/EnrollPerson", "/rubi.v1.Perception/StreamFrames",
-                        "/rubi.v1.ActiveRecognition/Observe"}) {
+                        "/rubi.v1.ActiveRecognition/Observe", "/rubi.v1.Admin/ExportPerson"}) {
     EXPECT_TRUE(methods.count(m)) << m;
   }
 
