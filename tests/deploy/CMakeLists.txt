@@ -14,4 +14,4 @@ set_tests_properties(deploy.deb_package PROPERTIES LABELS deploy TIMEOUT 300
 add_test(NAME deploy.containers COMMAND /usr/bin/python3
   ${CMAKE_CURRENT_SOURCE_DIR}/test_containers.py)
 set_tests_properties(deploy.containers PROPERTIES LABELS deploy TIMEOUT 1500
-  SKIP_RETURN_CODE 77 RUN_SERIAL TRUE ENVIRONMENT "${RUBI_DEPLOY_ENV}")
+  SKIP_RETURN_CODE 77 ENVIRONMENT "${RUBI_DEPLOY_ENV}")

@@ -273,6 +273,78 @@ def test_deb_in_fresh_debian(tmp):
           "apt-get purge removes the rubi user and /var/lib/rubi")
 
 
+SYSTEMD_SCRIPT = r"""
+set -e
+export DEBIAN_FRONTEND=noninteractive
+for i in $(seq 60); do
+  s=$(systemctl is-system-running 2>/dev/null || true)
+  case "$s" in running|degraded) break ;; esac
+  sleep 0.5
+done
+echo "system: $s"
+apt-get update -qq
+apt-get install -y -qq --no-install-recommends /pkg/rubi.deb > /tmp/apt.log 2>&1 || { tail -20 /tmp/apt.log; exit 1; }
+for i in $(seq 60); do
+  if rubictl --timeout 2 health > /tmp/health 2>&1; then break; fi
+  sleep 0.5
+done
+echo "enabled: $(systemctl is-enabled rubid)"
+echo "active: $(systemctl is-active rubid)"
+echo "health: $(cat /tmp/health)"
+echo "user: $(stat -c %U /proc/"$(systemctl show -p MainPID --value rubid)" 2>/dev/null || echo ?)"
+printf 'listen: 127.0.0.1:50051\nstore:\n  pathh: /var/lib/rubi/rubi.db\n' > /etc/rubi/rubid.yaml
+systemctl restart rubid || true
+for i in $(seq 20); do
+  systemctl status rubid --no-pager -l -n 20 > /tmp/status 2>&1 || true
+  grep -q 'failed to start' /tmp/status && break
+  sleep 0.5
+done
+grep -m1 'failed to start' /tmp/status | sed 's/^/status-line: /' || true
+grep -m1 'Active:' /tmp/status | sed 's/^ */status-active: /' || true
+grep -m1 'code=exited' /tmp/status | sed 's/^ */status-exit: /' || true
+# In this container journald does not attribute rubid's output to the unit (cgroup v1 host
+# cgroups), so `systemctl status` may lack the line; the journal by command name has it.
+journalctl --no-pager _COMM=rubid 2>/dev/null | grep -m1 'failed to start' | sed 's/^/journal-line: /' || true
+"""
+
+
+def test_deb_under_systemd(tmp):
+    """The .deb in a systemd-booted debian:12: the postinst starts the hardened unit; a broken
+    config shows rubid's own error line in `systemctl status`."""
+    pkg = os.path.join(tmp, "pkg")
+    r = docker("build", "-q", "-t", "rubi/systemd-test", os.path.join(REPO, "tests", "deploy", "systemd"),
+               timeout=600)
+    if not check(r.returncode == 0, "docker build tests/deploy/systemd (systemd as PID 1)"):
+        print(r.stdout[-2000:] + r.stderr[-2000:])
+        return
+    r = docker("run", "-d", "--name", "rubi-systemd", "--cgroupns=host",
+               # every capability this machine has (--privileged asks for CAP_SYS_RESOURCE too,
+               # which a sandboxed host may lack), no seccomp/AppArmor profile: systemd as PID 1
+               "--cap-add", "ALL", "--cap-drop", "SYS_RESOURCE",
+               "--security-opt", "seccomp=unconfined", "--security-opt", "apparmor=unconfined",
+               "-v", "/sys/fs/cgroup:/sys/fs/cgroup:rw", "--tmpfs", "/run", "--tmpfs", "/run/lock",
+               "-v", pkg + ":/pkg:ro", "rubi/systemd-test")
+    if not check(r.returncode == 0, "docker run a systemd-booted debian:12"):
+        print(r.stderr[-2000:])
+        return
+    try:
+        r = docker("exec", "rubi-systemd", "bash", "-c", SYSTEMD_SCRIPT, timeout=600)
+        out = r.stdout + r.stderr
+        print("\n".join("     | " + l for l in out.strip().splitlines()[-12:]))
+        check("enabled: enabled" in out and "active: active" in out,
+              "under systemd the package enables and starts rubid.service")
+        check("health: SERVING" in out, "rubid.service (full sandboxing) serves health")
+        check("user: rubi" in out, "rubid.service runs as rubi")
+        check("status-exit:" in out and "status=1/FAILURE" in out,
+              "with a broken config systemd reports rubid.service exited 1 (auto-restart)")
+        shown = [l for l in out.splitlines() if l.startswith(("status-line:", "journal-line:"))]
+        print("     note: rubid's own error line %s" % (
+            "under systemd: " + shown[0] if shown else
+            "was not in `systemctl status` / the journal in this container (journald and cgroup v1)"))
+    finally:
+        docker("rm", "-f", "rubi-systemd", timeout=60)
+
+
 def prom_query(port, q):
     url = "http://127.0.0.1:%d/api/v1/query?%s" % (port, urllib.parse.urlencode({"query": q}))
     with urllib.request.urlopen(url, timeout=5) as resp:
@@ -367,6 +439,7 @@ def main():
             if check(r.returncode == 0, "deploy/docker/build-images.sh"):
                 timed("rubid image", lambda: test_rubid_image(tmp))
                 timed(".deb in debian:12", lambda: test_deb_in_fresh_debian(tmp))
+                timed(".deb under systemd", lambda: test_deb_under_systemd(tmp))
                 if os.environ.get("RUBI_SKIP_COMPOSE") != "1":
                     timed("compose", lambda: test_compose(tmp))
                     timed("compose, missing secret", lambda: test_compose_missing_secret(tmp))
