@@ -8,7 +8,8 @@
 # new-server; server.key owned by the container's rubi user) and pg-password (one line; read by
 # PostgreSQL's first start and by rubid, never in a flag or the dsn). A missing one stops the
 # service that needs it with a message naming the file.
-# Robots and dashboards connect to <host>:50051 with --token-file and --tls-ca ca.crt;
+# Robots connect to <host>:50051 with --token-file and --tls-ca ca.crt; rubi-dashboard
+# connects with --tls-ca ca.crt and forwards each signed-in teacher's own token;
 # Prometheus answers on 127.0.0.1:9090.
 services:
   rubid:

@@ -274,7 +274,7 @@ groups:
           description: >-
             rubid on {{ $labels.instance }} has refused more than one call in five seconds
             for 10 minutes because of credentials (reason {{ $labels.reason }}). missing: a
-            client sends no token (robot or dashboard started without --token-file);
+            client sends no token (a robot started without --token-file);
             unknown_token: a token that is not in auth.credentials_file (revoked, or the file
             was replaced); role: a robot or teacher calling what its role may not. rubid's
             log names the credential. Steady unknown_token from an unknown address may be
