@@ -355,7 +355,8 @@ int CmdCredentialNew(const std::string& name, const std::string& role_name,
   }
   auto role = rubi::server::ParseRole(role_name);
   if (!role.ok()) return Fail(role.status());
-  for (const auto& [ids, flag] : {std::pair{&classrooms, "--classroom"}, std::pair{&robots, "--robot"}}) {
+  for (const auto& [ids, flag] :
+       {std::pair{&classrooms, "--classroom"}, std::pair{&robots, "--robot"}}) {
     for (const std::string& id : *ids) {
       if (!ValidCredentialName(id)) {
         return Fail(absl::InvalidArgumentError(absl::StrFormat(
@@ -392,11 +393,9 @@ int CmdCredentialNew(const std::string& name, const std::string& role_name,
       return Fail(absl::UnavailableError(absl::StrCat("cannot write --out-token ", out_token)));
     }
   }
-  std::printf(
-      "%s",
-      rubi::server::CredentialEntryYaml(name, *role, rubi::server::HashToken(*token), classrooms,
-                                        robots)
-          .c_str());
+  std::printf("%s", rubi::server::CredentialEntryYaml(name, *role, rubi::server::HashToken(*token),
+                                                      classrooms, robots)
+                        .c_str());
   if (out_token.empty()) {
     std::fprintf(stderr, "token (give it to the client; it is not stored anywhere):\n%s\n",
                  token->c_str());
@@ -511,7 +510,8 @@ int main(int argc, char** argv) {
   CLI::App* admin_cmd = rubi::client::AddAdminCommand(app, &admin_args);
 
   CLI11_PARSE(app, argc, argv);
-  if (cred_new->parsed()) return CmdCredentialNew(cred_name, cred_role, cred_out, cred_classrooms, cred_robots);
+  if (cred_new->parsed())
+    return CmdCredentialNew(cred_name, cred_role, cred_out, cred_classrooms, cred_robots);
   if (tls_args.new_ca->parsed() || tls_args.new_server->parsed() || tls_args.new_client->parsed()) {
     return rubi::client::CmdTls(tls_args);
   }

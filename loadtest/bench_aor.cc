@@ -393,8 +393,8 @@ int main(int argc, char** argv) {
       rubid, {"--listen", "127.0.0.1:0", "--port-file", port_file, "--metrics-listen", "",
               "--model-dir", model_dir, "--max-episodes", std::to_string(idle_episodes + 10000),
               // The idle episodes come from a few connections: no per-client cap.
-              "--episodes-per-client", "0", "--streams-per-client", "0",
-              "--idle-timeout", "3600", "--log-level", "warn"});
+              "--episodes-per-client", "0", "--streams-per-client", "0", "--idle-timeout", "3600",
+              "--log-level", "warn"});
   const std::string rubid_port = WaitForPortFile(port_file, pid, "rubid");
   if (rubid_port.empty()) {
     kill(pid, SIGTERM);

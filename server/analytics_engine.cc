@@ -85,7 +85,8 @@ absl::StatusOr<std::vector<an::TrialCounts>> AnalyticsEngine::Counts(const std::
   return out;
 }
 
-absl::Status AnalyticsEngine::GetRubiGram(const Caller& caller, const v1::GetRubiGramRequest& req, v1::RubiGram* resp) {
+absl::Status AnalyticsEngine::GetRubiGram(const Caller& caller, const v1::GetRubiGramRequest& req,
+                                          v1::RubiGram* resp) {
   if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   if (absl::Status s = caller.CheckClassroom(req.classroom_id()); !s.ok()) return s;
   auto range = ToRange(req.range());
@@ -129,9 +130,9 @@ absl::Status AnalyticsEngine::GetRubiGram(const Caller& caller, const v1::GetRub
                                                                         : an::Weighting::kIntervals;
   options.min_support = req.min_support();
   const an::RubiGram g = an::ComputeRubiGram(*table, options);
-  if (absl::Status s = CheckListed(static_cast<int64_t>(g.nodes.size()), "people (RubiGram nodes)",
-                                   kMaxRubiGramNodes,
-                                   "raise min_support or narrow range and ask again");
+  if (absl::Status s =
+          CheckListed(static_cast<int64_t>(g.nodes.size()), "people (RubiGram nodes)",
+                      kMaxRubiGramNodes, "raise min_support or narrow range and ask again");
       !s.ok()) {
     return s;
   }
@@ -160,7 +161,8 @@ absl::Status AnalyticsEngine::GetRubiGram(const Caller& caller, const v1::GetRub
   return absl::OkStatus();
 }
 
-absl::Status AnalyticsEngine::GetActivityPreferences(const Caller& caller, const v1::GetActivityPreferencesRequest& req,
+absl::Status AnalyticsEngine::GetActivityPreferences(const Caller& caller,
+                                                     const v1::GetActivityPreferencesRequest& req,
                                                      v1::ActivityPreferences* resp) {
   if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   if (absl::Status s = caller.CheckClassroom(req.classroom_id()); !s.ok()) return s;
@@ -195,7 +197,8 @@ absl::Status AnalyticsEngine::GetActivityPreferences(const Caller& caller, const
   return absl::OkStatus();
 }
 
-absl::Status AnalyticsEngine::CompareWithRatings(const Caller& caller, const v1::CompareWithRatingsRequest& req,
+absl::Status AnalyticsEngine::CompareWithRatings(const Caller& caller,
+                                                 const v1::CompareWithRatingsRequest& req,
                                                  v1::RatingsComparison* resp) {
   if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   if (absl::Status s = caller.CheckClassroom(req.classroom_id()); !s.ok()) return s;
@@ -257,7 +260,8 @@ absl::Status AnalyticsEngine::CompareWithRatings(const Caller& caller, const v1:
   return absl::OkStatus();
 }
 
-absl::Status AnalyticsEngine::GetExpressionTimeline(const Caller& caller, const v1::GetExpressionTimelineRequest& req,
+absl::Status AnalyticsEngine::GetExpressionTimeline(const Caller& caller,
+                                                    const v1::GetExpressionTimelineRequest& req,
                                                     v1::ExpressionTimeline* resp) {
   if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   if (absl::Status s = caller.CheckClassroom(req.classroom_id()); !s.ok()) return s;

@@ -144,8 +144,9 @@ absl::StatusOr<std::vector<Credential>> ParseCredentials(const std::string& yaml
       (std::string_view(key) == "classrooms" ? c.classrooms : c.robots) = *std::move(ids);
     }
     if (c.role == Role::kAdmin && (!c.classrooms.empty() || !c.robots.empty())) {
-      return bad("an admin acts on every classroom; remove 'classrooms' / 'robots' or use role "
-                 "teacher");
+      return bad(
+          "an admin acts on every classroom; remove 'classrooms' / 'robots' or use role "
+          "teacher");
     }
     if (c.role == Role::kTeacher && !c.robots.empty()) {
       return bad("'robots' applies to robot credentials only");

@@ -86,8 +86,8 @@ std::string CredentialEntryYaml(const std::string& name, Role role, const Sha256
   std::string scope;
   if (!classrooms.empty()) scope += ", classrooms: [" + absl::StrJoin(classrooms, ", ") + "]";
   if (!robots.empty()) scope += ", robots: [" + absl::StrJoin(robots, ", ") + "]";
-  return absl::StrFormat("- {name: \"%s\", role: %s, token_sha256: %s%s}\n", name,
-                         RoleName(role), ToHex(token_sha256), scope);
+  return absl::StrFormat("- {name: \"%s\", role: %s, token_sha256: %s%s}\n", name, RoleName(role),
+                         ToHex(token_sha256), scope);
 }
 
 }  // namespace rubi::server

@@ -32,8 +32,8 @@ absl::Status CheckId(const std::string& value, const char* field, bool required)
     return absl::InvalidArgumentError(absl::StrFormat("%s is required", field));
   }
   if (value.size() > kMaxIdLength) {
-    return absl::InvalidArgumentError(absl::StrFormat("%s is %d bytes long; the limit is %d",
-                                                      field, value.size(), kMaxIdLength));
+    return absl::InvalidArgumentError(
+        absl::StrFormat("%s is %d bytes long; the limit is %d", field, value.size(), kMaxIdLength));
   }
   return absl::OkStatus();
 }
@@ -170,8 +170,8 @@ void FaceEngine::AnalyzeFrameAsync(const v1::Frame& frame, v1::FrameAnalysis* ou
   }
   store_->AddSightingsAsync(
       std::move(sightings),
-      [metrics, out, stored, finish, done = std::move(done)](
-          absl::StatusOr<std::vector<int64_t>> ids) mutable {
+      [metrics, out, stored, finish,
+       done = std::move(done)](absl::StatusOr<std::vector<int64_t>> ids) mutable {
         if (!ids.ok()) {
           std::move(done)(finish(ids.status()));
           return;
@@ -361,7 +361,8 @@ absl::StatusOr<std::vector<std::vector<float>>> FaceEngine::EnrollmentFeatures(
   return features;
 }
 
-absl::Status FaceEngine::EnrollPerson(const Caller& caller, const v1::EnrollPersonRequest& req, v1::Person* out) {
+absl::Status FaceEngine::EnrollPerson(const Caller& caller, const v1::EnrollPersonRequest& req,
+                                      v1::Person* out) {
   if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   if (absl::Status s = Available(); !s.ok()) return s;
   if (absl::Status s = CheckId(req.classroom_id(), "classroom_id", true); !s.ok()) return s;
@@ -398,7 +399,8 @@ absl::Status FaceEngine::EnrollPerson(const Caller& caller, const v1::EnrollPers
   return absl::OkStatus();
 }
 
-absl::Status FaceEngine::AddImages(const Caller& caller, const v1::AddImagesRequest& req, v1::Person* out) {
+absl::Status FaceEngine::AddImages(const Caller& caller, const v1::AddImagesRequest& req,
+                                   v1::Person* out) {
   if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   if (absl::Status s = Available(); !s.ok()) return s;
   auto id = ParsePersonId(req.person_id(), "person_id");
@@ -417,7 +419,8 @@ absl::Status FaceEngine::AddImages(const Caller& caller, const v1::AddImagesRequ
   return absl::OkStatus();
 }
 
-absl::Status FaceEngine::ListPeople(const Caller& caller, const v1::ListPeopleRequest& req, v1::ListPeopleResponse* out) {
+absl::Status FaceEngine::ListPeople(const Caller& caller, const v1::ListPeopleRequest& req,
+                                    v1::ListPeopleResponse* out) {
   if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   // No classroom: every classroom the caller may read (all, unscoped).
   if (req.classroom_id().empty() && !caller.all_classrooms()) {
@@ -431,8 +434,8 @@ absl::Status FaceEngine::ListPeople(const Caller& caller, const v1::ListPeopleRe
   if (absl::Status s = caller.CheckClassroom(req.classroom_id()); !s.ok()) return s;
   auto people = store_->ListPeople(req.classroom_id());
   if (!people.ok()) return people.status();
-  if (absl::Status s = CheckListed(static_cast<int64_t>(people->size()), "people",
-                                   kMaxListedPeople, "list one classroom at a time");
+  if (absl::Status s = CheckListed(static_cast<int64_t>(people->size()), "people", kMaxListedPeople,
+                                   "list one classroom at a time");
       !s.ok()) {
     return s;
   }
@@ -448,9 +451,8 @@ absl::Status FaceEngine::DeletePerson(const Caller& caller, const v1::DeletePers
   auto person = store_->GetPerson(*id);
   if (!person.ok()) return person.status();
   if (absl::Status s = caller.CheckClassroom(person->classroom); !s.ok()) return s;
-  AuditEntry audit =
-      MakeAudit(*clock_, caller.name(), "DeletePerson", PersonIdString(*id),
-                absl::StrCat("classroom=", absl::CHexEscape(person->classroom)));
+  AuditEntry audit = MakeAudit(*clock_, caller.name(), "DeletePerson", PersonIdString(*id),
+                               absl::StrCat("classroom=", absl::CHexEscape(person->classroom)));
   auto counts = store_->DeletePerson(*id, &audit);
   if (!counts.ok()) return counts.status();
   LogAudit(audit);
@@ -463,7 +465,8 @@ absl::Status FaceEngine::DeletePerson(const Caller& caller, const v1::DeletePers
   return absl::OkStatus();
 }
 
-absl::Status FaceEngine::Relabel(const Caller& caller, const v1::RelabelRequest& req, v1::RelabelResponse* out) {
+absl::Status FaceEngine::Relabel(const Caller& caller, const v1::RelabelRequest& req,
+                                 v1::RelabelResponse* out) {
   if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   auto sighting = ParseSightingId(req.sighting_id(), "sighting_id");
   if (!sighting.ok()) return sighting.status();

@@ -110,16 +110,23 @@ class FaceEngine {
   // The same, waiting for the commit (tests, tools).
   absl::Status AnalyzeFrame(const v1::Frame& frame, v1::FrameAnalysis* out);
 
-  absl::Status EnrollPerson(const Caller& caller, const v1::EnrollPersonRequest& request, v1::Person* out);
-  absl::Status AddImages(const Caller& caller, const v1::AddImagesRequest& request, v1::Person* out);
-  absl::Status ListPeople(const Caller& caller, const v1::ListPeopleRequest& request, v1::ListPeopleResponse* out);
-  absl::Status DeletePerson(const Caller& caller, const v1::DeletePersonRequest& request, v1::DeletePersonResponse* out);
-  absl::Status Relabel(const Caller& caller, const v1::RelabelRequest& request, v1::RelabelResponse* out);
+  absl::Status EnrollPerson(const Caller& caller, const v1::EnrollPersonRequest& request,
+                            v1::Person* out);
+  absl::Status AddImages(const Caller& caller, const v1::AddImagesRequest& request,
+                         v1::Person* out);
+  absl::Status ListPeople(const Caller& caller, const v1::ListPeopleRequest& request,
+                          v1::ListPeopleResponse* out);
+  absl::Status DeletePerson(const Caller& caller, const v1::DeletePersonRequest& request,
+                            v1::DeletePersonResponse* out);
+  absl::Status Relabel(const Caller& caller, const v1::RelabelRequest& request,
+                       v1::RelabelResponse* out);
   // Semi-supervised naming of unknown faces (face_engine_unknown.cc): cluster the stored
   // unknown descriptors (models/faces/unknown_clusters.h); label a cluster's sightings.
-  absl::Status ListUnknownClusters(const Caller& caller, const v1::ListUnknownClustersRequest& request,
+  absl::Status ListUnknownClusters(const Caller& caller,
+                                   const v1::ListUnknownClustersRequest& request,
                                    v1::ListUnknownClustersResponse* out);
-  absl::Status LabelCluster(const Caller& caller, const v1::LabelClusterRequest& request, v1::LabelClusterResponse* out);
+  absl::Status LabelCluster(const Caller& caller, const v1::LabelClusterRequest& request,
+                            v1::LabelClusterResponse* out);
 
   // Rebuilds the cached classifiers of classrooms whose enrolment version
   // changed in the store since the last call; returns how many. Store errors

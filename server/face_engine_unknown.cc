@@ -63,7 +63,8 @@ absl::Status FaceEngine::UnknownClusteringOn() const {
   return absl::OkStatus();
 }
 
-absl::Status FaceEngine::ListUnknownClusters(const Caller& caller, const v1::ListUnknownClustersRequest& req,
+absl::Status FaceEngine::ListUnknownClusters(const Caller& caller,
+                                             const v1::ListUnknownClustersRequest& req,
                                              v1::ListUnknownClustersResponse* out) {
   if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   if (absl::Status s = UnknownClusteringOn(); !s.ok()) return s;

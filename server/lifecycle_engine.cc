@@ -172,8 +172,7 @@ absl::StatusOr<PurgeCounts> LifecycleEngine::RunRetention(std::string_view actor
   return counts;
 }
 
-absl::Status LifecycleEngine::PurgeExpired(const Caller& caller,
-                                           const v1::PurgeExpiredRequest& req,
+absl::Status LifecycleEngine::PurgeExpired(const Caller& caller, const v1::PurgeExpiredRequest& req,
                                            v1::PurgeResponse* out) {
   if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
   return RunRetention(caller.name(), false, out).status();

@@ -64,9 +64,10 @@ grpc::ServerUnaryReactor* PeopleService::EnrollPerson(grpc::CallbackServerContex
   auto caller = auth_->Admit(*context, Audience::kTeacher, "rubi.v1.People/EnrollPerson");
   if (!caller.ok()) return FinishDenied(context, caller.status());
   FaceEngine* engine = engine_;
-  return OffloadUnary(context, pool_, metrics_, Method::kEnrollPerson, [engine, request, response, caller = *std::move(caller)] {
-    return engine->EnrollPerson(caller, *request, response);
-  });
+  return OffloadUnary(context, pool_, metrics_, Method::kEnrollPerson,
+                      [engine, request, response, caller = *std::move(caller)] {
+                        return engine->EnrollPerson(caller, *request, response);
+                      });
 }
 
 grpc::ServerUnaryReactor* PeopleService::AddImages(grpc::CallbackServerContext* context,
@@ -75,9 +76,10 @@ grpc::ServerUnaryReactor* PeopleService::AddImages(grpc::CallbackServerContext* 
   auto caller = auth_->Admit(*context, Audience::kTeacher, "rubi.v1.People/AddImages");
   if (!caller.ok()) return FinishDenied(context, caller.status());
   FaceEngine* engine = engine_;
-  return OffloadUnary(context, pool_, metrics_, Method::kAddImages, [engine, request, response, caller = *std::move(caller)] {
-    return engine->AddImages(caller, *request, response);
-  });
+  return OffloadUnary(context, pool_, metrics_, Method::kAddImages,
+                      [engine, request, response, caller = *std::move(caller)] {
+                        return engine->AddImages(caller, *request, response);
+                      });
 }
 
 grpc::ServerUnaryReactor* PeopleService::ListPeople(grpc::CallbackServerContext* context,
@@ -86,9 +88,10 @@ grpc::ServerUnaryReactor* PeopleService::ListPeople(grpc::CallbackServerContext*
   auto caller = auth_->Admit(*context, Audience::kTeacher, "rubi.v1.People/ListPeople");
   if (!caller.ok()) return FinishDenied(context, caller.status());
   FaceEngine* engine = engine_;
-  return OffloadUnary(context, pool_, metrics_, Method::kListPeople, [engine, request, response, caller = *std::move(caller)] {
-    return engine->ListPeople(caller, *request, response);
-  });
+  return OffloadUnary(context, pool_, metrics_, Method::kListPeople,
+                      [engine, request, response, caller = *std::move(caller)] {
+                        return engine->ListPeople(caller, *request, response);
+                      });
 }
 
 grpc::ServerUnaryReactor* PeopleService::DeletePerson(grpc::CallbackServerContext* context,
@@ -97,9 +100,10 @@ grpc::ServerUnaryReactor* PeopleService::DeletePerson(grpc::CallbackServerContex
   auto caller = auth_->Admit(*context, Audience::kTeacher, "rubi.v1.People/DeletePerson");
   if (!caller.ok()) return FinishDenied(context, caller.status());
   FaceEngine* engine = engine_;
-  return OffloadUnary(context, pool_, metrics_, Method::kDeletePerson, [engine, request, response, caller = *std::move(caller)] {
-    return engine->DeletePerson(caller, *request, response);
-  });
+  return OffloadUnary(context, pool_, metrics_, Method::kDeletePerson,
+                      [engine, request, response, caller = *std::move(caller)] {
+                        return engine->DeletePerson(caller, *request, response);
+                      });
 }
 
 grpc::ServerUnaryReactor* PeopleService::Relabel(grpc::CallbackServerContext* context,
@@ -109,7 +113,9 @@ grpc::ServerUnaryReactor* PeopleService::Relabel(grpc::CallbackServerContext* co
   if (!caller.ok()) return FinishDenied(context, caller.status());
   FaceEngine* engine = engine_;
   return OffloadUnary(context, pool_, metrics_, Method::kRelabel,
-                      [engine, request, response, caller = *std::move(caller)] { return engine->Relabel(caller, *request, response); });
+                      [engine, request, response, caller = *std::move(caller)] {
+                        return engine->Relabel(caller, *request, response);
+                      });
 }
 
 grpc::ServerUnaryReactor* PeopleService::ListUnknownClusters(
@@ -118,9 +124,10 @@ grpc::ServerUnaryReactor* PeopleService::ListUnknownClusters(
   auto caller = auth_->Admit(*context, Audience::kTeacher, "rubi.v1.People/ListUnknownClusters");
   if (!caller.ok()) return FinishDenied(context, caller.status());
   FaceEngine* engine = engine_;
-  return OffloadUnary(
-      context, pool_, metrics_, Method::kListUnknownClusters,
-      [engine, request, response, caller = *std::move(caller)] { return engine->ListUnknownClusters(caller, *request, response); });
+  return OffloadUnary(context, pool_, metrics_, Method::kListUnknownClusters,
+                      [engine, request, response, caller = *std::move(caller)] {
+                        return engine->ListUnknownClusters(caller, *request, response);
+                      });
 }
 
 grpc::ServerUnaryReactor* PeopleService::LabelCluster(grpc::CallbackServerContext* context,
@@ -129,9 +136,10 @@ grpc::ServerUnaryReactor* PeopleService::LabelCluster(grpc::CallbackServerContex
   auto caller = auth_->Admit(*context, Audience::kTeacher, "rubi.v1.People/LabelCluster");
   if (!caller.ok()) return FinishDenied(context, caller.status());
   FaceEngine* engine = engine_;
-  return OffloadUnary(context, pool_, metrics_, Method::kLabelCluster, [engine, request, response, caller = *std::move(caller)] {
-    return engine->LabelCluster(caller, *request, response);
-  });
+  return OffloadUnary(context, pool_, metrics_, Method::kLabelCluster,
+                      [engine, request, response, caller = *std::move(caller)] {
+                        return engine->LabelCluster(caller, *request, response);
+                      });
 }
 
 }  // namespace rubi::server

@@ -68,9 +68,9 @@ constexpr int kFloodCount = 100000;
 constexpr auto kCallBound = std::chrono::seconds(5);
 constexpr int64_t kMaxHwmGrowthMiB = 512;
 constexpr int kMaxDepth = 5;
-const std::set<std::string> kLimitedServices = {"rubi.v1.ActiveRecognition", "rubi.v1.Perception",
-                                                "rubi.v1.People", "rubi.v1.Classroom",
-                                                "rubi.v1.Analytics", "rubi.v1.Admin"};
+const std::set<std::string> kLimitedServices = {
+    "rubi.v1.ActiveRecognition", "rubi.v1.Perception", "rubi.v1.People",
+    "rubi.v1.Classroom",         "rubi.v1.Analytics",  "rubi.v1.Admin"};
 
 fs::path FaceApiDir() { return fs::path(RUBI_SOURCE_DIR) / "var/models/face-api"; }
 bool HaveFaceModels() {
