@@ -10,26 +10,13 @@ namespace {
 
 using analytics::Activity;
 using pg::Int;
+using pg::kActivityColumns;
+using pg::ReadActivity;
 using pg::Text;
-
-constexpr char kActivityColumns[] =
-    "SELECT id, classroom, robot, name, kind, start_time, end_time FROM activities ";
 
 // Key space of the per-robot transaction advisory locks ("rubi"), apart
 // from the migrations' single-key lock.
 constexpr int kRobotLockSpace = 0x72756269;
-
-Activity ReadActivity(const pqxx::row& q) {
-  Activity a;
-  a.id = ActivityIdString(Int(q[0]));
-  a.classroom = Text(q[1]);
-  a.robot = Text(q[2]);
-  a.name = Text(q[3]);
-  a.kind = static_cast<analytics::ActivityKind>(Int(q[4]));
-  a.start = absl::FromUnixMicros(Int(q[5]));
-  a.end = q[6].is_null() ? absl::InfiniteFuture() : absl::FromUnixMicros(Int(q[6]));
-  return a;
-}
 
 bool ClassroomKnownIn(pqxx::transaction_base& txn, const std::string& classroom, KnownBy by) {
   const pqxx::row r = txn.exec_params1(
@@ -288,6 +275,18 @@ absl::StatusOr<std::vector<ChannelSample>> PostgresStore::ChannelSamples(
         }
         return out;
       });
+}
+
+analytics::Activity pg::ReadActivity(const pqxx::row& q) {
+  analytics::Activity a;
+  a.id = ActivityIdString(Int(q[0]));
+  a.classroom = Text(q[1]);
+  a.robot = Text(q[2]);
+  a.name = Text(q[3]);
+  a.kind = static_cast<analytics::ActivityKind>(Int(q[4]));
+  a.start = absl::FromUnixMicros(Int(q[5]));
+  a.end = q[6].is_null() ? absl::InfiniteFuture() : absl::FromUnixMicros(Int(q[6]));
+  return a;
 }
 
 }  // namespace rubi::server

@@ -207,6 +207,16 @@ std::vector<float> Floats(const pqxx::field& f);
 // An int8[] literal for `= ANY($1::int8[])`.
 std::string Int8Array(const std::vector<int64_t>& values);
 
+// ---- rows, read the same way by every statement that selects them ----
+inline constexpr char kActivityColumns[] =
+    "SELECT id, classroom, robot, name, kind, start_time, end_time FROM activities ";
+// A row that starts with kActivityColumns' columns.
+analytics::Activity ReadActivity(const pqxx::row& q);
+// The sighting columns person_id, classroom, robot, camera, capture_time,
+// activity_id, box_x..box_h, identity_confidence, the seven expressions,
+// pipeline, feature, thumbnail, starting at column `first`.
+SightingRecord ReadSighting(const pqxx::row& q, int first);
+
 // ---- helpers shared by the store's .cc files (postgres_store.cc) ----
 // NOT_FOUND "person p_<n> is not enrolled".
 absl::Status PersonNotEnrolled(int64_t person_id);

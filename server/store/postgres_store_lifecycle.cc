@@ -169,39 +169,15 @@ absl::StatusOr<PersonExport> PostgresStore::ExportPerson(int64_t person_id,
           }
           ExportedSighting e;
           e.id = Int(q[0]);
-          SightingRecord& r = e.record;
-          r.person_id = Int(q[1]);
-          r.classroom = Text(q[2]);
-          r.robot = Text(q[3]);
-          r.camera = Text(q[4]);
-          r.capture_time = absl::FromUnixMicros(Int(q[5]));
-          r.activity_id = Text(q[6]);
-          for (int i = 0; i < 4; ++i) r.box[i] = pg::Float(q[7 + i]);
-          r.identity_confidence = pg::Float(q[11]);
-          for (int i = 0; i < 7; ++i) r.expressions[i] = pg::Float(q[12 + i]);
-          r.pipeline = Text(q[19]);
-          r.feature = pg::Floats(q[20]);
-          r.thumbnail = pg::Bytes(q[21]);
-          int64_t a = 0;
-          if (r.activity_id.size() > 2 && absl::SimpleAtoi(r.activity_id.substr(2), &a)) {
-            activity_ids.insert(a);
-          }
+          e.record = pg::ReadSighting(q, 1);
+          if (auto a = ParseActivityId(e.record.activity_id); a.ok()) activity_ids.insert(*a);
           out.sightings.push_back(std::move(e));
         }
         if (!activity_ids.empty()) {
-          for (const pqxx::row& q :
-               txn.exec_params("SELECT id, classroom, robot, name, kind, start_time, end_time FROM "
-                               "activities WHERE id = ANY($1::int8[]) ORDER BY id",
-                               pg::Int8Array({activity_ids.begin(), activity_ids.end()}))) {
-            analytics::Activity a;
-            a.id = ActivityIdString(Int(q[0]));
-            a.classroom = Text(q[1]);
-            a.robot = Text(q[2]);
-            a.name = Text(q[3]);
-            a.kind = static_cast<analytics::ActivityKind>(Int(q[4]));
-            a.start = absl::FromUnixMicros(Int(q[5]));
-            a.end = q[6].is_null() ? absl::InfiniteFuture() : absl::FromUnixMicros(Int(q[6]));
-            out.activities.push_back(std::move(a));
+          for (const pqxx::row& q : txn.exec_params(
+                   absl::StrCat(pg::kActivityColumns, "WHERE id = ANY($1::int8[]) ORDER BY id"),
+                   pg::Int8Array({activity_ids.begin(), activity_ids.end()}))) {
+            out.activities.push_back(pg::ReadActivity(q));
           }
         }
         for (const pqxx::row& r : txn.exec_params(

@@ -318,21 +318,7 @@ absl::StatusOr<SightingRecord> PostgresStore::GetSighting(int64_t sighting_id) {
               [&](pqxx::transaction_base& txn) -> absl::StatusOr<SightingRecord> {
                 const pqxx::result res = txn.exec_prepared("get_sighting", sighting_id);
                 if (res.empty()) return SightingNotFoundError(sighting_id);
-                const pqxx::row q = res[0];
-                SightingRecord r;
-                if (!q[0].is_null()) r.person_id = Int(q[0]);
-                r.classroom = Text(q[1]);
-                r.robot = Text(q[2]);
-                r.camera = Text(q[3]);
-                r.capture_time = absl::FromUnixMicros(Int(q[4]));
-                r.activity_id = Text(q[5]);
-                for (int i = 0; i < 4; ++i) r.box[i] = pg::Float(q[6 + i]);
-                r.identity_confidence = pg::Float(q[10]);
-                for (int i = 0; i < 7; ++i) r.expressions[i] = pg::Float(q[11 + i]);
-                r.pipeline = Text(q[18]);
-                r.feature = pg::Floats(q[19]);
-                r.thumbnail = pg::Bytes(q[20]);
-                return r;
+                return pg::ReadSighting(res[0], 0);
               });
 }
 
@@ -549,6 +535,24 @@ absl::StatusOr<LabelOutcome> PostgresStore::LabelUnknownSightings(
         }
         return out;
       });
+}
+
+SightingRecord pg::ReadSighting(const pqxx::row& q, int first) {
+  auto col = [&](int i) { return q[first + i]; };
+  SightingRecord r;
+  if (!col(0).is_null()) r.person_id = pg::Int(col(0));
+  r.classroom = pg::Text(col(1));
+  r.robot = pg::Text(col(2));
+  r.camera = pg::Text(col(3));
+  r.capture_time = absl::FromUnixMicros(pg::Int(col(4)));
+  r.activity_id = pg::Text(col(5));
+  for (int i = 0; i < 4; ++i) r.box[i] = pg::Float(col(6 + i));
+  r.identity_confidence = pg::Float(col(10));
+  for (int i = 0; i < 7; ++i) r.expressions[i] = pg::Float(col(11 + i));
+  r.pipeline = pg::Text(col(18));
+  r.feature = pg::Floats(col(19));
+  r.thumbnail = pg::Bytes(col(20));
+  return r;
 }
 
 }  // namespace rubi::server

@@ -139,6 +139,8 @@ class SqliteStore final : public Store {
                                                                const std::string& text_arg,
                                                                int64_t int_arg)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  absl::StatusOr<analytics::Activity> GetActivityLocked(int64_t activity_id)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::StatusOr<uint64_t> CountActivitySightingsLocked(const analytics::Activity& activity)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 

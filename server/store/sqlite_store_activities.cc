@@ -4,30 +4,17 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "server/store/sqlite_statement.h"
+#include "server/store/sqlite_rows.h"
 #include "server/store/sqlite_store.h"
 
 namespace rubi::server {
 namespace {
 
 using analytics::Activity;
+using sqlite::kActivityColumns;
+using sqlite::ReadActivity;
 using sqlite::Stmt;
 using sqlite::Txn;
-
-constexpr char kActivityColumns[] =
-    "SELECT id, classroom, robot, name, kind, start_time, end_time FROM activities ";
-
-Activity ReadActivity(const Stmt& q) {
-  Activity a;
-  a.id = ActivityIdString(q.ColInt(0));
-  a.classroom = q.ColText(1);
-  a.robot = q.ColText(2);
-  a.name = q.ColText(3);
-  a.kind = static_cast<analytics::ActivityKind>(q.ColInt(4));
-  a.start = absl::FromUnixMicros(q.ColInt(5));
-  a.end = q.ColNull(6) ? absl::InfiniteFuture() : absl::FromUnixMicros(q.ColInt(6));
-  return a;
-}
 
 }  // namespace
 
@@ -107,8 +94,7 @@ absl::StatusOr<Activity> SqliteStore::StartActivity(const Activity& activity) {
   return out;
 }
 
-absl::StatusOr<Activity> SqliteStore::GetActivity(int64_t activity_id) {
-  absl::MutexLock lock(&mu_);
+absl::StatusOr<Activity> SqliteStore::GetActivityLocked(int64_t activity_id) {
   Stmt q(db_, absl::StrCat(kActivityColumns, "WHERE id = ?1"));
   if (!q.ok()) return q.Error("reading the activity");
   q.Int(1, activity_id);
@@ -121,23 +107,18 @@ absl::StatusOr<Activity> SqliteStore::GetActivity(int64_t activity_id) {
   return ReadActivity(q);
 }
 
+absl::StatusOr<Activity> SqliteStore::GetActivity(int64_t activity_id) {
+  absl::MutexLock lock(&mu_);
+  return GetActivityLocked(activity_id);
+}
+
 absl::StatusOr<ActivityRecord> SqliteStore::EndActivity(int64_t activity_id, absl::Time end) {
   absl::MutexLock lock(&mu_);
   Txn txn(db_);
   if (!txn.begun()) return Error("beginning a transaction");
-  ActivityRecord out;
-  {
-    Stmt q(db_, absl::StrCat(kActivityColumns, "WHERE id = ?1"));
-    if (!q.ok()) return q.Error("reading the activity");
-    q.Int(1, activity_id);
-    const int rc = q.Step();
-    if (rc == SQLITE_DONE) {
-      return absl::NotFoundError(
-          absl::StrCat("activity '", ActivityIdString(activity_id), "' not found"));
-    }
-    if (rc != SQLITE_ROW) return q.Error("reading the activity");
-    out.activity = ReadActivity(q);
-  }
+  auto activity = GetActivityLocked(activity_id);
+  if (!activity.ok()) return activity.status();
+  ActivityRecord out{*std::move(activity), 0};
   if (absl::Status s = analytics::ValidateEndActivity(out.activity, end); !s.ok()) return s;
   {
     Stmt up(db_, "UPDATE activities SET end_time = ?2 WHERE id = ?1");

@@ -7,7 +7,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "server/store/sqlite_statement.h"
+#include "server/store/sqlite_rows.h"
 #include "server/store/sqlite_store.h"
 
 namespace rubi::server {
@@ -197,31 +197,14 @@ absl::StatusOr<PersonExport> SqliteStore::ExportPerson(int64_t person_id, int64_
       }
       ExportedSighting e;
       e.id = q.ColInt(0);
-      SightingRecord& r = e.record;
-      r.person_id = q.ColInt(1);
-      r.classroom = q.ColText(2);
-      r.robot = q.ColText(3);
-      r.camera = q.ColText(4);
-      r.capture_time = absl::FromUnixMicros(q.ColInt(5));
-      r.activity_id = q.ColText(6);
-      for (int i = 0; i < 4; ++i) r.box[i] = static_cast<float>(q.ColReal(7 + i));
-      r.identity_confidence = static_cast<float>(q.ColReal(11));
-      for (int i = 0; i < 7; ++i) r.expressions[i] = static_cast<float>(q.ColReal(12 + i));
-      r.pipeline = q.ColText(19);
-      r.feature = q.ColFloats(20);
-      r.thumbnail = q.ColBlob(21);
-      int64_t a = 0;
-      if (r.activity_id.size() > 2 && absl::SimpleAtoi(r.activity_id.substr(2), &a)) {
-        activity_ids.insert(a);
-      }
+      e.record = sqlite::ReadSighting(q, 1);
+      if (auto a = ParseActivityId(e.record.activity_id); a.ok()) activity_ids.insert(*a);
       out.sightings.push_back(std::move(e));
     }
     if (rc != SQLITE_DONE && rc != SQLITE_ROW) return q.Error("reading the sightings");
   }
   {
-    Stmt q(db_,
-           "SELECT id, classroom, robot, name, kind, start_time, end_time FROM activities "
-           "WHERE id = ?1");
+    Stmt q(db_, absl::StrCat(sqlite::kActivityColumns, "WHERE id = ?1"));
     if (!q.ok()) return q.Error("reading the activities");
     for (int64_t id : activity_ids) {
       q.Reset();
@@ -229,15 +212,7 @@ absl::StatusOr<PersonExport> SqliteStore::ExportPerson(int64_t person_id, int64_
       const int rc = q.Step();
       if (rc == SQLITE_DONE) continue;
       if (rc != SQLITE_ROW) return q.Error("reading the activities");
-      analytics::Activity a;
-      a.id = ActivityIdString(q.ColInt(0));
-      a.classroom = q.ColText(1);
-      a.robot = q.ColText(2);
-      a.name = q.ColText(3);
-      a.kind = static_cast<analytics::ActivityKind>(q.ColInt(4));
-      a.start = absl::FromUnixMicros(q.ColInt(5));
-      a.end = q.ColNull(6) ? absl::InfiniteFuture() : absl::FromUnixMicros(q.ColInt(6));
-      out.activities.push_back(std::move(a));
+      out.activities.push_back(sqlite::ReadActivity(q));
     }
   }
   {

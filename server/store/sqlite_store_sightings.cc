@@ -2,7 +2,7 @@
 #include <sqlite3.h>
 
 #include "absl/strings/str_format.h"
-#include "server/store/sqlite_statement.h"
+#include "server/store/sqlite_rows.h"
 #include "server/store/sqlite_store.h"
 
 namespace rubi::server {
@@ -130,20 +130,7 @@ absl::StatusOr<SightingRecord> SqliteStore::GetSighting(int64_t sighting_id) {
   int rc = q.Step();
   if (rc == SQLITE_DONE) return SightingNotFoundError(sighting_id);
   if (rc != SQLITE_ROW) return Error("reading a sighting");
-  SightingRecord r;
-  if (!q.ColNull(0)) r.person_id = q.ColInt(0);
-  r.classroom = q.ColText(1);
-  r.robot = q.ColText(2);
-  r.camera = q.ColText(3);
-  r.capture_time = absl::FromUnixMicros(q.ColInt(4));
-  r.activity_id = q.ColText(5);
-  for (int i = 0; i < 4; ++i) r.box[i] = static_cast<float>(q.ColReal(6 + i));
-  r.identity_confidence = static_cast<float>(q.ColReal(10));
-  for (int i = 0; i < 7; ++i) r.expressions[i] = static_cast<float>(q.ColReal(11 + i));
-  r.pipeline = q.ColText(18);
-  r.feature = q.ColFloats(19);
-  r.thumbnail = q.ColBlob(20);
-  return r;
+  return sqlite::ReadSighting(q, 0);
 }
 
 absl::StatusOr<int64_t> SqliteStore::CountSightings() {
