@@ -5,12 +5,15 @@
 
 #include <atomic>
 #include <cctype>
+#include <cstdlib>
 #include <filesystem>
+#include <vector>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
 #include "tests/support/postgres_server.h"
+#include "tests/support/process_util.h"
 
 namespace rubi::testing {
 namespace {
@@ -98,11 +101,28 @@ absl::StatusOr<server::StoreOptions> FreshStoreOptions(const std::string& backen
   server::StoreOptions options;
   options.backend = backend;
   if (backend == "sqlite") {
-    const fs::path dir = fs::temp_directory_path() / absl::StrCat("rubi-store-", name);
-    std::error_code ec;
-    fs::create_directories(dir, ec);
-    if (ec) return absl::InternalError(absl::StrCat("cannot create ", dir.string()));
-    options.sqlite_path = (dir / "rubi.db").string();
+    // mkdtemp: always a new directory (a pid-based name could meet a store
+    // left by an earlier process with the same pid); removed at exit.
+    std::string dir =
+        (fs::temp_directory_path() / absl::StrCat("rubi-store-", name, "-XXXXXX")).string();
+    if (mkdtemp(dir.data()) == nullptr) return ErrnoError("mkdtemp " + dir);
+    static absl::Mutex mu(absl::kConstInit);
+    static std::vector<std::string>* made = [] {
+      auto* dirs = new std::vector<std::string>;
+      std::atexit([] {
+        absl::MutexLock lock(&mu);
+        for (const std::string& d : *made) {
+          std::error_code ec;
+          fs::remove_all(d, ec);
+        }
+      });
+      return dirs;
+    }();
+    {
+      absl::MutexLock lock(&mu);
+      made->push_back(dir);
+    }
+    options.sqlite_path = (fs::path(dir) / "rubi.db").string();
     return options;
   }
   if (backend != "postgres") return absl::InvalidArgumentError("unknown backend " + backend);
