@@ -85,8 +85,8 @@ class PipelineImpl : public FacePipeline {
 
   const PipelineConfig& config() const override { return config_; }
 
-  absl::StatusOr<FrameResult> Analyze(const cv::Mat& bgr,
-                                      const IdentityClassifier* classifier) override {
+  absl::StatusOr<FrameResult> Analyze(const cv::Mat& bgr, const IdentityClassifier* classifier,
+                                      const AnalyzeOptions& options) override {
     if (absl::Status s = CheckFrame(bgr); !s.ok()) return s;
     if (classifier && classifier->pipeline() != config_.identity) {
       return absl::InvalidArgumentError(absl::StrCat(
@@ -106,13 +106,41 @@ class PipelineImpl : public FacePipeline {
       return a.box.area() > b.box.area();
     });
     if (static_cast<int>(dets->size()) > config_.max_faces) dets->resize(config_.max_faces);
-    for (const DetectedFace& d : *dets) {
-      AnalyzedFace face;
-      face.detection = d;
-      if (absl::Status s = AnalyzeFace(w, bgr, d.box, classifier, &face, &result.times); !s.ok()) {
+    if (!options.skip_identity) {
+      for (const DetectedFace& d : *dets) {
+        AnalyzedFace face;
+        face.detection = d;
+        if (absl::Status s = AnalyzeFace(w, bgr, d.box, classifier, &face, &result.times);
+            !s.ok()) {
+          return s;
+        }
+        result.faces.push_back(std::move(face));
+      }
+      return result;
+    }
+    // With the hook: every face's landmarks first, then the hook, then the rest per face.
+    result.faces.resize(dets->size());
+    for (size_t i = 0; i < dets->size(); ++i) {
+      AnalyzedFace& face = result.faces[i];
+      face.detection = (*dets)[i];
+      auto t1 = std::chrono::steady_clock::now();
+      auto lm = LandmarksInFrame(*w.landmarks, bgr, face.detection.box);
+      if (!lm.ok()) return lm.status();
+      face.landmarks = std::move(*lm);
+      result.times.landmarks_ms += MsSince(t1);
+    }
+    const std::vector<bool> skip = options.skip_identity(result.faces);
+    if (skip.size() != result.faces.size()) {
+      return absl::InternalError(absl::StrCat("the skip-identity hook answered ", skip.size(),
+                                              " decisions for ", result.faces.size(), " faces"));
+    }
+    for (size_t i = 0; i < result.faces.size(); ++i) {
+      if (absl::Status s = AnalyzeFace(w, bgr, result.faces[i].detection.box, classifier,
+                                       &result.faces[i], &result.times, true,
+                                       /*landmarks_done=*/true, /*identity=*/!skip[i]);
+          !s.ok()) {
         return s;
       }
-      result.faces.push_back(std::move(face));
     }
     return result;
   }
@@ -177,19 +205,26 @@ class PipelineImpl : public FacePipeline {
 
   absl::Status AnalyzeFace(Worker& w, const cv::Mat& image, const cv::Rect2f& box,
                            const IdentityClassifier* classifier, AnalyzedFace* face,
-                           StageTimes* times, bool expressions = true) {
+                           StageTimes* times, bool expressions = true, bool landmarks_done = false,
+                           bool identity = true) {
     auto t0 = std::chrono::steady_clock::now();
-    auto lm = LandmarksInFrame(*w.landmarks, image, box);
-    if (!lm.ok()) return lm.status();
-    face->landmarks = std::move(*lm);
-    times->landmarks_ms += MsSince(t0);
+    if (!landmarks_done) {
+      auto lm = LandmarksInFrame(*w.landmarks, image, box);
+      if (!lm.ok()) return lm.status();
+      face->landmarks = std::move(*lm);
+      times->landmarks_ms += MsSince(t0);
+    }
 
-    t0 = std::chrono::steady_clock::now();
-    auto feature = IdentityFeature(w, image, face->landmarks);
-    if (!feature.ok()) return feature.status();
-    face->feature = std::move(*feature);
-    if (classifier && !face->feature.empty()) face->identity = classifier->Classify(face->feature);
-    times->identity_ms += MsSince(t0);
+    if (identity) {
+      t0 = std::chrono::steady_clock::now();
+      auto feature = IdentityFeature(w, image, face->landmarks);
+      if (!feature.ok()) return feature.status();
+      face->feature = std::move(*feature);
+      if (classifier && !face->feature.empty()) {
+        face->identity = classifier->Classify(face->feature);
+      }
+      times->identity_ms += MsSince(t0);
+    }
 
     if (expressions && w.expression) {
       t0 = std::chrono::steady_clock::now();

@@ -18,6 +18,7 @@
 
 #include <array>
 #include <filesystem>
+#include <functional>
 #include <limits>
 #include <memory>
 #include <opencv2/core.hpp>
@@ -166,6 +167,17 @@ struct PipelineConfig {
   int workers = 2;     // concurrent Analyze calls (one net set each)
 };
 
+// Per-frame hook between the landmark and the identity stages (models/faces/tracker.h decides
+// it): called once per frame with every face's detection and landmarks filled in (feature and
+// identity empty); returns, per face in that order, true when the face's identity feature (the
+// descriptor net or the classic embedding) may be skipped. A skipped face keeps an empty `feature`
+// and no `identity`; its expressions still run. A result of another length is an INTERNAL error.
+using SkipIdentityFn = std::function<std::vector<bool>(const std::vector<AnalyzedFace>& faces)>;
+
+struct AnalyzeOptions {
+  SkipIdentityFn skip_identity;  // empty: every face gets its feature
+};
+
 class FacePipeline {
  public:
   static absl::StatusOr<std::unique_ptr<FacePipeline>> Create(const PipelineConfig& config);
@@ -174,7 +186,11 @@ class FacePipeline {
   // Analyses one decoded frame (BGR or grey, 8-bit). `classifier` may be null
   // (no identity decision, features still computed).
   virtual absl::StatusOr<FrameResult> Analyze(const cv::Mat& bgr,
-                                              const IdentityClassifier* classifier) = 0;
+                                              const IdentityClassifier* classifier,
+                                              const AnalyzeOptions& options) = 0;
+  absl::StatusOr<FrameResult> Analyze(const cv::Mat& bgr, const IdentityClassifier* classifier) {
+    return Analyze(bgr, classifier, AnalyzeOptions{});
+  }
 
   // The identity feature of an enrolment image. With is_face_crop the whole
   // image is the face box (no detection). Otherwise the image must show
