@@ -228,6 +228,11 @@ absl::StatusOr<std::unique_ptr<ObservationModelRuntime>> ObservationModelRuntime
   ObservationClassifier& c = rt->c_;
   try {
     const nlohmann::json j = nlohmann::json::parse(in);
+    if (j.is_object() && j.value("features", "") == "cnn") {
+      absl::Status st = rt->LoadCnn(j, model_dir);
+      if (!st.ok()) return st;
+      return rt;
+    }
     if (j.value("format", "") != "rubi.observation_classifier" || j.value("version", 0) != 1) {
       return absl::InvalidArgumentError(
           absl::StrCat(file.string(), ": not a rubi.observation_classifier version 1 file"));
@@ -290,8 +295,130 @@ absl::StatusOr<std::unique_ptr<ObservationModelRuntime>> ObservationModelRuntime
   return rt;
 }
 
+absl::StatusOr<std::vector<float>> CnnCrop(const cv::Mat& bgr, std::optional<cv::Rect> box,
+                                           const CnnShape& input) {
+  if (bgr.empty()) return absl::InvalidArgumentError("image is empty");
+  if (bgr.depth() != CV_8U) return absl::InvalidArgumentError("image must be 8-bit");
+  if (bgr.channels() != 1 && bgr.channels() != 3) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("image has ", bgr.channels(), " channels; need 1 (grey) or 3 (BGR)"));
+  }
+  if (input.channels != 1 && input.channels != 3) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("network input has ", input.channels, " channels; images give 1 or 3"));
+  }
+  cv::Rect r(0, 0, bgr.cols, bgr.rows);
+  if (box) {
+    r = *box & r;
+    if (r.width < 4 || r.height < 4) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "bounding box ", box->x, ",", box->y, " ", box->width, "x", box->height,
+          " does not overlap the ", bgr.cols, "x", bgr.rows, " image by at least 4x4 pixels"));
+    }
+  }
+  cv::Mat src;
+  if (input.channels == 1) {
+    if (bgr.channels() == 3) {
+      cv::cvtColor(bgr(r), src, cv::COLOR_BGR2GRAY);
+    } else {
+      src = bgr(r);
+    }
+  } else if (bgr.channels() == 1) {
+    cv::cvtColor(bgr(r), src, cv::COLOR_GRAY2BGR);
+  } else {
+    src = bgr(r);
+  }
+  cv::Mat crop;
+  cv::resize(src, crop, cv::Size(input.width, input.height), 0, 0, cv::INTER_AREA);
+  std::vector<float> out(static_cast<size_t>(input.size()));
+  const size_t plane = static_cast<size_t>(input.height) * input.width;
+  for (int y = 0; y < input.height; ++y) {
+    const uint8_t* row = crop.ptr<uint8_t>(y);
+    for (int x = 0; x < input.width; ++x) {
+      for (int ch = 0; ch < input.channels; ++ch) {
+        out[ch * plane + static_cast<size_t>(y) * input.width + x] =
+            row[x * input.channels + ch] / 255.0f;
+      }
+    }
+  }
+  return out;
+}
+
+absl::Status SaveCnnClassifier(const std::vector<std::string>& labels, const ConvNet& net,
+                               double temperature, const std::filesystem::path& dir) {
+  if (static_cast<int>(labels.size()) != net.outputs()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("network has ", net.outputs(), " outputs for ", labels.size(), " labels"));
+  }
+  absl::StatusOr<nlohmann::json> network = SaveConvNet(net, dir, "obs_cnn_");
+  if (!network.ok()) return network.status();
+  nlohmann::json j{{"format", "rubi.observation_classifier"},
+                   {"version", 1},
+                   {"features", "cnn"},
+                   {"labels", labels},
+                   {"temperature", temperature},
+                   {"network", *network}};
+  std::ofstream out(dir / kFile);
+  out << j.dump(2) << "\n";
+  if (!out) return absl::InternalError(absl::StrCat((dir / kFile).string(), ": write failed"));
+  return absl::OkStatus();
+}
+
+absl::Status ObservationModelRuntime::LoadCnn(const nlohmann::json& j,
+                                              const std::filesystem::path& model_dir) {
+  const std::string file = (model_dir / kFile).string();
+  if (j.value("format", "") != "rubi.observation_classifier" || j.value("version", 0) != 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(file, ": not a rubi.observation_classifier version 1 file"));
+  }
+  auto labels = j.find("labels");
+  if (labels == j.end() || !labels->is_array() || labels->empty()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(file, ": key 'labels' is missing (a non-empty array of label names)"));
+  }
+  for (const auto& l : *labels) {
+    if (!l.is_string()) {
+      return absl::InvalidArgumentError(absl::StrCat(file, ": key 'labels' must hold strings"));
+    }
+    c_.labels.push_back(l.get<std::string>());
+  }
+  auto t = j.find("temperature");
+  if (t != j.end()) {
+    if (!t->is_number() || !(t->get<double>() > 0) || !std::isfinite(t->get<double>())) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(file, ": key 'temperature' must be a number > 0"));
+    }
+    cnn_temperature_ = t->get<double>();
+  }
+  auto network = j.find("network");
+  if (network == j.end()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        file, ": key 'network' is missing; \"features\": \"cnn\" needs the network object"));
+  }
+  absl::StatusOr<ConvNet> net =
+      ParseConvNet(*network, model_dir, file, static_cast<int>(c_.labels.size()));
+  if (!net.ok()) return net.status();
+  if (net->input.channels != 1 && net->input.channels != 3) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(file, ": key 'network.input.channels' is ", net->input.channels,
+                     "; an image network reads 1 (grey) or 3 (BGR) channels"));
+  }
+  cnn_ = *std::move(net);
+  return absl::OkStatus();
+}
+
 absl::StatusOr<std::vector<float>> ObservationModelRuntime::BeliefFromImage(
     const cv::Mat& bgr, std::optional<cv::Rect> box) const {
+  if (cnn_) {
+    absl::StatusOr<std::vector<float>> x = CnnCrop(bgr, box, cnn_->input);
+    if (!x.ok()) return x.status();
+    absl::StatusOr<Eigen::VectorXf> logits = cnn_->Forward(*x);
+    if (!logits.ok()) return logits.status();
+    Eigen::ArrayXf z = logits->array() / static_cast<float>(cnn_temperature_);
+    z = (z - z.maxCoeff()).exp();
+    z /= z.sum();
+    return std::vector<float>(z.data(), z.data() + z.size());
+  }
   absl::StatusOr<Eigen::VectorXf> f = ImageFeatures(bgr, box);
   if (!f.ok()) return f.status();
   if (f->size() != c_.pca.mean.size()) {

@@ -16,6 +16,11 @@
 // belief = normalise(softmax((W z + b) / T) / class_mass), z = P (f - mean).
 // A runtime is immutable after Create and safe to share between threads
 // (HOG descriptors are created per call).
+//
+// DAOR (chapter 5, rubi-train-daor) writes the same file with
+//   "features": "cnn", "labels": [...], "temperature": T (optional, 1),
+//   "network": {...}   a ConvNet (models/aor/cnn.h) ending in C logits
+// belief = softmax(logits / T) of the network on CnnCrop of the image.
 #ifndef RUBI_MODELS_AOR_LEARN_OBSERVATION_H_
 #define RUBI_MODELS_AOR_LEARN_OBSERVATION_H_
 
@@ -28,6 +33,7 @@
 #include "Eigen/Core"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "models/aor/cnn.h"
 #include "opencv2/core.hpp"
 
 namespace rubi::aor::learn {
@@ -89,6 +95,19 @@ struct ObservationClassifier {
 absl::Status SaveObservationClassifier(const ObservationClassifier& c,
                                        const std::filesystem::path& dir);
 
+// The ConvNet's input for one image: the box (clipped to the image; whole
+// image when absent, at least 4x4 pixels) converted to grey (1 channel) or
+// kept BGR (3), resized to input.height x input.width (INTER_AREA) and scaled
+// to [0, 1], in [channels, height, width] order. rubi-train-daor trains on
+// exactly these tensors. InvalidArgument as ImageFeatures.
+absl::StatusOr<std::vector<float>> CnnCrop(const cv::Mat& bgr, std::optional<cv::Rect> box,
+                                           const CnnShape& input);
+
+// Writes observation_classifier.json ("features": "cnn") and the network's
+// arrays (obs_cnn_l*.npy) into `dir`, which must exist.
+absl::Status SaveCnnClassifier(const std::vector<std::string>& labels, const ConvNet& net,
+                               double temperature, const std::filesystem::path& dir);
+
 class ObservationModelRuntime {
  public:
   // NotFound when the directory has no observation_classifier.json; other
@@ -98,10 +117,16 @@ class ObservationModelRuntime {
   // View belief (length C, sums to 1) for one image and optional object box.
   absl::StatusOr<std::vector<float>> BeliefFromImage(const cv::Mat& bgr,
                                                      std::optional<cv::Rect> box) const;
+  // For a CNN classifier only `labels` is set.
   const ObservationClassifier& classifier() const { return c_; }
+  // The DAOR network; nullptr for the HOG + PCA + logistic-regression kind.
+  const ConvNet* cnn() const { return cnn_ ? &*cnn_ : nullptr; }
 
  private:
   ObservationClassifier c_;
+  std::optional<ConvNet> cnn_;
+  absl::Status LoadCnn(const nlohmann::json& j, const std::filesystem::path& model_dir);
+  double cnn_temperature_ = 1.0;
 };
 
 }  // namespace rubi::aor::learn
