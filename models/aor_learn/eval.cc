@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <random>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -56,7 +57,7 @@ absl::StatusOr<EvalResult> Evaluate(const EvalRow& row, Arm arm, int max_actions
   EvalResult res;
   res.name = row.name;
   res.arm = static_cast<int>(arm);
-  const bool seeded = row.policy == "random";
+  const bool seeded = row.policy == "random" || row.random_views;
   res.seeds = seeded ? seeds : 1;
   std::vector<std::vector<double>> acc(res.seeds, std::vector<double>(max_actions + 1, 0.0));
   res.action_share.assign(max_actions, std::vector<double>(row.model->actions.size(), 0.0));
@@ -79,17 +80,25 @@ absl::StatusOr<EvalResult> Evaluate(const EvalRow& row, Arm arm, int max_actions
         if (!ep.ok()) return ep.status();
         const BeliefFrame* f = &f0;
         bool correct = false;
+        std::mt19937_64 views(eo.seed + 17);
+        int taken = 0;
         for (int n = 0; n <= max_actions; ++n) {
           absl::StatusOr<StepResult> r = (*ep)->Observe(f->angle, f->belief);
           if (!r.ok()) return r.status();
           correct = r->predicted_label == t.label;
           acc[s][n] += correct;
+          if (s == 0 && n == 3) {
+            auto& cell = res.set_after3[taken];
+            cell.first += 1, cell.second += correct;
+          }
           if (!r->next_action) {
             for (int m = n + 1; m <= max_actions; ++m) acc[s][m] += correct;
             break;
           }
           if (s == 0 && n < max_actions) res.action_share[n][r->next_action->index] += 1;
-          f = &t.Observe(r->next_action->target_angle);
+          taken |= 1 << std::min<size_t>(r->next_action->index, 30);
+          f = row.random_views ? &t.frames[views() % t.frames.size()]
+                               : &t.Observe(r->next_action->target_angle);
         }
         ++starts;
       }
@@ -157,6 +166,7 @@ absl::StatusOr<std::vector<EvalResult>> AggregateOverRuns(
   for (const EvalResult& r0 : runs[0]) {
     EvalResult agg = r0;
     agg.seeds = n;
+    agg.over_training_seeds = true;
     agg.mean.assign(r0.mean.size(), 0.0);
     agg.std.assign(r0.mean.size(), 0.0);
     std::vector<const EvalResult*> same;
@@ -170,6 +180,12 @@ absl::StatusOr<std::vector<EvalResult>> AggregateOverRuns(
                                                        " arm) with ", r0.mean.size(), " columns"));
       }
       same.push_back(hit);
+    }
+    bool identical = true;
+    for (const EvalResult* r : same) identical = identical && r->mean == r0.mean;
+    if (identical && n > 1) {
+      out.push_back(r0);
+      continue;
     }
     for (size_t c = 0; c < r0.mean.size(); ++c) {
       for (const EvalResult* r : same) agg.mean[c] += r->mean[c] / n;
@@ -195,11 +211,97 @@ std::string ResultsMarkdown(const std::vector<EvalResult>& results) {
       for (size_t n = 0; n < r.mean.size(); ++n) absl::StrAppend(&out, "---|");
       absl::StrAppend(&out, "\n");
     }
-    absl::StrAppend(&out, "| ", r.name, " | ", r.seeds, " |");
+    absl::StrAppend(&out, "| ", r.name, " | ", r.seeds,
+                    r.over_training_seeds ? " train" : (r.seeds > 1 ? " eval" : ""), " |");
     for (size_t n = 0; n < r.mean.size(); ++n) {
       absl::StrAppend(&out, absl::StrFormat(" %.3f +- %.3f |", r.mean[n], r.std[n]));
     }
     absl::StrAppend(&out, "\n");
+  }
+  return out;
+}
+
+std::string StepsToAccuracyMarkdown(const std::vector<EvalResult>& results,
+                                    const std::vector<double>& levels) {
+  std::string out;
+  int arm = -1;
+  for (const auto& r : results) {
+    if (r.arm != arm) {
+      arm = r.arm;
+      absl::StrAppend(&out, "\n**", ArmName(static_cast<Arm>(arm)), " arm** (", r.starts,
+                      " test starts; actions needed to reach the accuracy)\n\n| policy | peak "
+                      "(at) |");
+      for (double l : levels) absl::StrAppend(&out, absl::StrFormat(" %.2f |", l));
+      absl::StrAppend(&out, "\n|---|---|");
+      for (size_t i = 0; i < levels.size(); ++i) absl::StrAppend(&out, "---|");
+      absl::StrAppend(&out, "\n");
+    }
+    size_t peak = 0;
+    for (size_t n = 0; n < r.mean.size(); ++n)
+      if (r.mean[n] > r.mean[peak]) peak = n;
+    absl::StrAppend(&out, "| ", r.name, " | ",
+                    absl::StrFormat("%.3f (%d)", r.mean.empty() ? 0.0 : r.mean[peak], peak), " |");
+    for (double l : levels) {
+      std::string cell = " - |";
+      for (size_t n = 0; n < r.mean.size(); ++n) {
+        if (r.mean[n] >= l) {
+          cell = absl::StrCat(" ", n, " |");
+          break;
+        }
+      }
+      absl::StrAppend(&out, cell);
+    }
+    absl::StrAppend(&out, "\n");
+  }
+  return out;
+}
+
+std::string SetsAfter3Markdown(const std::vector<EvalResult>& results, const ActionSet& actions,
+                               int top) {
+  auto label = [&](int set) {
+    std::string s = "{";
+    for (size_t a = 0; a < actions.size(); ++a)
+      if (set & (1 << a))
+        absl::StrAppend(&s, s.size() > 1 ? ", " : "", absl::StrFormat("%.2f", actions.values[a]));
+    return absl::StrCat(s, "}");
+  };
+  std::string out;
+  for (int arm = 0; arm < kNumArms; ++arm) {
+    absl::StrAppend(&out, "\n**", ArmName(static_cast<Arm>(arm)),
+                    " arm** (positions visited by actions 1-3: share of starts, accuracy after 3 "
+                    "actions)\n\n| policy | sets |\n|---|---|\n");
+    std::map<int, std::pair<int, int>> pooled;
+    for (const auto& r : results) {
+      if (r.arm != arm || r.set_after3.empty()) continue;
+      int total = 0;
+      for (const auto& [set, c] : r.set_after3) total += c.first;
+      std::vector<std::pair<int, int>> sets;  // {episodes, set}
+      for (const auto& [set, c] : r.set_after3) {
+        sets.push_back({c.first, set});
+        if (c.first >= 0.02 * total) pooled[set].first += c.first, pooled[set].second += c.second;
+      }
+      std::sort(sets.rbegin(), sets.rend());
+      absl::StrAppend(&out, "| ", r.name, " |");
+      for (int i = 0; i < std::min<int>(top, static_cast<int>(sets.size())); ++i) {
+        const auto& c = r.set_after3.at(sets[i].second);
+        absl::StrAppend(&out,
+                        absl::StrFormat(" %s %.0f%% %.3f;", label(sets[i].second),
+                                        100.0 * c.first / std::max(1, total),
+                                        static_cast<double>(c.second) / std::max(1, c.first)));
+      }
+      absl::StrAppend(&out, " |\n");
+    }
+    int best = -1;
+    double best_acc = -1;
+    for (const auto& [set, c] : pooled) {
+      const double acc = static_cast<double>(c.second) / std::max(1, c.first);
+      if (c.first >= 50 && acc > best_acc) best = set, best_acc = acc;
+    }
+    if (best >= 0) {
+      absl::StrAppend(
+          &out, absl::StrFormat("| best set (pooled over the rows, >= 50 episodes) | %s %.3f |\n",
+                                label(best), best_acc));
+    }
   }
   return out;
 }

@@ -6,6 +6,7 @@
 #define RUBI_MODELS_AOR_LEARN_EVAL_H_
 
 #include <filesystem>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -27,6 +28,10 @@ struct EvalRow {
   BeliefUpdateKind update = BeliefUpdateKind::kNaiveBayes;
   bool non_repeated = true;
   std::vector<bool> object_mask;  // empty: all objects
+  // The static OR baseline (table 5.4): every view after the first is a
+  // uniformly drawn frame of the track, whatever the policy asked for (the
+  // episode is told the angle it was given, as a robot reports where it went).
+  bool random_views = false;
 };
 
 struct EvalResult {
@@ -39,6 +44,13 @@ struct EvalResult {
   // (first seed; empty for rows that do not go through Episode). Where a
   // policy sends the wrist explains its accuracy more than the accuracy does.
   std::vector<std::vector<double>> action_share;
+  // The spread is over training seeds (AggregateOverRuns of learned rows);
+  // otherwise over evaluation seeds (random draws) or none.
+  bool over_training_seeds = false;
+  // After exactly 3 actions (first seed): for every set of actions taken
+  // (bit a = action a), {episodes, correct}. Accuracy after 3 actions depends
+  // on which views were fused, not on their order (naive Bayes commutes).
+  std::map<int, std::pair<int, int>> set_after3;
 };
 
 // Test-track beliefs through the model directory's image classifier
@@ -65,11 +77,23 @@ absl::StatusOr<EvalResult> EvaluateOnlineBts(const std::string& name, const Obje
 
 // Rows of several runs (one per training seed; same names, arms and lengths)
 // into one row per (name, arm): mean over runs of each run's mean, std over
-// runs (n - 1), seeds = number of runs. Rows missing from a run are an error.
+// runs (n - 1), seeds = number of runs, over_training_seeds. A row whose means
+// are the same in every run (it learns nothing from the training seed:
+// random, sequential, infogain) keeps the first run's row and its spread over
+// evaluation seeds. Rows missing from a run are an error.
 absl::StatusOr<std::vector<EvalResult>> AggregateOverRuns(
     const std::vector<std::vector<EvalResult>>& runs);
 
 std::string ResultsMarkdown(const std::vector<EvalResult>& results);
+// Table 4.2: per arm, the fewest actions after which each row's mean accuracy
+// reaches each of `levels` ("-": not within the row's length).
+std::string StepsToAccuracyMarkdown(const std::vector<EvalResult>& results,
+                                    const std::vector<double>& levels);
+// Per arm and row (rows with set_after3), the `top` most visited 3-action sets:
+// share of the starts and accuracy after 3 actions, labelled by the actions'
+// values; then the best set over all rows with at least 2% of a row's starts.
+std::string SetsAfter3Markdown(const std::vector<EvalResult>& results, const ActionSet& actions,
+                               int top);
 // Per arm, one row per result: the action_share of its first `actions`
 // actions as percentages, columns labelled with the actions' values.
 std::string ActionShareMarkdown(const std::vector<EvalResult>& results, const ActionSet& actions,

@@ -441,6 +441,8 @@ BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train, co
         const std::vector<double> prev = s.posterior;
         const size_t f = ActionFrame(m, s, a);
         s.Observe(f);
+        ro.rewards.push_back(static_cast<float>(s.Correct() ? o.reward : -o.reward));
+        ro.behaviour.push_back(static_cast<float>(p[a]));
         // Q and value of the new state: replanned, or the nearest node's at
         // that level (eq. 6.15 below needs the value).
         const int lvl = level + 1;

@@ -94,6 +94,11 @@ struct Rollout {
   // actions: the expected one-hot target, so near-equal values share the
   // label. Empty where every allowed action has the same value.
   std::vector<std::vector<float>> targets;
+  // Reward after each action (+R correct fused argmax, -R otherwise) and the
+  // probability the behaviour policy gave the action taken: what the guided
+  // learners of chapter 6 (guided.h) need for returns and eq. 6.12.
+  std::vector<float> rewards;
+  std::vector<float> behaviour;
 };
 
 struct BtsResult {

@@ -26,7 +26,11 @@ struct Args {
   int lstm_hidden = 128, lstm_epochs = 3, dql_iterations = 4000, max_actions = 5;
   int lstm_batch = 64, rollouts_per_root = 2, pool_nearest = 32;
   double lstm_lr = 2e-3, bts_temperature = 0.3;
+  double guide_temperature = 3.0;  // GNFQ / ACG rollouts: BTS softmax(Q / T)
   bool validate = true, validate_only = false, pool_same_angle = true, bts_replan = false;
+  // eval: also the observation-model experiments of docs/aor-results.md
+  // (Dirichlet refits, accuracy by wrist position); `all` runs them once.
+  bool ablations = true;
   std::string lstm_input = "ranked_context";
   fs::path docs;
   std::string name = "coil20-aor";  // model name prefix: NAME-i1, NAME-i2, NAME-i3
@@ -40,8 +44,19 @@ double Since(std::chrono::steady_clock::time_point t);
 // 60/40 object split of the novel-object experiment: true = novel.
 std::vector<bool> NovelMask(int C, uint64_t seed);
 absl::Status RunTrain(const Args& a);
-// Appends every table row it computed to `out` when not null.
-absl::Status RunEval(const Args& a, std::vector<EvalResult>* out = nullptr);
+// What one eval computed, by table; `first_seed_md` holds the tables that are
+// not aggregated over training seeds (where the wrist goes, the experiments).
+struct EvalTables {
+  std::vector<EvalResult> main, novel, relative, steps;
+  std::string first_seed_md;
+};
+// Fills `out` when not null.
+absl::Status RunEval(const Args& a, EvalTables* out = nullptr);
+// The accuracy plots of the main, relative and 30-step tables (steps_res may
+// be empty) into dst/aor-*.png.
+absl::Status WritePlots(const std::vector<EvalResult>& results,
+                        const std::vector<EvalResult>& rel_res,
+                        const std::vector<EvalResult>& steps_res, const fs::path& dst);
 
 }  // namespace rubi::aor::learn::cli
 

@@ -3,7 +3,8 @@
 //   rubi-train coil  --coil DIR --out DATASET [--seed S]
 //   rubi-train train --data DATASET --out OUT [--seed S]
 //   rubi-train eval  --data DATASET --out OUT [--seeds 5] [--docs DIR]
-//   rubi-train all   --coil DIR | --data DATASET --out OUT [--seed S]  (coil + train + eval)
+//   rubi-train all   --coil DIR | --data DATASET --out OUT [--train-seeds 3]
+//                    (coil + train + eval under every training seed, mean +- std)
 //   rubi-train make-procedural --out DATASET [--objects N] [--seed S]   (procedural.h)
 //   rubi-train germs --germs DIR --out DATASET                         (germs.h)
 //   rubi-train seeds --data DATASET --out OUT [--train-seeds 3]  (spread over training seeds)
@@ -31,31 +32,64 @@ using namespace rubi::aor::learn::cli;
 
 namespace {
 
-// Retrains and evaluates under seeds 1..N (each run's own novel-object split
-// and validation skipped), then mean +- std over the training seeds.
-absl::Status RunSeeds(Args a) {
+// Retrains and evaluates under seeds 1..N (each run's own novel-object split;
+// validation and the observation-model experiments on seed 1 only when
+// `first_extras`), then mean +- std over the training seeds: OUT/seed-K per
+// seed, OUT/train_seeds.md and .csv, and with `docs` the plots of the means.
+absl::Status RunSeeds(Args a, bool first_extras) {
   const auto t0 = std::chrono::steady_clock::now();
-  const fs::path root = a.out;
-  std::vector<std::vector<EvalResult>> runs;
-  a.validate = false;
+  const fs::path root = a.out, docs = a.docs;
+  std::vector<EvalTables> runs;
+  const bool validate = a.validate;
   for (int k = 1; k <= a.train_seeds; ++k) {
     a.seed = static_cast<uint64_t>(k);
     a.out = root / absl::StrCat("seed-", k);
     a.docs = a.out;
+    a.validate = first_extras && k == 1 && validate;
+    a.ablations = first_extras && k == 1;
     Log(absl::StrFormat("seeds: training seed %d/%d (%.0fs elapsed)", k, a.train_seeds, Since(t0)));
     absl::Status st = RunTrain(a);
     if (st.ok()) st = RunEval(a, &runs.emplace_back());
     if (!st.ok()) return st;
   }
-  absl::StatusOr<std::vector<EvalResult>> agg = AggregateOverRuns(runs);
-  if (!agg.ok()) return agg.status();
-  const std::string md = ResultsMarkdown(*agg);
-  std::printf("mean +- std over %d training seeds:\n%s\n", a.train_seeds, md.c_str());
-  std::ofstream(root / "train_seeds.md")
-      << "mean +- std over training seeds 1.." << a.train_seeds << " (column seeds = runs)\n"
-      << md;
-  absl::Status st = WriteResultsCsv(*agg, root / "train_seeds.csv");
+  // One table at a time, so that a new table (or row) only needs its name here.
+  std::string md = absl::StrCat("mean +- std over training seeds 1..", a.train_seeds,
+                                " for learned rows (seeds = N train); rows that do not depend on "
+                                "the training seed: training seed 1, spread over evaluation "
+                                "seeds (N eval)\n");
+  std::vector<EvalResult> all;
+  std::vector<std::vector<EvalResult>> agg_tables;
+  const std::vector<std::pair<const char*, std::vector<EvalResult> EvalTables::*>> tables = {
+      {"", &EvalTables::main},
+      {"Novel objects", &EvalTables::novel},
+      {"Relative actions", &EvalTables::relative},
+      {"Relative actions with revisits, up to 30 actions", &EvalTables::steps}};
+  for (const auto& [title, member] : tables) {
+    std::vector<std::vector<EvalResult>> per_run;
+    for (const auto& r : runs) per_run.push_back(r.*member);
+    absl::StatusOr<std::vector<EvalResult>> agg = AggregateOverRuns(per_run);
+    if (!agg.ok()) return agg.status();
+    if (*title != 0) absl::StrAppend(&md, "\n### ", title, "\n");
+    absl::StrAppend(&md, ResultsMarkdown(*agg));
+    if (member == &EvalTables::steps) {
+      absl::StrAppend(&md,
+                      "\n### Table 4.2: actions needed to reach an accuracy (relative "
+                      "actions, revisits, means above)\n",
+                      StepsToAccuracyMarkdown(*agg, {0.65, 0.70, 0.75, 0.80, 0.85, 0.90}));
+    }
+    all.insert(all.end(), agg->begin(), agg->end());
+    agg_tables.push_back(*std::move(agg));
+  }
+  absl::StrAppend(&md, "\n## Training seed 1 only\n", runs[0].first_seed_md);
+  std::printf("%s\n", md.c_str());
+  std::ofstream(root / "train_seeds.md") << md;
+  absl::Status st = WriteResultsCsv(all, root / "train_seeds.csv");
   if (!st.ok()) return st;
+  if (!docs.empty()) {
+    fs::create_directories(docs);
+    st = WritePlots(agg_tables[0], agg_tables[2], agg_tables[3], docs);
+    if (!st.ok()) return st;
+  }
   Log(absl::StrFormat("seeds: wrote train_seeds.md and .csv in %.1fs", Since(t0)));
   return absl::OkStatus();
 }
@@ -138,6 +172,9 @@ int main(int argc, char** argv) {
   all->add_option("--seed", a.seed, "seed");
   all->add_option("--seeds", a.seeds, "evaluation seeds");
   all->add_option("--docs", a.docs, "where to write the PNG plots");
+  all->add_option("--train-seeds", a.train_seeds,
+                  "training seeds 1..N (OUT/seed-K each; tables over them in OUT/train_seeds.md)")
+      ->capture_default_str();
   for (auto* sc : {coil, all}) {
     const std::map<std::string, CoilSplit> splits = {{"rotated-grasps", CoilSplit::kRotatedGrasps},
                                                      {"angular-range", CoilSplit::kAngularRange}};
@@ -176,6 +213,9 @@ int main(int argc, char** argv) {
                  "stop after iteration 1's validation (for policy choices; writes no model)");
     sc->add_option("--bts-temperature", a.bts_temperature,
                    "T of the rollouts' softmax(Q / T) and of the LSTM's soft targets")
+        ->capture_default_str();
+    sc->add_option("--guide-temperature", a.guide_temperature,
+                   "T of the BTS softmax(Q / T) whose rollouts guide GNFQ and ACG")
         ->capture_default_str();
     sc->add_option("--pool-nearest", a.pool_nearest,
                    "BTS roots pool Q over at least this many nearest training beliefs")
@@ -222,7 +262,7 @@ int main(int argc, char** argv) {
   } else if (*eval) {
     st = RunEval(a);
   } else if (*seeds) {
-    st = RunSeeds(a);
+    st = RunSeeds(a, false);
   } else if (*proc) {
     st = RunProcedural(a);
   } else if (*germs) {
@@ -232,8 +272,8 @@ int main(int argc, char** argv) {
       a.data = a.out / "dataset";
       st = RunCoil(a, a.data);
     }
-    if (st.ok()) st = RunTrain(a);
-    if (st.ok()) st = RunEval(a);
+    // Every learned row over training seeds 1..--train-seeds (default 3).
+    if (st.ok()) st = RunSeeds(a, true);
     if (st.ok()) Log(absl::StrFormat("all: total %.1fs", Since(t0)));
   }
   return st.ok() ? 0 : Fail(st);

@@ -1,4 +1,5 @@
 // rubi-train train and eval (docs/aor-learning.md sections 5 and 6).
+#include <cmath>
 #include <fstream>
 #include <map>
 #include <optional>
@@ -6,6 +7,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "models/aor_learn/guided.h"
 #include "models/aor_learn/pipeline.h"
 #include "models/aor_learn/train_cli.h"
 #include "models/aor_learn/validation.h"
@@ -30,6 +32,50 @@ std::vector<bool> NovelMask(int C, uint64_t seed) {
   for (int i = 0; i < C * 2 / 5; ++i) novel[idx[i]] = true;
   return novel;
 }
+
+namespace {
+
+// GNFQ and ACG (guided.h) on rollouts of BTS's softmax(Q / temperature) over
+// `train`, into `policies` ("gnfq", "acg"); their training facts into
+// `report` when not null.
+absl::Status TrainGuidedPolicies(const ObjectModel& model, const std::vector<BeliefTrack>& train,
+                                 BtsOptions bo, uint64_t seed, double temperature,
+                                 std::map<std::string, LearnedPolicy>* policies,
+                                 nlohmann::json* report) {
+  bo.softmax_temperature = temperature;
+  bo.seed = seed + 7;
+  const BtsResult guide = RunBts(model, train, bo);
+  GuidedOptions go;
+  go.seed = seed;
+  go.gamma = bo.gamma;
+  const int A = static_cast<int>(model.actions.size());
+  for (const char* gname : {"gnfq", "acg"}) {
+    GuidedStats gs;
+    const bool q = std::string(gname) == "gnfq";
+    absl::StatusOr<QNetworkWeights> gw =
+        q ? TrainGnfq(guide.rollouts, A, bo.input, go, {}, &gs)
+          : TrainGuidedActorCritic(guide.rollouts, A, bo.input, go, {}, &gs);
+    if (!gw.ok()) return gw.status();
+    LearnedPolicy gp;
+    gp.kind = LearnedPolicy::Kind::kQNetwork;
+    gp.description = absl::StrCat(
+        q ? "guided NFQ: n-step Q-learning, eq. 6.12 weights (6.5.2)"
+          : "guided actor-critic: eq. 6.13-6.14, eq. 6.12 weights (6.5.3); served as the actor's "
+            "logits",
+        "; rollouts of BTS softmax(Q / ", temperature, ")");
+    gp.qnet = std::make_shared<QNetworkWeights>(*std::move(gw));
+    (*policies)[gname] = gp;
+    if (report != nullptr) {
+      (*report)[gname] = {{"epoch_loss", gs.epoch_loss},
+                          {"ess_share", gs.ess_share},
+                          {"guide_temperature", temperature},
+                          {"rollouts", guide.rollouts.size()}};
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
 
 absl::Status RunTrain(const Args& a) {
   const auto t0 = std::chrono::steady_clock::now();
@@ -165,6 +211,49 @@ absl::Status RunTrain(const Args& a) {
       }
     }
     if (iter == 1) {
+      // Chapter 6's guided baselines (guided.h). Their guide is BTS's softmax
+      // at --guide-temperature: the LSTM's rollouts (T 0.3) almost never try
+      // the actions BTS ranks low, so a learner of returns has no data on
+      // them. The temperature is chosen on held-out grasps (below, logged).
+      if (a.validate) {
+        const std::vector<bool> val =
+            ValidationSplit(fit.train, C, ValidationKind::kGrasps, a.seed);
+        std::vector<BeliefTrack> trn, vt;
+        for (size_t t = 0; t < fit.train.size(); ++t) (val[t] ? vt : trn).push_back(fit.train[t]);
+        nlohmann::json gj;
+        for (double temp : {0.3, 1.0, 3.0, 10.0}) {
+          ti = std::chrono::steady_clock::now();
+          ObjectModel vm = model;
+          vm.learned_policies.clear();
+          absl::Status gst =
+              TrainGuidedPolicies(vm, trn, bo, a.seed, temp, &vm.learned_policies, nullptr);
+          if (!gst.ok()) return gst;
+          auto shared = std::make_shared<const ObjectModel>(vm);
+          std::string line;
+          for (const char* p : {"random", "gnfq", "acg"}) {
+            for (int arm = 0; arm < kNumArms; ++arm) {
+              auto r =
+                  Evaluate(Row(p, shared, &vt, p), static_cast<Arm>(arm), a.max_actions, a.seeds);
+              if (!r.ok()) return r.status();
+              gj[absl::StrCat("T", temp)][p][ArmName(static_cast<Arm>(arm))] = r->mean;
+              absl::StrAppend(
+                  &line, absl::StrFormat(" %s %s %.3f / %.3f;", p, ArmName(static_cast<Arm>(arm)),
+                                         r->mean[1], r->mean[2]));
+            }
+          }
+          Log(
+              absl::StrFormat("validation (held-out grasps), guide temperature %.1f, after 1 / 2 "
+                              "actions:%s (%.1fs)",
+                              temp, line, Since(ti)));
+        }
+        report["validation_guided"] = gj;
+      }
+      ti = std::chrono::steady_clock::now();
+      absl::Status gst = TrainGuidedPolicies(model, fit.train, bo, a.seed, a.guide_temperature,
+                                             &policies, &report);
+      if (!gst.ok()) return gst;
+      Log(absl::StrFormat("gnfq and acg trained, guide temperature %.1f (%.1fs)",
+                          a.guide_temperature, Since(ti)));
       // Novel objects: the policy learns from 60% of the objects only.
       const std::vector<bool> novel = NovelMask(C, a.seed);
       std::vector<BeliefTrack> seen;
@@ -203,6 +292,26 @@ absl::Status RunTrain(const Args& a) {
     // eq. 6.15 weights for the next iteration, relative to their mean, on top of a
     // base weight of 1 so that frames no rollout reaches keep counting.
     weights = bts.image_weight;
+    {
+      // Where eq. 6.15 puts the weight: share per absolute action position
+      // (the frame nearest each position), next to the uniform share.
+      std::vector<double> share(model.actions.size(), 0.0);
+      double total = 0;
+      for (size_t t = 0; t < fit.train.size(); ++t) {
+        for (size_t f = 0; f < fit.train[t].frames.size(); ++f) {
+          const double ang = fit.train[t].frames[f].angle;
+          size_t best = 0;
+          for (size_t k = 1; k < model.actions.size(); ++k)
+            if (std::abs(model.actions.values[k] - ang) <
+                std::abs(model.actions.values[best] - ang))
+              best = k;
+          share[best] += weights[t][f];
+          total += weights[t][f];
+        }
+      }
+      for (double& x : share) x = total > 0 ? x / total : 0;
+      report[absl::StrCat("i", iter, "_eq615_weight_share_by_position")] = share;
+    }
     double s = 0, n = 0;
     for (const auto& t : weights)
       for (float w : t)
@@ -217,7 +326,62 @@ absl::Status RunTrain(const Args& a) {
   return absl::OkStatus();
 }
 
-absl::Status RunEval(const Args& a, std::vector<EvalResult>* out) {
+namespace {
+
+// model with its Dirichlet refitted on `tracks`: one Dirichlet per (object,
+// slot) as BuildObjectModel does, or (pooled) one per object shared by every
+// slot, fitted on all the object's frames.
+ObjectModel RefitDirichlet(const ObjectModel& base, const TrackDataset& ds,
+                           const std::vector<BeliefTrack>& tracks, bool pooled) {
+  ObjectModel m = base;
+  m.learned_policies.clear();
+  if (!pooled) {
+    m.dirichlet = BuildObjectModel(ds, tracks, ModelBuildOptions{}).dirichlet;
+    return m;
+  }
+  const int C = m.num_labels();
+  DirichletParams d;
+  d.num_slots = static_cast<int>(m.actions.size()) + 1;
+  d.num_labels = C;
+  std::vector<std::vector<double>> per_object;
+  for (int obj = 0; obj < C; ++obj) {
+    std::vector<std::vector<float>> bs;
+    for (const auto& t : tracks)
+      if (t.label == obj)
+        for (const auto& f : t.frames) bs.push_back(f.belief);
+    per_object.push_back(FitDirichlet(bs, std::vector<double>(C, 1.0), 150));
+  }
+  for (int s = 0; s < d.num_slots; ++s)
+    for (int obj = 0; obj < C; ++obj)
+      d.alpha.insert(d.alpha.end(), per_object[obj].begin(), per_object[obj].end());
+  d.ComputeNormalisers();
+  m.dirichlet = std::move(d);
+  return m;
+}
+
+// Single-view accuracy of belief tracks per nearest absolute position.
+std::vector<double> AccuracyByPosition(const std::vector<BeliefTrack>& tracks,
+                                       const ActionSet& positions) {
+  std::vector<double> hit(positions.size(), 0.0), n(positions.size(), 0.0);
+  for (const auto& t : tracks) {
+    for (const auto& f : t.frames) {
+      size_t best = 0;
+      for (size_t k = 1; k < positions.size(); ++k)
+        if (std::abs(positions.values[k] - f.angle) < std::abs(positions.values[best] - f.angle))
+          best = k;
+      const int p =
+          static_cast<int>(std::max_element(f.belief.begin(), f.belief.end()) - f.belief.begin());
+      hit[best] += p == t.label;
+      n[best] += 1;
+    }
+  }
+  for (size_t k = 0; k < hit.size(); ++k) hit[k] = n[k] > 0 ? hit[k] / n[k] : 0;
+  return hit;
+}
+
+}  // namespace
+
+absl::Status RunEval(const Args& a, EvalTables* out) {
   const auto t0 = std::chrono::steady_clock::now();
   absl::StatusOr<TrackDataset> ds = ReadTrackDataset(a.data, false);
   if (!ds.ok()) return ds.status();
@@ -232,11 +396,22 @@ absl::Status RunEval(const Args& a, std::vector<EvalResult>* out) {
     tests.push_back(*std::move(tb));
   }
   Log(absl::StrFormat("eval: test beliefs from 3 model directories (%.1fs)", Since(t0)));
+  // Rows of the main table; a new learned policy of model-i1 is one more line.
+  auto static_row = [](std::string name, std::shared_ptr<const ObjectModel> m,
+                       const std::vector<BeliefTrack>* t) {
+    EvalRow r =
+        Row(std::move(name), std::move(m), t, "random", BeliefUpdateKind::kNaiveBayes, false);
+    r.random_views = true;
+    return r;
+  };
   std::vector<EvalRow> rows = {
       Row("random", models[0], &tests[0], "random"),
+      static_row("static OR (random views, NB)", models[0], &tests[0]),
       Row("sequential", models[0], &tests[0], "sequential"),
       Row("infogain", models[0], &tests[0], "infogain"),
       Row("dql", models[0], &tests[0], "dql"),
+      Row("gnfq", models[0], &tests[0], "gnfq"),
+      Row("acg", models[0], &tests[0], "acg"),
       Row("lstm", models[0], &tests[0], "lstm"),
       Row("lstm-i2", models[1], &tests[1], "lstm-i2"),
       Row("lstm-i3", models[2], &tests[2], "lstm-i3"),
@@ -287,53 +462,158 @@ absl::Status RunEval(const Args& a, std::vector<EvalResult>* out) {
     }
   }
   // The 10 relative offsets (model-i1-relative, same classifier as model-i1).
-  std::vector<EvalResult> rel_res;
+  // BTS over 10 offsets is not tractable here, so the BTS-guided learners
+  // (lstm, gnfq, acg) have no relative row.
+  std::vector<EvalResult> rel_res, steps_res;
   auto rel = LoadObjectModel(a.out / "model-i1-relative");
   if (!rel.ok()) return rel.status();
+  std::vector<EvalRow> rel_rows = {
+      Row("random (relative)", *rel, &tests[0], "random"),
+      static_row("static OR (random views, NB)", *rel, &tests[0]),
+      Row("sequential (relative)", *rel, &tests[0], "sequential"),
+      Row("infogain (relative)", *rel, &tests[0], "infogain"),
+      Row("dql (relative)", *rel, &tests[0], "dql"),
+      Row("random DR (relative, revisits)", *rel, &tests[0], "random", BeliefUpdateKind::kDirichlet,
+          false),
+      Row("random DN (relative, non-repeated)", *rel, &tests[0], "random",
+          BeliefUpdateKind::kDirichlet, true),
+  };
+  const int kSteps = 30;
   for (int arm = 0; arm < kNumArms; ++arm) {
-    for (const char* p : {"random", "sequential", "infogain", "dql"}) {
-      auto res = Evaluate(Row(absl::StrCat(p, " (relative)"), *rel, &tests[0], p),
-                          static_cast<Arm>(arm), a.max_actions, a.seeds);
+    for (const auto& r : rel_rows) {
+      auto res = Evaluate(r, static_cast<Arm>(arm), a.max_actions, a.seeds);
       if (!res.ok()) return res.status();
       rel_res.push_back(*res);
     }
+    // Table 4.2: up to 30 actions, GERMS-style (revisits allowed).
+    for (size_t i = 0; i < 5; ++i) {
+      EvalRow r = rel_rows[i];
+      r.non_repeated = false;
+      if (!r.random_views) r.name = absl::StrCat(r.name, ", revisits");
+      auto res = Evaluate(r, static_cast<Arm>(arm), kSteps, a.seeds);
+      if (!res.ok()) return res.status();
+      steps_res.push_back(*res);
+    }
   }
+  Log(absl::StrFormat("eval: relative actions and %d-step table done (%.1fs)", kSteps, Since(t0)));
+  // The disagreements with the thesis (docs/aor-results.md): experiments that
+  // depend on the observation model only, so on the first training seed.
+  std::string ablation_md;
+  std::vector<EvalResult> dir_res;
+  if (a.ablations) {
+    const ObjectModel pooled = RefitDirichlet(*models[0], *ds, fit1.train, true);
+    const ObjectModel oracle = RefitDirichlet(*models[0], *ds, tests[0], false);
+    auto pm = std::make_shared<const ObjectModel>(pooled);
+    auto om = std::make_shared<const ObjectModel>(oracle);
+    std::vector<EvalRow> dr = {
+        Row("NB, test", models[0], &tests[0], "random", BeliefUpdateKind::kNaiveBayes, true),
+        Row("DN, test", models[0], &tests[0], "random", BeliefUpdateKind::kDirichlet, true),
+        Row("NB, training tracks (out-of-fold)", models[0], &fit1.train, "random",
+            BeliefUpdateKind::kNaiveBayes, true),
+        Row("DN, training tracks (the beliefs alpha was fitted on)", models[0], &fit1.train,
+            "random", BeliefUpdateKind::kDirichlet, true),
+        Row("DN, one Dirichlet per object (slots pooled), test", pm, &tests[0], "random",
+            BeliefUpdateKind::kDirichlet, true),
+        Row("DN, alpha fitted on the test beliefs (oracle), test", om, &tests[0], "random",
+            BeliefUpdateKind::kDirichlet, true),
+    };
+    for (int arm = 0; arm < kNumArms; ++arm) {
+      for (const auto& r : dr) {
+        auto res = Evaluate(r, static_cast<Arm>(arm), a.max_actions, a.seeds);
+        if (!res.ok()) return res.status();
+        dir_res.push_back(*res);
+      }
+    }
+    absl::StrAppend(&ablation_md, "\n### Dirichlet vs naive Bayes (random policy, non-repeated)\n",
+                    ResultsMarkdown(dir_res));
+    // eq. 6.15: where single-view accuracy moves, per wrist position.
+    absl::StrAppend(&ablation_md,
+                    "\n### Single-view accuracy by wrist position (test frames, both arms)\n\n| "
+                    "classifier |");
+    for (double v : models[0]->actions.values)
+      absl::StrAppend(&ablation_md, absl::StrFormat(" %.2f |", v));
+    absl::StrAppend(&ablation_md, " all |\n|---|");
+    for (size_t k = 0; k <= models[0]->actions.size(); ++k) absl::StrAppend(&ablation_md, "---|");
+    absl::StrAppend(&ablation_md, "\n");
+    for (int i = 0; i < 3; ++i) {
+      const std::vector<double> acc = AccuracyByPosition(tests[i], models[0]->actions);
+      double hit = 0, n = 0;
+      for (const auto& t : tests[i])
+        for (const auto& f : t.frames) {
+          hit += std::max_element(f.belief.begin(), f.belief.end()) - f.belief.begin() == t.label;
+          n += 1;
+        }
+      absl::StrAppend(&ablation_md, "| i", i + 1, " |");
+      for (double x : acc) absl::StrAppend(&ablation_md, absl::StrFormat(" %.3f |", x));
+      absl::StrAppend(&ablation_md, absl::StrFormat(" %.3f |\n", n > 0 ? hit / n : 0.0));
+    }
+    Log(absl::StrFormat("eval: ablations done (%.1fs)", Since(t0)));
+  }
+  std::vector<EvalResult> set_rows;
+  for (const auto& r : results)
+    for (const char* n : {"sequential", "infogain", "dql", "gnfq", "acg", "lstm", "lstm-i3"})
+      if (r.name == n) set_rows.push_back(r);
+  absl::StrAppend(&ablation_md, "\n### Which three positions the first 3 actions visit\n",
+                  SetsAfter3Markdown(set_rows, models[0]->actions, 4));
+  const std::vector<double> levels = {0.65, 0.70, 0.75, 0.80, 0.85, 0.90};
   const std::string md = ResultsMarkdown(results), nmd = ResultsMarkdown(novel_res),
-                    rmd = ResultsMarkdown(rel_res);
-  std::printf("%s\nNovel objects:\n%s\nRelative actions:\n%s\n", md.c_str(), nmd.c_str(),
-              rmd.c_str());
+                    rmd = ResultsMarkdown(rel_res),
+                    smd = StepsToAccuracyMarkdown(steps_res, levels);
+  std::printf(
+      "%s\nNovel objects:\n%s\nRelative actions:\n%s\nTable 4.2 (relative, %d steps):\n%s\n",
+      md.c_str(), nmd.c_str(), rmd.c_str(), kSteps, smd.c_str());
   const fs::path dst = a.docs.empty() ? a.out : a.docs;
   fs::create_directories(dst);
-  const std::string amd = ActionShareMarkdown(results, models[0]->actions, 2);
-  std::printf("Where the wrist goes (share of starts per action, first seed):\n%s\n", amd.c_str());
-  std::ofstream(a.out / "results.md") << md << "\n### Novel objects\n"
-                                      << nmd << "\n### Relative actions\n"
-                                      << rmd << "\n### Where the wrist goes\n"
-                                      << amd;
+  const std::string amd = ActionShareMarkdown(results, models[0]->actions, 3);
+  std::printf("Where the wrist goes (share of starts per action, first seed):\n%s\n%s\n",
+              amd.c_str(), ablation_md.c_str());
+  std::ofstream(a.out / "results.md")
+      << md << "\n### Novel objects\n"
+      << nmd << "\n### Relative actions\n"
+      << rmd << "\n### Table 4.2: relative actions, up to " << kSteps << " actions\n"
+      << smd << "\n### Where the wrist goes\n"
+      << amd << ablation_md;
   std::vector<EvalResult> all = results;
   all.insert(all.end(), novel_res.begin(), novel_res.end());
   all.insert(all.end(), rel_res.begin(), rel_res.end());
+  all.insert(all.end(), steps_res.begin(), steps_res.end());
   absl::Status st = WriteResultsCsv(all, a.out / "results.csv");
   if (!st.ok()) return st;
+  st = WritePlots(results, rel_res, steps_res, dst);
+  if (!st.ok()) return st;
+  Log(absl::StrFormat("eval: wrote results.md, results.csv and plots in %.1fs", Since(t0)));
+  if (out != nullptr) {
+    *out = EvalTables{results, novel_res, rel_res, steps_res,
+                      absl::StrCat("\n### Where the wrist goes\n", amd, ablation_md)};
+  }
+  return absl::OkStatus();
+}
+
+absl::Status WritePlots(const std::vector<EvalResult>& results,
+                        const std::vector<EvalResult>& rel_res,
+                        const std::vector<EvalResult>& steps_res, const fs::path& dst) {
   std::vector<EvalResult> main_rows;
   for (const auto& r : results)
     if (r.name.find("random ") != 0 || r.name == "random (i3 classifier)") main_rows.push_back(r);
   for (int arm = 0; arm < kNumArms; ++arm) {
-    st = WriteResultsPlot(
+    const std::string an = ArmName(static_cast<Arm>(arm));
+    absl::Status st = WriteResultsPlot(
         main_rows, arm,
-        absl::StrCat("COIL-20 GERMS-like benchmark, ", ArmName(static_cast<Arm>(arm)),
-                     " arm: accuracy vs actions"),
-        dst / absl::StrCat("aor-accuracy-", ArmName(static_cast<Arm>(arm)), ".png"));
+        absl::StrCat("COIL-20 GERMS-like benchmark, ", an, " arm: accuracy vs actions"),
+        dst / absl::StrCat("aor-accuracy-", an, ".png"));
     if (!st.ok()) return st;
     st = WriteResultsPlot(
         rel_res, arm,
-        absl::StrCat("COIL-20, ", ArmName(static_cast<Arm>(arm)),
-                     " arm, 10 relative offsets: accuracy vs actions"),
-        dst / absl::StrCat("aor-accuracy-relative-", ArmName(static_cast<Arm>(arm)), ".png"));
+        absl::StrCat("COIL-20, ", an, " arm, 10 relative offsets: accuracy vs actions"),
+        dst / absl::StrCat("aor-accuracy-relative-", an, ".png"));
+    if (!st.ok()) return st;
+    if (steps_res.empty()) continue;
+    st = WriteResultsPlot(
+        steps_res, arm,
+        absl::StrCat("COIL-20, ", an, " arm, relative offsets with revisits, 30 actions"),
+        dst / absl::StrCat("aor-steps-relative-", an, ".png"));
     if (!st.ok()) return st;
   }
-  Log(absl::StrFormat("eval: wrote results.md, results.csv and plots in %.1fs", Since(t0)));
-  if (out != nullptr) out->insert(out->end(), all.begin(), all.end());
   return absl::OkStatus();
 }
 
