@@ -139,13 +139,18 @@ absl::StatusOr<EvalResult> EvaluateOnlineBts(const std::string& name, const Obje
       SimState s;
       s.Start(&t, f0);
       res.mean[0] += s.Correct();
+      int taken = 0;
       for (int n = 1; n <= max_actions; ++n) {
         const std::vector<double> q = OnlineBtsQ(m, train, s, o, max_actions - n + 1);
         int best = -1;
         for (size_t a = 0; a < q.size(); ++a)
           if (!std::isnan(q[a]) && (best < 0 || q[a] > q[best])) best = static_cast<int>(a);
-        if (best >= 0) s.Observe(ActionFrame(m, s, best));
+        if (best >= 0) s.Observe(ActionFrame(m, s, best)), taken |= 1 << std::min(best, 30);
         res.mean[n] += s.Correct();
+        if (n == 3) {
+          auto& cell = res.set_after3[taken];
+          cell.first += 1, cell.second += s.Correct();
+        }
       }
       ++res.starts;
     }

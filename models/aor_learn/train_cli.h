@@ -26,7 +26,9 @@ struct Args {
   int lstm_hidden = 128, lstm_epochs = 3, dql_iterations = 4000, max_actions = 5;
   int lstm_batch = 64, rollouts_per_root = 2, pool_nearest = 32;
   double lstm_lr = 2e-3, bts_temperature = 0.3;
-  double guide_temperature = 3.0;  // GNFQ / ACG rollouts: BTS softmax(Q / T)
+  // GNFQ / ACG rollouts: BTS softmax(Q / T); 10 (= R) chosen on held-out grasps
+  // (docs/aor-results.md, "Choices on validation data").
+  double guide_temperature = 10.0;
   bool validate = true, validate_only = false, pool_same_angle = true, bts_replan = false;
   // eval: also the observation-model experiments of docs/aor-results.md
   // (Dirichlet refits, accuracy by wrist position); `all` runs them once.

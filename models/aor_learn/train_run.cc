@@ -311,6 +311,24 @@ absl::Status RunTrain(const Args& a) {
       }
       for (double& x : share) x = total > 0 ? x / total : 0;
       report[absl::StrCat("i", iter, "_eq615_weight_share_by_position")] = share;
+      // ... and on the frames the classifier already gets right vs the others.
+      double wr = 0, nr = 0, ww = 0, nw = 0;
+      for (size_t t = 0; t < fit.train.size(); ++t) {
+        for (size_t f = 0; f < fit.train[t].frames.size(); ++f) {
+          const auto& b = fit.train[t].frames[f].belief;
+          const bool right = std::max_element(b.begin(), b.end()) - b.begin() == fit.train[t].label;
+          (right ? wr : ww) += weights[t][f];
+          (right ? nr : nw) += 1;
+        }
+      }
+      const double mr = nr > 0 ? wr / nr : 0, mw = nw > 0 ? ww / nw : 0;
+      report[absl::StrCat("i", iter, "_eq615_mean_weight_oof_right_wrong")] = {mr, mw};
+      Log(absl::StrFormat(
+          "i%d eq. 6.15 weights: share by position %.3f %.3f %.3f %.3f %.3f; mean on frames the "
+          "classifier gets right %.4f, wrong %.4f (ratio %.2f)",
+          iter, share[0], share.size() > 1 ? share[1] : 0.0, share.size() > 2 ? share[2] : 0.0,
+          share.size() > 3 ? share[3] : 0.0, share.size() > 4 ? share[4] : 0.0, mr, mw,
+          mw > 0 ? mr / mw : 0.0));
     }
     double s = 0, n = 0;
     for (const auto& t : weights)
@@ -535,15 +553,18 @@ absl::Status RunEval(const Args& a, EvalTables* out) {
     absl::StrAppend(&ablation_md, " all |\n|---|");
     for (size_t k = 0; k <= models[0]->actions.size(); ++k) absl::StrAppend(&ablation_md, "---|");
     absl::StrAppend(&ablation_md, "\n");
-    for (int i = 0; i < 3; ++i) {
-      const std::vector<double> acc = AccuracyByPosition(tests[i], models[0]->actions);
+    for (int i = 0; i < 4; ++i) {
+      // i == 3: the training tracks' out-of-fold beliefs, what BTS plans with.
+      const std::vector<BeliefTrack>& tr = i < 3 ? tests[i] : fit1.train;
+      const std::vector<double> acc = AccuracyByPosition(tr, models[0]->actions);
       double hit = 0, n = 0;
-      for (const auto& t : tests[i])
+      for (const auto& t : tr)
         for (const auto& f : t.frames) {
           hit += std::max_element(f.belief.begin(), f.belief.end()) - f.belief.begin() == t.label;
           n += 1;
         }
-      absl::StrAppend(&ablation_md, "| i", i + 1, " |");
+      absl::StrAppend(&ablation_md, i < 3 ? absl::StrCat("| i", i + 1, " |")
+                                          : std::string("| i1, training tracks out-of-fold |"));
       for (double x : acc) absl::StrAppend(&ablation_md, absl::StrFormat(" %.3f |", x));
       absl::StrAppend(&ablation_md, absl::StrFormat(" %.3f |\n", n > 0 ? hit / n : 0.0));
     }
@@ -551,7 +572,8 @@ absl::Status RunEval(const Args& a, EvalTables* out) {
   }
   std::vector<EvalResult> set_rows;
   for (const auto& r : results)
-    for (const char* n : {"sequential", "infogain", "dql", "gnfq", "acg", "lstm", "lstm-i3"})
+    for (const char* n : {"sequential", "infogain", "dql", "gnfq", "acg", "lstm", "lstm-i3",
+                          "bts online (reference)"})
       if (r.name == n) set_rows.push_back(r);
   absl::StrAppend(&ablation_md, "\n### Which three positions the first 3 actions visit\n",
                   SetsAfter3Markdown(set_rows, models[0]->actions, 4));
