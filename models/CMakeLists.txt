@@ -27,6 +27,11 @@ if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/aor_learn/CMakeLists.txt)
   add_subdirectory(aor_learn)
 endif()
 
+# DAOR on libtorch: optional, needs rubi_aor_learn (models/daor/CMakeLists.txt).
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/daor/CMakeLists.txt AND TARGET rubi_aor_learn)
+  add_subdirectory(daor)
+endif()
+
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/analytics/CMakeLists.txt)
   add_subdirectory(analytics)
 endif()

@@ -15,6 +15,9 @@ packages=(
   libsqlite3-dev libopencv-dev opencv-data
   # XNNPACK: the face nets' default inference library (models/faces/net_backend.h)
   libxnnpack-dev libpthreadpool-dev
+  # DAOR training (models/daor, rubi-train-daor): C++ PyTorch 1.13, CPU; optional for
+  # CMake (DAOR is skipped without it), installed here so CI builds and tests it
+  libtorch-dev
   # real photos (OpenCV's sample images) used as clutter by `rubi-train coil`
   opencv-doc
   # tests and benchmarks
@@ -30,6 +33,8 @@ packages=(
   python3 python3-grpcio python3-grpc-tools
   # the Python client package (client/python): pip installs it from the checkout
   python3-protobuf python3-pip python3-setuptools python3-wheel
+  # the plots of loadtest/capacity.py (docs/capacity.md)
+  python3-matplotlib
   # teacher dashboard (cpp-httplib) and its headless-browser test
   libcpp-httplib-dev chromium
   # deployment tests (tests/deploy): the .deb (cpack + dpkg-shlibdeps), its systemd unit
