@@ -140,6 +140,10 @@ absl::Status ValidateOptions(const Options& o) {
     return absl::InvalidArgumentError(
         absl::StrCat("--robots ", r.count, " is out of range 0..256"));
   }
+  if (r.cameras < 1 || r.cameras > 16) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--cameras ", r.cameras, " is out of range 1..16"));
+  }
   if (r.count > 0 && (r.fps <= 0 || r.fps > 120)) {
     return absl::InvalidArgumentError(absl::StrCat("--fps ", r.fps, " is out of range (0, 120]"));
   }
@@ -227,8 +231,10 @@ absl::Status ApplyScenarioYaml(const std::string& yaml_text, Options* o) {
         absl::StrCat("scenario key arrivals: '", arrivals, "' must be fixed or poisson"));
   }
   if (const YAML::Node n = root["robots"]) {
-    if (s = CheckKeys(n, "robots.", {"count", "fps", "rpc", "drop_policy"}); !s.ok()) return s;
-    all({Get(n, "robots.", "count", &o->robots.count), Get(n, "robots.", "fps", &o->robots.fps),
+    if (s = CheckKeys(n, "robots.", {"count", "cameras", "fps", "rpc", "drop_policy"}); !s.ok())
+      return s;
+    all({Get(n, "robots.", "count", &o->robots.count),
+         Get(n, "robots.", "cameras", &o->robots.cameras), Get(n, "robots.", "fps", &o->robots.fps),
          Get(n, "robots.", "rpc", &o->robots.rpc),
          Get(n, "robots.", "drop_policy", &o->robots.drop_policy)});
   }

@@ -4,8 +4,9 @@
 // tests call Run directly. docs/loadtest.md is the operator's guide.
 //
 // Traffic (each part off when its count or rate is 0):
-//  - robots: `count` robots, each sending camera frames at `fps` on its own
-//    connection, over one StreamFrames stream (re-opened if it breaks) or as
+//  - robots: `count` robots, each on its own connection with `cameras`
+//    cameras (camera ids cam0, cam1, ...), each camera sending frames at
+//    `fps` over one StreamFrames stream (re-opened if it breaks) or as
 //    AnalyzeFrame calls; frames cycle through Options::frames.
 //  - episodes: `concurrent` AOR episode chains, each a call every
 //    1 / calls_per_second seconds: StartEpisode, Observe (a belief vector of
@@ -50,7 +51,8 @@ inline constexpr std::chrono::minutes kHardCap{10};
 
 struct RobotTraffic {
   int count = 2;
-  double fps = 5;
+  int cameras = 1;                          // per robot, each its own stream at `fps`
+  double fps = 5;                           // per camera
   std::string rpc = "stream";               // stream (StreamFrames) | unary (AnalyzeFrame)
   std::string drop_policy = "drop_oldest";  // drop_oldest | wait (stream only)
 };

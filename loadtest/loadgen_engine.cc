@@ -157,11 +157,11 @@ void Engine::Teardown(Report* report) {
   }
 }
 
-v1::Frame Engine::MakeFrame(int robot, uint64_t sequence, size_t image) const {
+v1::Frame Engine::MakeFrame(int camera, uint64_t sequence, size_t image) const {
   v1::Frame f;
   f.mutable_image()->set_encoded(o_.frames[image % o_.frames.size()]);
-  f.set_camera_id("cam0");
-  f.set_robot_id(absl::StrCat("loadgen-robot-", robot));
+  f.set_camera_id(absl::StrCat("cam", camera % o_.robots.cameras));
+  f.set_robot_id(absl::StrCat("loadgen-robot-", camera / o_.robots.cameras));
   f.set_classroom_id(o_.classroom);
   f.set_activity_id(activity_id_);
   f.set_sequence(sequence);
@@ -172,19 +172,21 @@ v1::Frame Engine::MakeFrame(int robot, uint64_t sequence, size_t image) const {
   return f;
 }
 
-void Engine::RobotStream(int robot) {
+void Engine::RobotStream(int camera) {
   Recorder* rec = recorders_.at("StreamFrames").get();
   const double rate = o_.robots.fps;
+  const int cameras = o_.robots.count * o_.robots.cameras;
   ArrivalSchedule schedule(
-      Arrivals::kFixed, rate, o_.seed + static_cast<uint64_t>(robot),
-      std::chrono::nanoseconds(static_cast<int64_t>(1e9 * robot / (rate * o_.robots.count))));
+      Arrivals::kFixed, rate, o_.seed + static_cast<uint64_t>(camera),
+      std::chrono::nanoseconds(static_cast<int64_t>(1e9 * camera / (rate * cameras))));
   TimePoint next = start_ + schedule.Next();
   uint64_t seq = 0;
-  size_t image = static_cast<size_t>(robot);
+  size_t image = static_cast<size_t>(camera);
+  v1::Perception::Stub* robot = robots_[static_cast<size_t>(camera / o_.robots.cameras)].get();
   while (next < stop_) {
     grpc::ClientContext ctx;
     ctx.set_deadline(ToSystem(hard_end_));
-    auto stream = robots_[static_cast<size_t>(robot)]->StreamFrames(&ctx);
+    auto stream = robot->StreamFrames(&ctx);
     std::mutex mu;
     std::map<uint64_t, std::pair<TimePoint, TimePoint>> pending;  // seq -> scheduled, sent
     std::thread reader([&] {
@@ -204,7 +206,7 @@ void Engine::RobotStream(int robot) {
     bool first = true;
     while (next < stop_) {
       std::this_thread::sleep_until(next);
-      v1::Frame frame = MakeFrame(robot, ++seq, image++);
+      v1::Frame frame = MakeFrame(camera, ++seq, image++);
       if (first) {
         frame.set_drop_policy(o_.robots.drop_policy == "wait" ? v1::DROP_POLICY_WAIT
                                                               : v1::DROP_POLICY_DROP_OLDEST);
@@ -234,15 +236,16 @@ void Engine::RobotStream(int robot) {
   }
 }
 
-void Engine::FireFrame(int robot, TimePoint scheduled) {
+void Engine::FireFrame(int camera, TimePoint scheduled) {
   lag_.Record(scheduled);
   Recorder* rec = recorders_.at("AnalyzeFrame").get();
   if (inflight_.count() >= o_.max_in_flight) return rec->Skipped();
-  const uint64_t seq = ++frame_seq_[static_cast<size_t>(robot)];
+  const uint64_t seq = ++frame_seq_[static_cast<size_t>(camera)];
+  v1::Perception::Stub* robot = robots_[static_cast<size_t>(camera / o_.robots.cameras)].get();
   Unary<v1::Frame, v1::FrameAnalysis>(
-      rec, scheduled, MakeFrame(robot, seq, static_cast<size_t>(robot) + seq),
-      [this, robot](auto* ctx, auto* rq, auto* rs, auto cb) {
-        robots_[static_cast<size_t>(robot)]->async()->AnalyzeFrame(ctx, rq, rs, std::move(cb));
+      rec, scheduled, MakeFrame(camera, seq, static_cast<size_t>(camera) + seq),
+      [robot](auto* ctx, auto* rq, auto* rs, auto cb) {
+        robot->async()->AnalyzeFrame(ctx, rq, rs, std::move(cb));
       },
       [](const grpc::Status&, const v1::FrameAnalysis&) {});
 }

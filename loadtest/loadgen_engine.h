@@ -153,13 +153,15 @@ class Engine {
   void Teardown(Report* report);
   grpc::Status StartActivity();  // sets activity_id_ when it succeeds
   grpc::Status EndActivity();    // ends activity_id_ now, clears it when it succeeds
-  v1::Frame MakeFrame(int robot, uint64_t sequence, size_t image) const;
+  // `camera` numbers the frame sources 0 .. robots.count * robots.cameras - 1;
+  // camera c belongs to robot c / robots.cameras.
+  v1::Frame MakeFrame(int camera, uint64_t sequence, size_t image) const;
 
   template <typename Req, typename Resp, typename Start, typename Then>
   void Unary(Recorder* rec, TimePoint scheduled, Req req, Start start, Then then);
 
-  void RobotStream(int robot);
-  void FireFrame(int robot, TimePoint scheduled);
+  void RobotStream(int camera);
+  void FireFrame(int camera, TimePoint scheduled);
   void FireDashboard(TimePoint scheduled);
   void EpisodeStep(Slot* s, TimePoint scheduled);
   void Continue(Slot* s);
@@ -179,7 +181,7 @@ class Engine {
   std::unique_ptr<v1::Classroom::Stub> classroom_;
   std::unique_ptr<v1::People::Stub> people_;
   std::vector<std::unique_ptr<Slot>> slots_;
-  std::vector<uint64_t> frame_seq_;  // unary frames: per-robot sequence (loop thread only)
+  std::vector<uint64_t> frame_seq_;  // unary frames: per-camera sequence (loop thread only)
   size_t dashboard_next_ = 0;        // loop thread only
 
   std::string model_;

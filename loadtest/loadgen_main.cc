@@ -73,7 +73,8 @@ int main(int argc, char** argv) {
   app.add_option("--max-in-flight", o.max_in_flight,
                  "outstanding calls beyond which open-loop arrivals are skipped (and counted)");
   app.add_option("--robots", o.robots.count, "robots sending camera frames");
-  app.add_option("--fps", o.robots.fps, "frames per second per robot");
+  app.add_option("--cameras", o.robots.cameras, "cameras per robot, each its own frame stream");
+  app.add_option("--fps", o.robots.fps, "frames per second per camera");
   app.add_option("--frames-rpc", o.robots.rpc, "stream (StreamFrames) or unary (AnalyzeFrame)");
   app.add_option("--drop-policy", o.robots.drop_policy, "StreamFrames: drop_oldest or wait");
   app.add_option("--frames-dir", frames_dir,

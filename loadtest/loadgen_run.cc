@@ -136,7 +136,8 @@ absl::StatusOr<Report> Engine::Run() {
   for (int r = 0; r < o_.robots.count; ++r) {
     robots_.push_back(v1::Perception::NewStub(NewChannel(o_.token)));
   }
-  frame_seq_.assign(static_cast<size_t>(o_.robots.count), 0);
+  const int n_cameras = o_.robots.count * o_.robots.cameras;
+  frame_seq_.assign(static_cast<size_t>(n_cameras), 0);
   if (!robot_channel->WaitForConnected(ToSystem(SteadyClock::now() + o_.call_timeout))) {
     return absl::UnavailableError(absl::StrFormat(
         "cannot connect to rubid at --target %s within %.0f s (is it running? TLS flags right?)",
@@ -169,11 +170,10 @@ absl::StatusOr<Report> Engine::Run() {
   EventLoop loop(stop_);
   loop_ = &loop;
 
-  const int n_robots = o_.robots.count;
-  if (n_robots > 0 && o_.robots.rpc == "unary") {
-    for (int r = 0; r < n_robots; ++r) {
+  if (n_cameras > 0 && o_.robots.rpc == "unary") {
+    for (int r = 0; r < n_cameras; ++r) {
       const auto phase =
-          std::chrono::nanoseconds(static_cast<int64_t>(1e9 * r / (o_.robots.fps * n_robots)));
+          std::chrono::nanoseconds(static_cast<int64_t>(1e9 * r / (o_.robots.fps * n_cameras)));
       StartSource(&loop, start_,
                   ArrivalSchedule(Arrivals::kFixed, o_.robots.fps, o_.seed + r, phase),
                   [this, r](TimePoint t) { FireFrame(r, t); });
@@ -194,7 +194,7 @@ absl::StatusOr<Report> Engine::Run() {
 
   std::vector<std::thread> robot_threads;
   if (o_.robots.rpc == "stream") {
-    for (int r = 0; r < n_robots; ++r) robot_threads.emplace_back([this, r] { RobotStream(r); });
+    for (int c = 0; c < n_cameras; ++c) robot_threads.emplace_back([this, c] { RobotStream(c); });
   }
   loop.Run();
   for (auto& t : robot_threads) t.join();

@@ -60,6 +60,10 @@ const char* MethodName(Method method) {
       return "CompareWithRatings";
     case Method::kGetExpressionTimeline:
       return "GetExpressionTimeline";
+    case Method::kGetPersonSummary:
+      return "GetPersonSummary";
+    case Method::kGetFaceThumbnail:
+      return "GetFaceThumbnail";
     case Method::kPurgeExpired:
       return "PurgeExpired";
     case Method::kPurgeClassroom:
@@ -203,6 +207,43 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()) {
                             .Help("Frames and enrolments waiting for a frame worker")
                             .Register(*registry_)
                             .Add({});
+  frame_queue_limit_ = &prometheus::BuildGauge()
+                            .Name("rubi_frame_queue_limit")
+                            .Help("limits.frame_queue: waiting frames past which frames are shed")
+                            .Register(*registry_)
+                            .Add({});
+  frame_workers_ = &prometheus::BuildGauge()
+                        .Name("rubi_frame_workers")
+                        .Help("Threads analysing frames")
+                        .Register(*registry_)
+                        .Add({});
+  model_info_ = &prometheus::BuildGauge()
+                     .Name("rubi_model_info")
+                     .Help(
+                         "1 per loaded model part: object (AOR) models and the face pipeline's "
+                         "detector, identity and net backend")
+                     .Register(*registry_);
+  auto& commit_seconds = prometheus::BuildHistogram()
+                             .Name("rubi_store_commit_seconds")
+                             .Help("One sightings transaction (group commit), BEGIN to COMMIT")
+                             .Register(*registry_);
+  auto& commit_rows = prometheus::BuildCounter()
+                          .Name("rubi_store_commit_rows_total")
+                          .Help("Sightings rows written by those transactions")
+                          .Register(*registry_);
+  auto& commit_failures = prometheus::BuildCounter()
+                              .Name("rubi_store_commit_failures_total")
+                              .Help("Sightings transactions in which a submission failed")
+                              .Register(*registry_);
+  // An fsync is ~1-10 ms; PostgreSQL over a LAN adds round trips.
+  const prometheus::Histogram::BucketBoundaries commit_buckets = {
+      250e-6, 500e-6, 1e-3, 2.5e-3, 5e-3, 10e-3, 25e-3, 50e-3, 0.1, 0.25, 0.5, 1, 2.5, 5};
+  const char* backends[] = {"sqlite", "postgres"};
+  for (int b = 0; b < 2; ++b) {
+    store_commit_[b].seconds = &commit_seconds.Add({{"backend", backends[b]}}, commit_buckets);
+    store_commit_[b].rows = &commit_rows.Add({{"backend", backends[b]}});
+    store_commit_[b].failures = &commit_failures.Add({{"backend", backends[b]}});
+  }
   auto& limited = prometheus::BuildCounter()
                       .Name("rubi_client_limit_refused_total")
                       .Help("Streams and episodes refused by the per-client caps, by limit")
@@ -233,6 +274,21 @@ void Metrics::RowsPurged(Purged what, int64_t n) {
 }
 void Metrics::FrameShed() { frames_shed_->Increment(); }
 void Metrics::SetFrameQueueDepth(size_t n) { frame_queue_depth_->Set(static_cast<double>(n)); }
+void Metrics::SetFrameQueueLimits(size_t limit, int workers) {
+  frame_queue_limit_->Set(static_cast<double>(limit));
+  frame_workers_->Set(workers);
+}
+void Metrics::AddModelInfo(const std::string& kind, const std::string& name,
+                           const std::string& detail) {
+  model_info_->Add({{"kind", kind}, {"name", name}, {"detail", detail}}).Set(1);
+}
+void Metrics::StoreCommitted(std::string_view backend, absl::Duration elapsed, size_t rows,
+                             bool ok) {
+  const StoreCommitSeries& s = store_commit_[backend == "postgres" ? 1 : 0];
+  s.seconds->Observe(absl::ToDoubleSeconds(elapsed));
+  s.rows->Increment(static_cast<double>(rows));
+  if (!ok) s.failures->Increment();
+}
 void Metrics::ClientLimitRefused(ClientLimit limit) {
   client_limit_refused_[static_cast<int>(limit)]->Increment();
 }

@@ -8,6 +8,11 @@
 //   rubi_episodes_ended_total{reason}         ended | expired | stream_closed
 //   rubi_observations_total{belief_update}    naive_bayes | dirichlet
 //   rubi_models_loaded
+//   rubi_model_info{kind,name,detail}         1 per loaded model part: kind object (an
+//                                             AOR model; detail "<labels> labels,
+//                                             beliefs" or "..., images") or face (name the
+//                                             detector / identity / net backend in use;
+//                                             detail which of the three)
 //   rubi_frames_total{outcome}                analysed frames: ok | invalid_argument |
 //                                             resource_exhausted | failed_precondition | internal |
 //                                             deadline_exceeded | cancelled (not analysed, or
@@ -15,6 +20,12 @@
 //   rubi_frames_shed_total                    frames refused because limits.frame_queue frames
 //                                             were waiting (RESOURCE_EXHAUSTED, overloaded)
 //   rubi_frame_queue_depth                    frames (and enrolments) waiting for a worker
+//   rubi_frame_queue_limit                    limits.frame_queue: the depth past which frames shed
+//   rubi_frame_workers                        threads analysing frames
+//   rubi_store_commit_seconds{backend}        one sightings transaction (group commit,
+//                                             server/store/sighting_writer.h), BEGIN to COMMIT
+//   rubi_store_commit_rows_total{backend}     sightings rows those transactions held
+//   rubi_store_commit_failures_total{backend} transactions in which a submission failed
 //   rubi_client_limit_refused_total{limit}    streams | episodes refused by the per-client caps
 //   rubi_streams_idle_closed_total{stream}    episode | frames streams ended after no message
 //                                             for their idle timeout
@@ -39,6 +50,7 @@
 #include <array>
 #include <memory>
 #include <string>
+#include <string_view>
 
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
@@ -75,12 +87,14 @@ enum class Method {
   kGetActivityPreferences,
   kCompareWithRatings,
   kGetExpressionTimeline,
+  kGetPersonSummary,
+  kGetFaceThumbnail,
   kPurgeExpired,
   kPurgeClassroom,
   kExportPerson,
   kListAuditLog,
 };
-inline constexpr int kNumMethods = 25;
+inline constexpr int kNumMethods = 27;
 const char* MethodName(Method method);
 
 enum class FrameOutcome {
@@ -132,6 +146,13 @@ class Metrics {
   void RowsPurged(Purged what, int64_t n);
   void FrameShed();
   void SetFrameQueueDepth(size_t n);
+  // Set once at startup.
+  void SetFrameQueueLimits(size_t limit, int workers);
+  // One series per call, value 1 (label values come from the daemon's own
+  // configuration, never from a request).
+  void AddModelInfo(const std::string& kind, const std::string& name, const std::string& detail);
+  // `backend` is "sqlite" or "postgres".
+  void StoreCommitted(std::string_view backend, absl::Duration elapsed, size_t rows, bool ok);
   void ClientLimitRefused(ClientLimit limit);
   void StreamIdleClosed(IdleStream stream);
 
@@ -160,6 +181,15 @@ class Metrics {
   std::array<prometheus::Counter*, kNumPurged> purged_{};
   prometheus::Counter* frames_shed_ = nullptr;
   prometheus::Gauge* frame_queue_depth_ = nullptr;
+  prometheus::Gauge* frame_queue_limit_ = nullptr;
+  prometheus::Gauge* frame_workers_ = nullptr;
+  prometheus::Family<prometheus::Gauge>* model_info_ = nullptr;
+  struct StoreCommitSeries {
+    prometheus::Histogram* seconds = nullptr;
+    prometheus::Counter* rows = nullptr;
+    prometheus::Counter* failures = nullptr;
+  };
+  std::array<StoreCommitSeries, 2> store_commit_{};  // sqlite, postgres
   std::array<prometheus::Counter*, 2> client_limit_refused_{};
   std::array<prometheus::Counter*, 2> streams_idle_closed_{};
 };

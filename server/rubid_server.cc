@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "absl/strings/escaping.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/health_check_service_interface.h"
@@ -106,6 +107,9 @@ absl::StatusOr<std::unique_ptr<faces::FacePipeline>> MakeFacePipeline(const Conf
   auto identity = faces::ParseIdentityPipeline(config.face_identity);
   if (!identity.ok()) return identity.status();
   pc.identity = *identity;
+  auto age_gender = faces::ParseAgeGenderMode(config.face_age_gender);
+  if (!age_gender.ok()) return age_gender.status();
+  pc.age_gender = *age_gender;
   pc.workers = config.face_workers > 0
                    ? config.face_workers
                    : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
@@ -128,6 +132,9 @@ absl::Status RubidServer::StartFaces() {
   so.postgres_dsn = config_.postgres_dsn;
   so.postgres_password_file = config_.postgres_password_file;
   so.postgres_pool_size = config_.postgres_pool_size;
+  so.writer.on_commit = [this, backend = so.backend](absl::Duration elapsed, size_t rows, bool ok) {
+    metrics_.StoreCommitted(backend, elapsed, rows, ok);
+  };
   auto store = OpenStore(so);
   if (!store.ok()) return store.status();
   data_store_ = *std::move(store);
@@ -140,6 +147,10 @@ absl::Status RubidServer::StartFaces() {
     spdlog::info("face pipeline: detector {}, identity {}, {} worker(s); store {} (schema v{})",
                  faces::DetectorName(pc.detector.kind), faces::IdentityPipelineName(pc.identity),
                  pc.workers, data_store_->Describe(), data_store_->schema_version());
+    metrics_.AddModelInfo("face", faces::DetectorName(pc.detector.kind), "detector");
+    metrics_.AddModelInfo("face", faces::IdentityPipelineName(pc.identity), "identity");
+    metrics_.AddModelInfo("face", std::string(faces::NetBackendName(pc.detector.net_backend)),
+                          "net_backend");
   } else {
     spdlog::warn("rubi.v1.Perception / rubi.v1.People answer FAILED_PRECONDITION: {}", unavailable);
   }
@@ -161,6 +172,7 @@ absl::Status RubidServer::StartFaces() {
   pool_options.max_queued = static_cast<size_t>(config_.frame_queue);
   pool_options.on_depth = [this](size_t n) { metrics_.SetFrameQueueDepth(n); };
   pool_ = std::make_unique<WorkerPool>(std::move(pool_options));
+  metrics_.SetFrameQueueLimits(static_cast<size_t>(config_.frame_queue), workers);
   StreamEnv frame_streams;
   frame_streams.limits = stream_limits_.get();
   frame_streams.registry = &streams_;
@@ -179,7 +191,8 @@ absl::Status RubidServer::StartFaces() {
   classroom_options.max_activity_age = absl::Hours(24 * config_.max_activity_age_days);
   classroom_engine_ =
       std::make_unique<ClassroomEngine>(data_store_.get(), classroom_options, clock_);
-  analytics_engine_ = std::make_unique<AnalyticsEngine>(data_store_.get());
+  analytics_engine_ =
+      std::make_unique<AnalyticsEngine>(data_store_.get(), config_.store_thumbnails);
   // Store-bound calls wait on the database, not the CPU: more threads than
   // cores, and apart from the frame pool so a dashboard query never queues
   // behind frames. PostgreSQL: one per pooled connection.
@@ -234,6 +247,12 @@ absl::StatusOr<std::unique_ptr<RubidServer>> RubidServer::Start(
         IsLoopbackListen(config.listen) ? " (loopback only)" : " (auth.allow_unauthenticated)");
   }
   s->metrics_.SetModelsLoaded(static_cast<int>(s->models_->models().size()));
+  for (const auto& model : s->models_->models()) {
+    s->metrics_.AddModelInfo(
+        "object", model->name,
+        absl::StrCat(model->num_labels(), " labels, ",
+                     s->models_->ImageModel(model->name) ? "images" : "beliefs"));
+  }
   if (!config.metrics_listen.empty()) {
     if (absl::Status st = s->metrics_.Serve(config.metrics_listen); !st.ok()) return st;
   }

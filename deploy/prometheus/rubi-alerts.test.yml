@@ -104,6 +104,15 @@ tests:
         values: '40x15'
       - series: 'rubi_frame_queue_depth{job="rubid", instance="b:9464"}'
         values: '40 40 40 40 40 40 0 40 40 40 40 40 40 40 40 40'
+      - series: 'rubi_frame_queue_limit{job="rubid", instance="a:9464"}'
+        values: '64x15'
+      - series: 'rubi_frame_queue_limit{job="rubid", instance="b:9464"}'
+        values: '64x15'
+      # c runs with limits.frame_queue 100: 40 waiting is not half of it.
+      - series: 'rubi_frame_queue_depth{job="rubid", instance="c:9464"}'
+        values: '40x15'
+      - series: 'rubi_frame_queue_limit{job="rubid", instance="c:9464"}'
+        values: '100x15'
     alert_rule_test:
       - eval_time: 10m
         alertname: RubidFramesShed
@@ -118,4 +127,33 @@ tests:
           - exp_labels: {severity: warning, job: rubid, instance: "a:9464"}
             exp_annotations:
               summary: "a:9464: frame queue has not drained in 10 minutes (40 waiting)"
-              description: "At least 32 frames or enrolments have been waiting for a frame worker on a:9464 at every scrape for 10 minutes: the workers never catch up, every frame waits behind the queue, and shedding (RubidFramesShed) follows when it reaches limits.frame_queue. Same remedies: fewer frames per second to this replica, or more replicas / CPU. If limits.frame_queue is not 64, set this threshold to half of it."
+              description: "More than half of limits.frame_queue frames or enrolments have been waiting for a frame worker on a:9464 at every scrape for 10 minutes: the workers never catch up, every frame waits behind the queue, and shedding (RubidFramesShed) follows when it reaches limits.frame_queue. Same remedies: fewer frames per second to this replica, or more replicas / CPU (docs/capacity.md says what one machine carries)."
+
+  # SQLite commits on a take 200 ms (every transaction above the 0.1 bucket);
+  # PostgreSQL on a and SQLite on b take under 10 ms.
+  - interval: 1m
+    input_series:
+      - series: 'rubi_store_commit_seconds_bucket{job="rubid", instance="a:9464", backend="sqlite", le="0.01"}'
+        values: '0x20'
+      - series: 'rubi_store_commit_seconds_bucket{job="rubid", instance="a:9464", backend="sqlite", le="0.1"}'
+        values: '0x20'
+      - series: 'rubi_store_commit_seconds_bucket{job="rubid", instance="a:9464", backend="sqlite", le="0.25"}'
+        values: '0+60x20'
+      - series: 'rubi_store_commit_seconds_bucket{job="rubid", instance="a:9464", backend="sqlite", le="+Inf"}'
+        values: '0+60x20'
+      - series: 'rubi_store_commit_seconds_bucket{job="rubid", instance="a:9464", backend="postgres", le="0.01"}'
+        values: '0+60x20'
+      - series: 'rubi_store_commit_seconds_bucket{job="rubid", instance="a:9464", backend="postgres", le="+Inf"}'
+        values: '0+60x20'
+      - series: 'rubi_store_commit_seconds_bucket{job="rubid", instance="b:9464", backend="sqlite", le="0.01"}'
+        values: '0+60x20'
+      - series: 'rubi_store_commit_seconds_bucket{job="rubid", instance="b:9464", backend="sqlite", le="+Inf"}'
+        values: '0+60x20'
+    alert_rule_test:
+      - eval_time: 16m
+        alertname: RubidStoreCommitSlow
+        exp_alerts:
+          - exp_labels: {severity: warning, job: rubid, instance: "a:9464", backend: sqlite}
+            exp_annotations:
+              summary: "sqlite commit p99 on a:9464 is 248.5ms"
+              description: "A sightings transaction has taken more than 100 ms at the 99th percentile on a:9464 for 10 minutes; every frame waits for its commit before it is answered. SQLite (store.backend sqlite): a slow or nearly full disk under store.path (synchronous=FULL waits for fsync). PostgreSQL: the server's load, locks held by purges, replication with synchronous_commit, or the network to it (docs/store-postgres.md)."

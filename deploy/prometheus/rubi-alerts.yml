@@ -211,37 +211,39 @@ groups:
             Raising limits.frame_queue only adds latency.
 
       - alert: RubidFrameQueueBacklog
-        # The queue never emptied for 10 minutes: half of the default
-        # limits.frame_queue (64). Set it to half of yours.
-        expr: min_over_time(rubi_frame_queue_depth{job="rubid"}[10m]) > 32
+        # The queue stayed above half of the replica's own limits.frame_queue
+        # (rubi_frame_queue_limit) at every sample for 10 minutes.
+        expr: |
+          min_over_time(rubi_frame_queue_depth{job="rubid"}[10m])
+            > on (job, instance) (0.5 * rubi_frame_queue_limit{job="rubid"})
         labels:
           severity: warning
         annotations:
           summary: "{{ $labels.instance }}: frame queue has not drained in 10 minutes ({{ $value }} waiting)"
           description: >-
-            At least 32 frames or enrolments have been waiting for a frame worker on
-            {{ $labels.instance }} at every scrape for 10 minutes: the workers never catch
-            up, every frame waits behind the queue, and shedding (RubidFramesShed) follows
-            when it reaches limits.frame_queue. Same remedies: fewer frames per second to
-            this replica, or more replicas / CPU. If limits.frame_queue is not 64, set this
-            threshold to half of it.
+            More than half of limits.frame_queue frames or enrolments have been waiting
+            for a frame worker on {{ $labels.instance }} at every scrape for 10 minutes:
+            the workers never catch up, every frame waits behind the queue, and shedding
+            (RubidFramesShed) follows when it reaches limits.frame_queue. Same remedies:
+            fewer frames per second to this replica, or more replicas / CPU
+            (docs/capacity.md says what one machine carries).
 
   - name: rubid-store
     rules:
       - alert: RubidStoreCommitSlow
-        # rubi_frame_stage_seconds{stage="store"}: from handing a frame's
-        # sightings to the store's writer to their durable commit.
+        # One group-commit transaction of sightings (BEGIN to COMMIT), by
+        # backend; a frame also waits for the transaction before its own.
         expr: |
           histogram_quantile(0.99,
-            sum by (job, instance, le) (rate(rubi_frame_stage_seconds_bucket{job="rubid", stage="store"}[5m]))
+            sum by (job, instance, backend, le) (rate(rubi_store_commit_seconds_bucket{job="rubid"}[5m]))
           ) > 0.1
         for: 10m
         labels:
           severity: warning
         annotations:
-          summary: "store commit p99 on {{ $labels.instance }} is {{ $value | humanizeDuration }}"
+          summary: "{{ $labels.backend }} commit p99 on {{ $labels.instance }} is {{ $value | humanizeDuration }}"
           description: >-
-            Committing a frame's sightings has taken more than 100 ms at the 99th percentile
+            A sightings transaction has taken more than 100 ms at the 99th percentile
             on {{ $labels.instance }} for 10 minutes; every frame waits for its commit
             before it is answered. SQLite (store.backend sqlite): a slow or nearly full disk
             under store.path (synchronous=FULL waits for fsync). PostgreSQL: the server's

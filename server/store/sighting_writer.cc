@@ -1,5 +1,6 @@
 #include "server/store/sighting_writer.h"
 
+#include <algorithm>
 #include <utility>
 
 #include "absl/synchronization/notification.h"
@@ -108,6 +109,14 @@ void SightingWriter::Loop() {
     const absl::Time began = absl::Now();
     std::vector<Ids> results = commit_(view);
     last_commit_ = absl::Now() - began;
+    if (options_.on_commit) {
+      size_t rows = 0;
+      for (const auto* r : view) rows += r->size();
+      const bool ok =
+          results.size() == view.size() &&
+          std::all_of(results.begin(), results.end(), [](const Ids& r) { return r.ok(); });
+      options_.on_commit(last_commit_, rows, ok);
+    }
     for (size_t i = 0; i < batch.size(); ++i) {
       Ids r = i < results.size()
                   ? std::move(results[i])

@@ -58,6 +58,10 @@ struct SightingRecord;
 struct SightingWriterOptions {
   size_t max_batch_rows = 4096;
   size_t max_queued_rows = 32768;
+  // Called on the committer thread after every batch transaction with its
+  // duration (BEGIN to COMMIT, savepoints included), the rows it held and
+  // whether every submission of it was written; must be quick (a metric).
+  std::function<void(absl::Duration elapsed, size_t rows, bool ok)> on_commit;
 };
 
 class SightingWriter {

@@ -78,6 +78,33 @@ int StoredFaces(const v1::FrameAnalysis& a) {
   return n;
 }
 
+// The operator's series (docs/operations.md): the queue's limit and workers,
+// the store's own commit latency and rows, and which face models serve.
+TEST_F(FrameSchedulingTest, MetricsShowQueueLimitStoreCommitsAndModels) {
+  if (!Ready()) return;
+  const std::string before = server_->metrics().Scrape();
+  auto stub = v1::Perception::NewStub(Channel(server_->port()));
+  grpc::ClientContext ctx;
+  SetDeadline(&ctx, 60);
+  v1::FrameAnalysis a;
+  ASSERT_TRUE(stub->AnalyzeFrame(&ctx, MakeFrame(Encoded(big_), "metrics-room"), &a).ok());
+  ASSERT_GT(StoredFaces(a), 0);
+  const std::string after = server_->metrics().Scrape();
+  EXPECT_EQ(Series(after, "rubi_frame_queue_limit"), 64);
+  EXPECT_GE(Series(after, "rubi_frame_workers"), 1);
+  const std::string commits = "rubi_store_commit_seconds_count{backend=\"sqlite\"}";
+  const std::string rows = "rubi_store_commit_rows_total{backend=\"sqlite\"}";
+  EXPECT_GT(Series(after, commits), Series(before, commits));
+  EXPECT_GE(Series(after, rows) - Series(before, rows), StoredFaces(a));
+  EXPECT_EQ(Series(after, "rubi_store_commit_failures_total{backend=\"sqlite\"}"), 0);
+  EXPECT_EQ(Series(after, "rubi_store_commit_seconds_count{backend=\"postgres\"}"), 0);
+  EXPECT_EQ(Series(after, "rubi_model_info{detail=\"detector\",kind=\"face\",name=\"tiny\"}"), 1)
+      << after.substr(after.find("rubi_model_info"), 400);
+  EXPECT_EQ(Series(after, "rubi_model_info{detail=\"identity\",kind=\"face\",name=\"deep\"}"), 1);
+  // One per object model, plus the face detector, identity and net backend.
+  EXPECT_EQ(SumSeries(after, "rubi_model_info"), Series(after, "rubi_models_loaded") + 3);
+}
+
 TEST_F(FrameSchedulingTest, FramesPastTheirDeadlineAreNotStored) {
   if (!Ready()) return;
   const int64_t sightings_before = Sightings();

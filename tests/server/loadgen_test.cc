@@ -62,7 +62,8 @@ TEST(LoadgenTest, MixedTrafficAllSucceedsOnSchedule) {
   lg::Options o = BaseOptions(rubid);
   if (faces) {
     o.robots.count = 1;
-    o.robots.fps = 4;
+    o.robots.cameras = 2;  // two streams on the robot's connection, 2 frames/s each
+    o.robots.fps = 2;
     o.robots.drop_policy = "wait";  // every frame analysed, however busy the machine
     auto frames = lg::LoadFrames((fs::path(RUBI_SHARED_DIR) / "data/faces/yale/png").string(), 3);
     lg::FrameSet set = frames.ok() ? *std::move(frames) : lg::SyntheticFrames(2, 1);
@@ -97,7 +98,7 @@ TEST(LoadgenTest, MixedTrafficAllSucceedsOnSchedule) {
     EXPECT_LE(k->service_ns.max(), k->latency_ns.max()) << name;
   }
   // The open-loop schedule, exactly: 5 reads/s at fixed times k/5 s for 2 s = 10, two of each
-  // of the five reads in turn; 4 frames/s for 2 s = 8.
+  // of the five reads in turn; 2 cameras x 2 frames/s for 2 s = 8.
   for (const auto& read : o.dashboard.rpcs) {
     EXPECT_EQ(report->Find(read)->sent, 10u / o.dashboard.rpcs.size()) << read;
   }

@@ -63,6 +63,12 @@ TEST(LoadgenOptions, RefusesNoTrafficAndFramelessRobots) {
   EXPECT_NE(ValidateOptions(o).message().find("no frame is loaded"), std::string::npos);
   o.frames = {"x"};
   EXPECT_TRUE(ValidateOptions(o).ok());
+  o.robots.cameras = 0;
+  EXPECT_NE(ValidateOptions(o).message().find("--cameras 0"), std::string::npos);
+  o.robots.cameras = 17;
+  EXPECT_NE(ValidateOptions(o).message().find("1..16"), std::string::npos);
+  o.robots.cameras = 3;
+  EXPECT_TRUE(ValidateOptions(o).ok());
   o.dashboard.rpcs = {"GetRubiGram", "DropTables"};
   EXPECT_NE(ValidateOptions(o).message().find("'DropTables'"), std::string::npos);
 }
@@ -74,7 +80,7 @@ duration: 45s
 arrivals: fixed
 seed: 9
 classroom: room-2
-robots: {count: 3, fps: 2.5, rpc: unary}
+robots: {count: 3, cameras: 3, fps: 2.5, rpc: unary}
 episodes: {concurrent: 6, calls_per_second: 8, model: coil, arm: right, max_steps: 4}
 dashboard: {qps: 0.5, rpcs: [GetRubiGram, ListPeople]}
 )",
@@ -85,6 +91,7 @@ dashboard: {qps: 0.5, rpcs: [GetRubiGram, ListPeople]}
   EXPECT_EQ(o.seed, 9u);
   EXPECT_EQ(o.classroom, "room-2");
   EXPECT_EQ(o.robots.count, 3);
+  EXPECT_EQ(o.robots.cameras, 3);
   EXPECT_DOUBLE_EQ(o.robots.fps, 2.5);
   EXPECT_EQ(o.robots.rpc, "unary");
   EXPECT_EQ(o.robots.drop_policy, "drop_oldest");  // untouched default

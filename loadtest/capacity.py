@@ -1,0 +1,409 @@
+#!/usr/bin/python3
+"""Capacity of one rubid on this machine, measured with rubi-loadgen.
+
+Starts its own rubid (faces on, SQLite store in a temporary directory, a
+simulated 20-object AOR model from rubi-sim, metrics on loopback) and runs, in
+order, each part a series of rubi-loadgen runs against it:
+
+  frames    robots with --cameras cameras at --fps frames/s each (StreamFrames,
+            DROP_OLDEST), 1, 2, 3, ... robots until a run misses the goal:
+            frame p99 < --frame-p99-ms with no frame dropped or failed.
+  episodes  AOR episode chains at --episode-rate calls/s each (StartEpisode,
+            Observe until done, EndEpisode), doubling from --episodes-start,
+            then bisecting between the last pass and the first miss; goal:
+            Observe p99 < --observe-p99-ms with no error.
+  overload  twice the frame capacity, as AnalyzeFrame calls (so that shedding
+            shows as a status: RESOURCE_EXHAUSTED once limits.frame_queue
+            frames wait), then as streams (DROP_OLDEST replaces waiting
+            frames); rubid's RSS is sampled throughout and it must answer a
+            health check afterwards.
+  soak      70% of the frame capacity (in camera streams: robots x cameras)
+            together with 10% of the episode capacity (the frames are what
+            fills the cores; both at 70% would be 140% of one machine), for
+            --soak-minutes consecutive one-minute runs against the same rubid:
+            p99, errors, drops and RSS per minute.
+
+rubid's resident set size (VmRSS) is sampled every 0.5 s for the whole run.
+Everything lands in --out (results.json, one loadgen JSON per run, a
+markdown summary, and PNG plots when matplotlib is installed). Usage:
+
+  loadtest/capacity.py --build build --out /tmp/capacity            # ~25 min
+  loadtest/capacity.py --build build --out /tmp/cap --quick         # ~3 min
+
+Only loopback addresses are used. docs/capacity.md has the published figures.
+"""
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+
+def log(*args):
+    print(time.strftime("%H:%M:%S"), *args, flush=True)
+
+
+class Rss:
+    """Samples a process's VmRSS (MiB) from /proc in a thread."""
+
+    def __init__(self, pid, period=0.5):
+        self.pid, self.period = pid, period
+        self.samples = []  # (seconds since start, MiB, phase)
+        self.phase = "start"
+        self._stop = threading.Event()
+        self._t0 = time.monotonic()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _read(self):
+        try:
+            with open(f"/proc/{self.pid}/status") as f:
+                for line in f:
+                    if line.startswith("VmRSS:"):
+                        return int(line.split()[1]) / 1024.0
+        except OSError:
+            return None
+        return None
+
+    def _run(self):
+        while not self._stop.wait(self.period):
+            mib = self._read()
+            if mib is not None:
+                self.samples.append((time.monotonic() - self._t0, mib, self.phase))
+
+    def max_in(self, phase):
+        values = [m for _, m, p in self.samples if p == phase]
+        return max(values) if values else None
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join()
+
+
+class Rubid:
+    def __init__(self, args, tmp):
+        self.args, self.tmp = args, tmp
+        port_file = os.path.join(tmp, "port")
+        metrics_file = os.path.join(tmp, "metrics_port")
+        model_dir = os.path.join(tmp, "models", "sim-toys")
+        os.makedirs(os.path.dirname(model_dir))
+        subprocess.run([os.path.join(args.build, "models", "rubi-sim"), "--out-model", model_dir,
+                        "--out-tracks", os.path.join(tmp, "tracks.csv"), "--objects", "20"],
+                       check=True, stdout=subprocess.DEVNULL)
+        cmd = [os.path.join(args.build, "server", "rubid"), "--listen", "127.0.0.1:0",
+               "--port-file", port_file, "--metrics-listen", "127.0.0.1:0",
+               "--metrics-port-file", metrics_file, "--model-dir", model_dir,
+               "--store", os.path.join(tmp, "rubi.db"), "--faces", "true",
+               "--faceapi-dir", args.faceapi_dir, "--max-episodes", "100000",
+               "--episodes-per-client", "0", "--log-level", "warn"]
+        self.log = open(os.path.join(tmp, "rubid.log"), "w")
+        self.proc = subprocess.Popen(cmd, stdout=self.log, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                sys.exit(f"rubid exited with {self.proc.returncode}; see {self.log.name}")
+            if os.path.exists(port_file) and os.path.exists(metrics_file):
+                with open(port_file) as f, open(metrics_file) as g:
+                    p, m = f.read().strip(), g.read().strip()
+                if p and m:
+                    self.target, self.metrics = f"127.0.0.1:{p}", f"127.0.0.1:{m}"
+                    return
+            time.sleep(0.1)
+        sys.exit("rubid did not start within 60 s")
+
+    def healthy(self):
+        r = subprocess.run([os.path.join(self.args.build, "client", "rubictl"), "--target",
+                            self.target, "health"], capture_output=True, text=True, timeout=30)
+        return self.proc.poll() is None and r.returncode == 0
+
+    def stop(self):
+        self.proc.send_signal(signal.SIGTERM)
+        try:
+            self.proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self.log.close()
+
+
+def kind(report, name):
+    for k in report.get("kinds", []):
+        if k["kind"] == name:
+            return k
+    return None
+
+
+def loadgen(args, rubid, out, name, extra, duration):
+    """One rubi-loadgen run; returns its JSON report."""
+    path = os.path.join(out, f"{name}.json")
+    cmd = [os.path.join(args.build, "loadtest", "rubi-loadgen"), "--target", rubid.target,
+           "--metrics", rubid.metrics, "--duration", duration, "--json", path,
+           "--dashboard-qps", "0", "--max-error-ratio", "1", "--seed", "7"] + extra
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    with open(os.path.join(out, f"{name}.txt"), "w") as f:
+        f.write(" ".join(cmd) + "\n\n" + r.stdout + r.stderr)
+    if r.returncode not in (0, 1) or not os.path.exists(path):
+        sys.exit(f"rubi-loadgen failed ({r.returncode}) in {name}: {r.stderr[-2000:]}")
+    with open(path) as f:
+        return json.load(f)
+
+
+def summarize(k):
+    """The figures of one kind of a loadgen report (errors: by gRPC code name)."""
+    return {"sent": k["sent"], "ok": k["ok"], "errors": sum(k["errors"].values()),
+            "error_codes": k["errors"], "dropped": k["dropped"], "skipped": k["skipped"],
+            "p50_ms": k["latency_ms"]["p50"], "p99_ms": k["latency_ms"]["p99"],
+            "max_ms": k["latency_ms"]["max"]}
+
+
+def frames_extra(args, robots, rpc="stream"):
+    return ["--robots", str(robots), "--cameras", str(args.cameras), "--fps", str(args.fps),
+            "--frames-rpc", rpc, "--episodes", "0"]
+
+
+def episodes_extra(args, n):
+    return ["--robots", "0", "--episodes", str(n), "--episode-rate", str(args.episode_rate)]
+
+
+def frames_pass(args, s):
+    return s["p99_ms"] < args.frame_p99_ms and s["dropped"] == 0 and s["errors"] == 0 and \
+        s["ok"] > 0
+
+
+def observe_pass(args, r):
+    obs = summarize(kind(r, "Observe"))
+    errs = sum(summarize(kind(r, k))["errors"] for k in ("StartEpisode", "Observe", "EndEpisode"))
+    return obs["p99_ms"] < args.observe_p99_ms and errs == 0 and obs["ok"] > 0, obs
+
+
+def loadavg():
+    with open("/proc/loadavg") as f:
+        return " ".join(f.read().split()[:3])
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--build", default="build")
+    ap.add_argument("--faceapi-dir", default="var/models/face-api")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--cameras", type=int, default=3)
+    ap.add_argument("--fps", type=float, default=5)
+    ap.add_argument("--frame-p99-ms", type=float, default=250)
+    ap.add_argument("--episode-rate", type=float, default=2)
+    ap.add_argument("--observe-p99-ms", type=float, default=20)
+    ap.add_argument("--episodes-start", type=int, default=100)
+    ap.add_argument("--episodes-max", type=int, default=20000)
+    ap.add_argument("--step-seconds", default="30s")
+    ap.add_argument("--soak-minutes", type=int, default=10)
+    ap.add_argument("--quick", action="store_true",
+                    help="10 s steps, 1-minute soak: checks the script, not the machine")
+    args = ap.parse_args()
+    if args.quick:
+        args.step_seconds, args.soak_minutes = "10s", 1
+    if not os.path.isdir(args.faceapi_dir):
+        sys.exit(f"--faceapi-dir {args.faceapi_dir} is missing (scripts/fetch-face-models.sh)")
+    os.makedirs(args.out, exist_ok=True)
+    tmp = tempfile.mkdtemp(prefix="rubi-capacity-")
+    results = {"started": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+               "loadavg_before": loadavg(), "cores": os.cpu_count(),
+               "goal": {"cameras": args.cameras, "fps": args.fps,
+                        "frame_p99_ms": args.frame_p99_ms, "episode_rate": args.episode_rate,
+                        "observe_p99_ms": args.observe_p99_ms},
+               "step": args.step_seconds}
+    rubid = Rubid(args, tmp)
+    rss = Rss(rubid.proc.pid)
+    try:
+        # Frames: 1, 2, 3, ... robots.
+        rss.phase = "frames"
+        results["frames"] = []
+        capacity_robots = 0
+        for robots in range(1, 65):
+            r = loadgen(args, rubid, args.out, f"frames-{robots}", frames_extra(args, robots),
+                        args.step_seconds)
+            s = summarize(kind(r, "StreamFrames"))
+            s["robots"] = robots
+            s["passed"] = frames_pass(args, s)
+            results["frames"].append(s)
+            log(f"frames: {robots} robots x {args.cameras} cameras: p99 {s['p99_ms']:.1f} ms, "
+                f"dropped {s['dropped']}, errors {s['errors']} -> "
+                f"{'pass' if s['passed'] else 'miss'}")
+            if not s["passed"]:
+                break
+            capacity_robots = robots
+        results["capacity_robots"] = capacity_robots
+
+        # Episodes: double, then bisect.
+        rss.phase = "episodes"
+        results["episodes"] = []
+        passed, failed = 0, None
+        n = args.episodes_start
+
+        def try_episodes(n):
+            r = loadgen(args, rubid, args.out, f"episodes-{n}", episodes_extra(args, n),
+                        args.step_seconds)
+            ok, obs = observe_pass(args, r)
+            obs.update({"episodes": n, "passed": ok})
+            results["episodes"].append(obs)
+            log(f"episodes: {n} at {args.episode_rate}/s: Observe p99 {obs['p99_ms']:.2f} ms, "
+                f"errors {obs['errors']} -> {'pass' if ok else 'miss'}")
+            return ok
+
+        while n <= args.episodes_max:
+            if try_episodes(n):
+                passed, n = n, n * 2
+            else:
+                failed = n
+                break
+        if failed is not None:
+            for _ in range(2 if args.quick else 3):
+                mid = (passed + failed) // 2
+                if mid <= passed or failed - passed <= max(10, passed // 20):
+                    break
+                if try_episodes(mid):
+                    passed = mid
+                else:
+                    failed = mid
+        results["capacity_episodes"] = passed
+
+        # Overload: twice the frame capacity, unary then stream.
+        over = max(2, 2 * capacity_robots)
+        results["overload"] = {"robots": over}
+        for rpc, name in (("unary", "AnalyzeFrame"), ("stream", "StreamFrames")):
+            rss.phase = f"overload-{rpc}"
+            r = loadgen(args, rubid, args.out, f"overload-{rpc}", frames_extra(args, over, rpc),
+                        "60s" if not args.quick else "15s")
+            s = summarize(kind(r, name))
+            s["rss_max_mib"] = rss.max_in(rss.phase)
+            s["server"] = r.get("server")
+            results["overload"][rpc] = s
+            log(f"overload ({rpc}, {over} robots): ok {s['ok']} of {s['sent']}, errors "
+                f"{s['error_codes']}, dropped {s['dropped']}, p99 {s['p99_ms']:.0f} ms, RSS max "
+                f"{s['rss_max_mib']:.0f} MiB")
+        results["overload"]["healthy_after"] = rubid.healthy()
+        log(f"overload: rubid healthy afterwards: {results['overload']['healthy_after']}")
+
+        # Soak: 70% of the frames, 10% of the episodes, one-minute runs.
+        soak_cameras = max(1, int(0.7 * capacity_robots * args.cameras))
+        soak_episodes = max(1, int(0.1 * passed))
+        results["soak"] = {"cameras": soak_cameras, "episodes": soak_episodes, "minutes": []}
+        soak_traffic = ["--robots", str(soak_cameras), "--cameras", "1", "--fps", str(args.fps),
+                        "--episodes", str(soak_episodes), "--episode-rate", str(args.episode_rate)]
+        for minute in range(args.soak_minutes):
+            rss.phase = f"soak-{minute}"
+            r = loadgen(args, rubid, args.out, f"soak-{minute}", soak_traffic, "60s")
+            frames = summarize(kind(r, "StreamFrames"))
+            obs = summarize(kind(r, "Observe"))
+            errors = sum(summarize(kind(r, k))["errors"]
+                         for k in ("StreamFrames", "StartEpisode", "Observe", "EndEpisode"))
+            row = {"minute": minute + 1, "frame_p99_ms": frames["p99_ms"],
+                   "frames_dropped": frames["dropped"], "observe_p99_ms": obs["p99_ms"],
+                   "errors": errors, "rss_max_mib": rss.max_in(rss.phase)}
+            results["soak"]["minutes"].append(row)
+            log(f"soak minute {minute + 1}: frame p99 {row['frame_p99_ms']:.0f} ms, Observe p99 "
+                f"{row['observe_p99_ms']:.2f} ms, errors {errors}, dropped "
+                f"{row['frames_dropped']}, RSS {row['rss_max_mib']:.0f} MiB")
+        results["soak"]["healthy_after"] = rubid.healthy()
+    finally:
+        rss.stop()
+        rubid.stop()
+        results["loadavg_after"] = loadavg()
+        results["rss_samples"] = rss.samples
+        with open(os.path.join(args.out, "results.json"), "w") as f:
+            json.dump(results, f, indent=1)
+        shutil.rmtree(tmp, ignore_errors=True)
+    write_summary(args, results)
+    plot(args, results)
+    log(f"wrote {args.out}/results.json and summary.md")
+
+
+def write_summary(args, res):
+    lines = [f"Run {res['started']}, {res['cores']} cores, load average before {res['loadavg_before']}"
+             f", after {res['loadavg_after']}; {res['step']} per step.", "",
+             f"**Robots** ({args.cameras} cameras x {args.fps:g} frames/s each): capacity "
+             f"**{res['capacity_robots']}** (frame p99 < {args.frame_p99_ms:g} ms, nothing dropped)",
+             "", "| robots | frames/s | sent | ok | dropped | errors | p50 ms | p99 ms | max ms | goal |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for s in res["frames"]:
+        lines.append(f"| {s['robots']} | {s['robots'] * args.cameras * args.fps:g} | {s['sent']} | "
+                     f"{s['ok']} | {s['dropped']} | {s['errors']} | {s['p50_ms']:.1f} | "
+                     f"{s['p99_ms']:.1f} | {s['max_ms']:.1f} | {'pass' if s['passed'] else 'miss'} |")
+    lines += ["", f"**AOR episodes** ({args.episode_rate:g} calls/s each): capacity "
+              f"**{res['capacity_episodes']}** (Observe p99 < {args.observe_p99_ms:g} ms, no error)",
+              "", "| episodes | Observe sent | errors | p50 ms | p99 ms | max ms | goal |",
+              "|---|---|---|---|---|---|---|"]
+    for s in sorted(res["episodes"], key=lambda s: s["episodes"]):
+        lines.append(f"| {s['episodes']} | {s['sent']} | {s['errors']} | {s['p50_ms']:.2f} | "
+                     f"{s['p99_ms']:.2f} | {s['max_ms']:.1f} | {'pass' if s['passed'] else 'miss'} |")
+    o = res["overload"]
+    lines += ["", f"**Overload** ({o['robots']} robots, 2x capacity), rubid healthy afterwards: "
+              f"{o['healthy_after']}", "",
+              "| frames as | sent | ok | errors by code | dropped | p99 ms | RSS max MiB |",
+              "|---|---|---|---|---|---|---|"]
+    for rpc in ("unary", "stream"):
+        s = o[rpc]
+        lines.append(f"| {rpc} | {s['sent']} | {s['ok']} | {json.dumps(s['error_codes'])} | "
+                     f"{s['dropped']} | {s['p99_ms']:.0f} | {s['rss_max_mib']:.0f} |")
+    so = res["soak"]
+    lines += ["", f"**Soak** ({so['cameras']} camera streams at {args.fps:g} frames/s, 70% of "
+              f"the frame capacity, and {so['episodes']} episodes), rubid "
+              f"healthy afterwards: {so['healthy_after']}", "",
+              "| minute | frame p99 ms | dropped | Observe p99 ms | errors | RSS max MiB |",
+              "|---|---|---|---|---|---|"]
+    for m in so["minutes"]:
+        lines.append(f"| {m['minute']} | {m['frame_p99_ms']:.0f} | {m['frames_dropped']} | "
+                     f"{m['observe_p99_ms']:.2f} | {m['errors']} | {m['rss_max_mib']:.0f} |")
+    if so["minutes"]:
+        first, last = so["minutes"][0], so["minutes"][-1]
+        lines += ["", f"RSS max in the first soak minute {first['rss_max_mib']:.0f} MiB, in the "
+                  f"last {last['rss_max_mib']:.0f} MiB; errors in the first {first['errors']}, in "
+                  f"the last {last['errors']}."]
+    with open(os.path.join(args.out, "summary.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+def plot(args, res):
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        log("matplotlib not installed (apt-get install python3-matplotlib): no plots")
+        return
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+    f = res["frames"]
+    axes[0].plot([s["robots"] for s in f], [s["p99_ms"] for s in f], "o-", label="p99")
+    axes[0].plot([s["robots"] for s in f], [s["p50_ms"] for s in f], "s--", label="p50")
+    axes[0].axhline(args.frame_p99_ms, color="red", lw=0.8, label="goal")
+    axes[0].set(xlabel=f"robots ({args.cameras} cameras x {args.fps:g} fps)",
+                ylabel="frame latency (ms)", yscale="log", title="Frames")
+    axes[0].legend()
+    e = sorted(res["episodes"], key=lambda s: s["episodes"])
+    axes[1].plot([s["episodes"] for s in e], [s["p99_ms"] for s in e], "o-", label="p99")
+    axes[1].plot([s["episodes"] for s in e], [s["p50_ms"] for s in e], "s--", label="p50")
+    axes[1].axhline(args.observe_p99_ms, color="red", lw=0.8, label="goal")
+    axes[1].set(xlabel=f"AOR episodes ({args.episode_rate:g} calls/s each)",
+                ylabel="Observe latency (ms)", xscale="log", yscale="log", title="Episodes")
+    axes[1].legend()
+    t = [s[0] / 60 for s in res["rss_samples"]]
+    axes[2].plot(t, [s[1] for s in res["rss_samples"]], lw=0.8)
+    for phase, color in (("overload", "orange"), ("soak", "green")):
+        ts = [s[0] / 60 for s in res["rss_samples"] if s[2].startswith(phase)]
+        if ts:
+            axes[2].axvspan(min(ts), max(ts), color=color, alpha=0.15, label=phase)
+    axes[2].set(xlabel="minutes since rubid started", ylabel="rubid RSS (MiB)", title="Memory")
+    axes[2].set_ylim(bottom=0)
+    axes[2].legend()
+    fig.tight_layout()
+    fig.savefig(os.path.join(args.out, "capacity.png"), dpi=90)
+    log(f"wrote {args.out}/capacity.png")
+
+
+if __name__ == "__main__":
+    main()
