@@ -69,6 +69,11 @@ endforeach()
 
 # Fuzz tests (tests/fuzz, label fuzz) and fault tests against real rubid
 # processes (tests/fault, label fault); docs/testing.md.
+# DAOR on libtorch (tests/daor, label daor): only when models/daor is built.
+if(TARGET rubi_daor)
+  add_subdirectory(daor)
+endif()
+
 add_subdirectory(fuzz)
 add_subdirectory(fault)
 add_subdirectory(deploy)
@@ -95,6 +100,14 @@ if(TARGET rubi-dashboard AND TARGET rubi-robot-sim)
   add_test(NAME browser.dashboard COMMAND /usr/bin/python3
     ${CMAKE_CURRENT_SOURCE_DIR}/browser/test_dashboard.py)
   set_tests_properties(browser.dashboard PROPERTIES LABELS browser TIMEOUT 900
+    SKIP_RETURN_CODE 77
+    ENVIRONMENT "RUBID=$<TARGET_FILE:rubid>;RUBI_DASHBOARD=$<TARGET_FILE:rubi-dashboard>;RUBI_ROBOT_SIM=$<TARGET_FILE:rubi-robot-sim>;RUBI_REPO=${PROJECT_SOURCE_DIR}")
+  # The teacher's workbench (tests/browser/test_workbench.py: enrol from
+  # photos, name a cluster, a child's page, exports, delete everywhere);
+  # RUBI_SCREENSHOT_DIR=docs/img keeps its screenshots (docs/dashboard.md).
+  add_test(NAME browser.workbench COMMAND /usr/bin/python3
+    ${CMAKE_CURRENT_SOURCE_DIR}/browser/test_workbench.py)
+  set_tests_properties(browser.workbench PROPERTIES LABELS browser TIMEOUT 900
     SKIP_RETURN_CODE 77
     ENVIRONMENT "RUBID=$<TARGET_FILE:rubid>;RUBI_DASHBOARD=$<TARGET_FILE:rubi-dashboard>;RUBI_ROBOT_SIM=$<TARGET_FILE:rubi-robot-sim>;RUBI_REPO=${PROJECT_SOURCE_DIR}")
   set_tests_properties(python.test_dashboard_security PROPERTIES LABELS "python;dashboard"

@@ -172,18 +172,21 @@ torch::Tensor DaorNetImpl::Logits(const torch::Tensor& x) {
 torch::Tensor DaorNetImpl::DirichletUpdate(const torch::Tensor& log_l, const torch::Tensor& belief,
                                            const torch::Tensor& slots) const {
   // The serving core's FlooredLog: max(b, 1e-4), renormalised.
-  torch::Tensor b = belief.clamp_min(kDefaultProbabilityFloor);
-  const torch::Tensor log_b = (b / b.sum(1, true)).log();                       // [N, C]
-  const torch::Tensor alpha = log_alpha.detach().exp().index_select(0, slots);  // [N, C, C]
+  // Double precision, as the serving core (lgamma of large alpha in float
+  // would be off by 1e-2 nats).
+  torch::Tensor b = belief.to(torch::kFloat64).clamp_min(kDefaultProbabilityFloor);
+  const torch::Tensor log_b = (b / b.sum(1, true)).log();  // [N, C]
+  const torch::Tensor alpha =
+      log_alpha.detach().to(torch::kFloat64).exp().index_select(0, slots);  // [N, C, C]
   const torch::Tensor log_norm = torch::lgamma(alpha.sum(-1)) - torch::lgamma(alpha).sum(-1);
   const torch::Tensor ld = log_norm + ((alpha - 1) * log_b.unsqueeze(1)).sum(-1);  // [N, C]
   const torch::Tensor onehot =
-      torch::one_hot(slots, num_actions + 1).to(torch::kFloat32).unsqueeze(1);  // [N, 1, S]
+      torch::one_hot(slots, num_actions + 1).to(torch::kFloat64).unsqueeze(1);  // [N, 1, S]
   return log_l + ld.unsqueeze(2) * onehot;
 }
 
 torch::Tensor DaorNetImpl::State(const torch::Tensor& log_l, const torch::Tensor& belief) {
-  return torch::cat({torch::softmax(log_l.flatten(1), 1), belief}, 1);
+  return torch::cat({torch::softmax(log_l.flatten(1), 1).to(torch::kFloat32), belief}, 1);
 }
 
 torch::Tensor DaorNetImpl::Q(const torch::Tensor& state) {
@@ -295,7 +298,7 @@ absl::StatusOr<DaorTrained> TrainDaor(const TrackDataset& ds, const DaorOptions&
     }
     const torch::Tensor y = torch::tensor(labels, torch::kInt64);
     std::vector<int64_t> slots(E, 0);
-    torch::Tensor log_l = torch::zeros({E, C, S});
+    torch::Tensor log_l = torch::zeros({E, C, S}, torch::kFloat64);
     std::vector<torch::Tensor> q_taken, rewards, next_max, views, view_slots;
     torch::Tensor ce = torch::zeros({});
     for (int k = 0; k <= T; ++k) {
@@ -349,7 +352,11 @@ absl::StatusOr<DaorTrained> TrainDaor(const TrackDataset& ds, const DaorOptions&
         }
         chosen[e] = a;
         frame[e] = tr.NearestFrame(actions.TargetAngle(a, cur, range));
-        slots[e] = a + 1;
+        // The slot is the action that explains the move to the frame actually
+        // reached, as rubid's Episode assigns it (the frame grid need not
+        // land on the target).
+        slots[e] =
+            static_cast<int64_t>(actions.NearestAction(cur, tr.frames[frame[e]].angle, range)) + 1;
       }
       const torch::Tensor ct = torch::tensor(chosen, torch::kInt64);
       q_taken.push_back(q.gather(1, ct.unsqueeze(1)).squeeze(1));
@@ -464,7 +471,7 @@ DirichletParams ExportDirichlet(const DaorNetImpl& net) {
   DirichletParams d;
   d.num_slots = net.num_actions + 1;
   d.num_labels = net.num_labels;
-  const torch::Tensor a = net.log_alpha.detach().exp().to(torch::kFloat64).contiguous();
+  const torch::Tensor a = net.log_alpha.detach().to(torch::kFloat64).exp().contiguous();
   d.alpha.assign(a.data_ptr<double>(), a.data_ptr<double>() + a.numel());
   d.ComputeNormalisers();
   return d;

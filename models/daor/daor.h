@@ -72,9 +72,11 @@ absl::Status CheckDaorDataset(const learn::TrackDataset& ds, const DaorOptions& 
 struct DaorNetImpl : torch::nn::Module {
   DaorNetImpl(int crop, int num_labels, int num_actions);
   torch::Tensor Logits(const torch::Tensor& x);  // [N, 1, crop, crop] -> [N, C]
-  // Dirichlet belief update layer: log_l [N, C, S] plus the views' beliefs
-  // [N, C] taken in slots [N] (int64); alpha is read without gradient (it
-  // learns from eq. 5.11 only). Returns the new log_l.
+  // Dirichlet belief update layer: log_l [N, C, S] (float64) plus the views'
+  // beliefs [N, C] taken in slots [N] (int64; the slot of a move is the
+  // action nearest to it, ActionSet::NearestAction, as in rubid's Episode);
+  // alpha is read without gradient (it learns from eq. 5.11 only). Returns
+  // the new log_l.
   torch::Tensor DirichletUpdate(const torch::Tensor& log_l, const torch::Tensor& belief,
                                 const torch::Tensor& slots) const;
   // eq. 5.9: [softmax(log_l flattened object-major), belief] -> [N, C*S + C].
