@@ -58,6 +58,7 @@ absl::StatusOr<EvalResult> Evaluate(const EvalRow& row, Arm arm, int max_actions
   res.name = row.name;
   res.arm = static_cast<int>(arm);
   const bool seeded = row.policy == "random" || row.random_views;
+  res.learned = row.model->learned_policies.count(row.policy) > 0;
   res.seeds = seeded ? seeds : 1;
   std::vector<std::vector<double>> acc(res.seeds, std::vector<double>(max_actions + 1, 0.0));
   res.action_share.assign(max_actions, std::vector<double>(row.model->actions.size(), 0.0));
@@ -188,7 +189,7 @@ absl::StatusOr<std::vector<EvalResult>> AggregateOverRuns(
     }
     bool identical = true;
     for (const EvalResult* r : same) identical = identical && r->mean == r0.mean;
-    if (identical && n > 1) {
+    if (identical && n > 1 && !r0.learned) {
       out.push_back(r0);
       continue;
     }
@@ -257,6 +258,46 @@ std::string StepsToAccuracyMarkdown(const std::vector<EvalResult>& results,
       absl::StrAppend(&out, cell);
     }
     absl::StrAppend(&out, "\n");
+  }
+  return out;
+}
+
+std::string FixedSetsMarkdown(const ObjectModel& m, const std::vector<BeliefTrack>& tracks, int k,
+                              const std::string& title) {
+  const int A = static_cast<int>(m.actions.size());
+  std::string out;
+  for (int arm = 0; arm < kNumArms; ++arm) {
+    std::vector<std::pair<double, int>> acc;  // {accuracy, set}
+    for (int set = 0; set < (1 << A); ++set) {
+      if (__builtin_popcount(set) != k) continue;
+      double hit = 0, n = 0;
+      for (const auto& t : tracks) {
+        if (static_cast<int>(t.arm) != arm) continue;
+        for (size_t f0 = 0; f0 < t.frames.size(); ++f0) {
+          SimState s;
+          s.Start(&t, f0);
+          for (int a = 0; a < A; ++a) {
+            if (!(set & (1 << a))) continue;
+            if (std::abs(m.actions.values[a] - t.frames[f0].angle) <= m.angle_tolerance) continue;
+            s.Observe(t.NearestFrame(m.actions.values[a]));
+          }
+          hit += s.Correct(), n += 1;
+        }
+      }
+      acc.push_back({n > 0 ? hit / n : 0, set});
+    }
+    std::sort(acc.rbegin(), acc.rend());
+    absl::StrAppend(&out, "\n**", ArmName(static_cast<Arm>(arm)), " arm**, ", title,
+                    " (every start, the same ", k,
+                    " positions)\n\n| positions | accuracy |\n|---|---|\n");
+    for (const auto& [x, set] : acc) {
+      std::string l = "{";
+      for (int a = 0; a < A; ++a)
+        if (set & (1 << a))
+          absl::StrAppend(&l, l.size() > 1 ? ", " : "",
+                          absl::StrFormat("%.2f", m.actions.values[a]));
+      absl::StrAppend(&out, "| ", l, "} | ", absl::StrFormat("%.3f", x), " |\n");
+    }
   }
   return out;
 }

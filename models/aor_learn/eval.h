@@ -47,6 +47,9 @@ struct EvalResult {
   // The spread is over training seeds (AggregateOverRuns of learned rows);
   // otherwise over evaluation seeds (random draws) or none.
   bool over_training_seeds = false;
+  // The row's policy is one of the model's learned policies (its spread is
+  // over training seeds even where the runs happen to agree).
+  bool learned = false;
   // After exactly 3 actions (first seed): for every set of actions taken
   // (bit a = action a), {episodes, correct}. Accuracy after 3 actions depends
   // on which views were fused, not on their order (naive Bayes commutes).
@@ -92,6 +95,12 @@ std::string StepsToAccuracyMarkdown(const std::vector<EvalResult>& results,
 // Per arm and row (rows with set_after3), the `top` most visited 3-action sets:
 // share of the starts and accuracy after 3 actions, labelled by the actions'
 // values; then the best set over all rows with at least 2% of a row's starts.
+// Open-loop control for the 3-action sets: per arm, the accuracy of naive
+// Bayes over the start frame and the frames nearest to each set of `k`
+// absolute positions (positions within the model's tolerance of the start are
+// not seen twice), averaged over every start of `tracks`; sets best first.
+std::string FixedSetsMarkdown(const ObjectModel& m, const std::vector<BeliefTrack>& tracks, int k,
+                              const std::string& title);
 std::string SetsAfter3Markdown(const std::vector<EvalResult>& results, const ActionSet& actions,
                                int top);
 // Per arm, one row per result: the action_share of its first `actions`

@@ -112,11 +112,33 @@ absl::Status RunTrain(const Args& a) {
   nlohmann::json report;
   std::vector<std::vector<float>> weights;
   std::optional<Pca> pca;
+  std::vector<BeliefTrack> prev_train;  // the previous iteration's out-of-fold beliefs
   std::map<std::string, LearnedPolicy> policies;
   for (int iter = 1; iter <= 3; ++iter) {
     auto ti = std::chrono::steady_clock::now();
     ObservationFit fit = FitObservation(*ds, *feats, pca ? &*pca : nullptr, weights, fo);
     pca = fit.classifier.pca;
+    if (!weights.empty()) {
+      // What eq. 6.15 retraining optimises: accuracy under its weights, of the
+      // previous and of this iteration's out-of-fold beliefs.
+      auto weighted = [&](const std::vector<BeliefTrack>& tr) {
+        double hit = 0, n = 0;
+        for (size_t t = 0; t < tr.size(); ++t)
+          for (size_t f = 0; f < tr[t].frames.size(); ++f) {
+            const auto& b = tr[t].frames[f].belief;
+            hit +=
+                weights[t][f] * (std::max_element(b.begin(), b.end()) - b.begin() == tr[t].label);
+            n += weights[t][f];
+          }
+        return n > 0 ? hit / n : 0.0;
+      };
+      const double before = weighted(prev_train), after = weighted(fit.train);
+      report[absl::StrCat("i", iter, "_eq615_weighted_oof_accuracy_before_after")] = {before,
+                                                                                      after};
+      Log(absl::StrFormat("i%d eq. 6.15: out-of-fold accuracy under the weights %.4f (i%d) -> %.4f",
+                          iter, before, iter - 1, after));
+    }
+    prev_train = fit.train;
     Log(absl::StrFormat(
         "i%d observation: out-of-fold accuracy %.3f, test accuracy %.3f, temperature %.3f "
         "(OOF NLL %.3f -> %.3f) (%.1fs)",
@@ -577,6 +599,13 @@ absl::Status RunEval(const Args& a, EvalTables* out) {
       if (r.name == n) set_rows.push_back(r);
   absl::StrAppend(&ablation_md, "\n### Which three positions the first 3 actions visit\n",
                   SetsAfter3Markdown(set_rows, models[0]->actions, 4));
+  if (a.ablations) {
+    absl::StrAppend(
+        &ablation_md, "\n### Fixed 3-position sets (open loop)\n",
+        FixedSetsMarkdown(*models[0], tests[0], 3, "test tracks, i1 classifier"),
+        FixedSetsMarkdown(*models[0], fit1.train, 3,
+                          "training tracks, out-of-fold beliefs (what BTS plans with)"));
+  }
   const std::vector<double> levels = {0.65, 0.70, 0.75, 0.80, 0.85, 0.90};
   const std::string md = ResultsMarkdown(results), nmd = ResultsMarkdown(novel_res),
                     rmd = ResultsMarkdown(rel_res),
