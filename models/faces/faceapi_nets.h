@@ -57,6 +57,8 @@ class FaceExpressionNet {
       const std::filesystem::path& model_dir, NetBackend backend = NetBackend::kXnnpack);
   absl::StatusOr<Probabilities> Run(const cv::Mat& rgb112);
   absl::StatusOr<Probabilities> RunBgr(const cv::Mat& face_crop);
+  // RunBgr on every crop, the crops batched through the net (net_backend.h, RunBatch).
+  absl::StatusOr<std::vector<Probabilities>> RunBgrBatch(const std::vector<cv::Mat>& face_crops);
 
  private:
   FaceExpressionNet() = default;
@@ -78,6 +80,8 @@ class FaceLandmark68Net {
   absl::StatusOr<Points> Run(const cv::Mat& rgb112);
   // Points in pixels of `face_crop` (the package's postProcess: undo the centred padding).
   absl::StatusOr<Points> RunBgr(const cv::Mat& face_crop);
+  // RunBgr on every crop, the crops batched through the net (net_backend.h, RunBatch).
+  absl::StatusOr<std::vector<Points>> RunBgrBatch(const std::vector<cv::Mat>& face_crops);
 
  private:
   FaceLandmark68Net() = default;
@@ -96,6 +100,8 @@ class FaceRecognitionNet {
       const std::filesystem::path& model_dir, NetBackend backend = NetBackend::kXnnpack);
   absl::StatusOr<Descriptor> Run(const cv::Mat& rgb150);
   absl::StatusOr<Descriptor> RunBgr(const cv::Mat& face_crop);
+  // RunBgr on every crop, the crops batched through the net (net_backend.h, RunBatch).
+  absl::StatusOr<std::vector<Descriptor>> RunBgrBatch(const std::vector<cv::Mat>& face_crops);
 
  private:
   FaceRecognitionNet() = default;

@@ -73,6 +73,59 @@ absl::StatusOr<cv::Mat> RunFeatureNet(internal::CompiledNet& net, std::mutex& mu
   return out;
 }
 
+// Softmax in double, shifted by the largest logit (the package's tf.softmax is float; the
+// difference is far below the agreement tolerance).
+FaceExpressionNet::Probabilities Softmax7(const float* logits) {
+  const float top = *std::max_element(logits, logits + 7);
+  double sum = 0.0;
+  for (int i = 0; i < 7; ++i) sum += std::exp(static_cast<double>(logits[i]) - top);
+  FaceExpressionNet::Probabilities p;
+  for (int i = 0; i < 7; ++i) {
+    p[i] = static_cast<float>(std::exp(static_cast<double>(logits[i]) - top) / sum);
+  }
+  return p;
+}
+
+// Every crop padded and resized to 112 and run as one batch; the first output of each.
+absl::StatusOr<std::vector<cv::Mat>> RunFeatureNetBatch(internal::CompiledNet& net, std::mutex& mu,
+                                                        const std::vector<cv::Mat>& crops,
+                                                        int expected) {
+  std::vector<cv::Mat> inputs;
+  inputs.reserve(crops.size());
+  for (const cv::Mat& crop : crops) {
+    auto in = PrepareSquareInput(crop, 112, true);
+    if (!in.ok()) return in.status();
+    inputs.push_back(std::move(*in));
+  }
+  std::lock_guard<std::mutex> lock(mu);
+  auto outs = net.RunBatch(inputs, {kFaceMeanRgb, 255.0f});
+  if (!outs.ok()) return outs.status();
+  std::vector<cv::Mat> result;
+  result.reserve(outs->size());
+  for (std::vector<cv::Mat>& o : *outs) {
+    if (static_cast<int>(o[0].total()) != expected) {
+      return absl::InternalError(
+          absl::StrCat("network produced ", o[0].total(), " values, expected ", expected));
+    }
+    result.push_back(std::move(o[0]));
+  }
+  return result;
+}
+
+// The package's postProcess: relative points scaled to the padded square, half the padding
+// subtracted (pixels of a crop of w x h).
+FaceLandmark68Net::Points ToCropPixels(const float* v, int crop_w, int crop_h) {
+  const float w = static_cast<float>(crop_w), h = static_cast<float>(crop_h);
+  const float side = std::max(w, h);
+  const float pad_x = w < h ? (h - w) / 2.0f : 0.0f;
+  const float pad_y = h < w ? (w - h) / 2.0f : 0.0f;
+  FaceLandmark68Net::Points pts;
+  for (int i = 0; i < 68; ++i) {
+    pts[i] = cv::Point2f(v[2 * i] * side - pad_x, v[2 * i + 1] * side - pad_y);
+  }
+  return pts;
+}
+
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<FaceExpressionNet>> FaceExpressionNet::Create(
@@ -88,17 +141,16 @@ absl::StatusOr<std::unique_ptr<FaceExpressionNet>> FaceExpressionNet::Create(
 absl::StatusOr<FaceExpressionNet::Probabilities> FaceExpressionNet::Run(const cv::Mat& rgb112) {
   auto out = RunFeatureNet(*net_, mu_, rgb112, 7);
   if (!out.ok()) return out.status();
-  // Softmax in double, shifted by the largest logit (the package's tf.softmax is float; the
-  // difference is far below the agreement tolerance).
-  const float* logits = out->ptr<float>();
-  const float top = *std::max_element(logits, logits + 7);
-  double sum = 0.0;
-  for (int i = 0; i < 7; ++i) sum += std::exp(static_cast<double>(logits[i]) - top);
-  Probabilities p;
-  for (int i = 0; i < 7; ++i) {
-    p[i] = static_cast<float>(std::exp(static_cast<double>(logits[i]) - top) / sum);
-  }
-  return p;
+  return Softmax7(out->ptr<float>());
+}
+
+absl::StatusOr<std::vector<FaceExpressionNet::Probabilities>> FaceExpressionNet::RunBgrBatch(
+    const std::vector<cv::Mat>& face_crops) {
+  auto outs = RunFeatureNetBatch(*net_, mu_, face_crops, 7);
+  if (!outs.ok()) return outs.status();
+  std::vector<Probabilities> result;
+  for (const cv::Mat& o : *outs) result.push_back(Softmax7(o.ptr<float>()));
+  return result;
 }
 
 absl::StatusOr<FaceExpressionNet::Probabilities> FaceExpressionNet::RunBgr(
@@ -131,18 +183,20 @@ absl::StatusOr<FaceLandmark68Net::Points> FaceLandmark68Net::Run(const cv::Mat& 
 absl::StatusOr<FaceLandmark68Net::Points> FaceLandmark68Net::RunBgr(const cv::Mat& face_crop) {
   auto in = PrepareSquareInput(face_crop, kInputSize, true);
   if (!in.ok()) return in.status();
-  auto rel = Run(*in);
-  if (!rel.ok()) return rel.status();
-  // The package's postProcess: scale to the padded square, subtract half the padding.
-  const float w = static_cast<float>(face_crop.cols), h = static_cast<float>(face_crop.rows);
-  const float side = std::max(w, h);
-  const float pad_x = w < h ? (h - w) / 2.0f : 0.0f;
-  const float pad_y = h < w ? (w - h) / 2.0f : 0.0f;
-  Points pts;
-  for (int i = 0; i < 68; ++i) {
-    pts[i] = cv::Point2f((*rel)[i].x * side - pad_x, (*rel)[i].y * side - pad_y);
+  auto out = RunFeatureNet(*net_, mu_, *in, 136);
+  if (!out.ok()) return out.status();
+  return ToCropPixels(out->ptr<float>(), face_crop.cols, face_crop.rows);
+}
+
+absl::StatusOr<std::vector<FaceLandmark68Net::Points>> FaceLandmark68Net::RunBgrBatch(
+    const std::vector<cv::Mat>& face_crops) {
+  auto outs = RunFeatureNetBatch(*net_, mu_, face_crops, 136);
+  if (!outs.ok()) return outs.status();
+  std::vector<Points> result;
+  for (size_t i = 0; i < outs->size(); ++i) {
+    result.push_back(ToCropPixels((*outs)[i].ptr<float>(), face_crops[i].cols, face_crops[i].rows));
   }
-  return pts;
+  return result;
 }
 
 }  // namespace rubi::faces

@@ -14,6 +14,7 @@
 //     NetDef's input size, and normalises it as (value - mean[channel]) / divisor.
 //   - Run returns each requested output as a dense float cv::Mat of shape [1, c, h, w] (NCHW,
 //     whatever the backend's own layout), owned by the caller.
+//   - RunBatch runs several images; one result per image, in order.
 //   - A CompiledNet is not thread-safe: one caller at a time (the nets hold a mutex). One Run uses
 //     one thread with kXnnpack; with kOpenCv, OpenCV's global cv::setNumThreads setting.
 // Errors: Compile fails with InvalidArgument (an op the backend cannot express) or Internal (the
@@ -45,10 +46,27 @@ struct InputNorm {
   float divisor = 1.0f;
 };
 
+// The most images one RunBatch call puts through the net at once (longer lists run in chunks).
+inline constexpr int kMaxBatch = 4;
+
 class CompiledNet {
  public:
   virtual ~CompiledNet() = default;
   virtual absl::StatusOr<std::vector<cv::Mat>> Run(const cv::Mat& rgb, const InputNorm& norm) = 0;
+  // Run on every image of `images`, result[i] being Run(images[i]) (up to rounding: a batched
+  // convolution may sum in another order). kXnnpack runs up to kMaxBatch images as one batch
+  // (a runtime per batch size, built on first use); the default runs them one by one.
+  virtual absl::StatusOr<std::vector<std::vector<cv::Mat>>> RunBatch(
+      const std::vector<cv::Mat>& images, const InputNorm& norm) {
+    std::vector<std::vector<cv::Mat>> out;
+    out.reserve(images.size());
+    for (const cv::Mat& m : images) {
+      auto r = Run(m, norm);
+      if (!r.ok()) return r.status();
+      out.push_back(std::move(*r));
+    }
+    return out;
+  }
 };
 
 absl::StatusOr<std::unique_ptr<CompiledNet>> CompileNet(const NetDef& def,

@@ -2,8 +2,13 @@
 // the only consumer of a conv, sum or fully connected output is folded into that op's output
 // clamp (XNNPACK applies it inside the micro-kernel, saving a pass over the tensor). Runs on the
 // calling thread (no thread pool): rubid scales with one pipeline worker per core instead.
+// RunBatch runs up to kMaxBatch images through one runtime of that batch size (XNNPACK of 2022
+// has static shapes, so each batch size gets its own runtime, built on first use; the converted
+// weights are shared, XNNPACK's packed copy is per runtime).
 #include <xnnpack.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <mutex>
 
@@ -54,59 +59,102 @@ struct Range {
   float min = -INFINITY, max = INFINITY;
 };
 
+// One runtime of the net for a fixed batch size (XNNPACK 2022's subgraphs have static shapes).
+struct BatchRuntime {
+  ~BatchRuntime() {
+    if (runtime != nullptr) xnn_delete_runtime(runtime);
+  }
+  int batch = 1;
+  xnn_runtime_t runtime = nullptr;
+  std::vector<float> input;                 // batch x h x w x 3 (+ XNN_EXTRA_BYTES)
+  std::vector<std::vector<float>> outputs;  // per output: batch x h x w x c
+};
+
 class XnnpackNet : public CompiledNet {
  public:
-  ~XnnpackNet() override {
-    if (runtime_ != nullptr) xnn_delete_runtime(runtime_);
-  }
-
-  absl::Status Build(const NetDef& def, const std::vector<Node>& outputs);
+  absl::Status Prepare(NetDef def, const std::vector<Node>& outputs);
 
   absl::StatusOr<std::vector<cv::Mat>> Run(const cv::Mat& rgb, const InputNorm& norm) override {
-    if (absl::Status s = CheckNetInput(input_, rgb); !s.ok()) return s;
-    const cv::Mat dense = rgb.isContinuous() ? rgb : rgb.clone();
-    const float* src = dense.ptr<float>();
-    const size_t pixels = static_cast<size_t>(input_.h) * input_.w;
-    for (size_t i = 0; i < pixels; ++i) {
-      for (int c = 0; c < 3; ++c) {
-        input_buffer_[i * 3 + c] = (src[i * 3 + c] - norm.mean[c]) / norm.divisor;
+    auto outs = RunBatch({rgb}, norm);
+    if (!outs.ok()) return outs.status();
+    return std::move((*outs)[0]);
+  }
+
+  absl::StatusOr<std::vector<std::vector<cv::Mat>>> RunBatch(const std::vector<cv::Mat>& images,
+                                                             const InputNorm& norm) override {
+    std::vector<std::vector<cv::Mat>> result;
+    result.reserve(images.size());
+    for (size_t first = 0; first < images.size(); first += kMaxBatch) {
+      const int n = static_cast<int>(std::min<size_t>(kMaxBatch, images.size() - first));
+      auto rt = RuntimeFor(n);
+      if (!rt.ok()) return rt.status();
+      BatchRuntime& r = **rt;
+      const size_t pixels = static_cast<size_t>(input_.h) * input_.w;
+      for (int b = 0; b < n; ++b) {
+        const cv::Mat& rgb = images[first + b];
+        if (absl::Status s = CheckNetInput(input_, rgb); !s.ok()) return s;
+        const cv::Mat dense = rgb.isContinuous() ? rgb : rgb.clone();
+        const float* src = dense.ptr<float>();
+        float* dst = r.input.data() + b * pixels * 3;
+        for (size_t i = 0; i < pixels; ++i) {
+          for (int c = 0; c < 3; ++c)
+            dst[i * 3 + c] = (src[i * 3 + c] - norm.mean[c]) / norm.divisor;
+        }
+      }
+      if (absl::Status s = Check(xnn_invoke_runtime(r.runtime), "inference"); !s.ok()) return s;
+      for (int b = 0; b < n; ++b) {
+        std::vector<cv::Mat> outs;
+        for (size_t k = 0; k < output_shapes_.size(); ++k) {
+          const Node& o = output_shapes_[k];
+          cv::Mat m({1, o.c, o.h, o.w}, CV_32F);
+          float* dst = m.ptr<float>();
+          const size_t plane = static_cast<size_t>(o.h) * o.w;
+          const float* nhwc = r.outputs[k].data() + b * plane * o.c;
+          for (size_t p = 0; p < plane; ++p) {
+            for (int c = 0; c < o.c; ++c) dst[c * plane + p] = nhwc[p * o.c + c];
+          }
+          outs.push_back(std::move(m));
+        }
+        result.push_back(std::move(outs));
       }
     }
-    if (absl::Status s = Check(xnn_invoke_runtime(runtime_), "inference"); !s.ok()) return s;
-    std::vector<cv::Mat> outs;
-    for (size_t k = 0; k < output_shapes_.size(); ++k) {
-      const Node& n = output_shapes_[k];
-      cv::Mat m({1, n.c, n.h, n.w}, CV_32F);
-      float* dst = m.ptr<float>();
-      const float* nhwc = output_buffers_[k].data();
-      const size_t plane = static_cast<size_t>(n.h) * n.w;
-      for (size_t p = 0; p < plane; ++p) {
-        for (int c = 0; c < n.c; ++c) dst[c * plane + p] = nhwc[p * n.c + c];
-      }
-      outs.push_back(std::move(m));
-    }
-    return outs;
+    return result;
   }
 
  private:
-  // Keeps `v` alive as long as the runtime (XNNPACK may read static data after creation).
-  const float* Keep(std::vector<float> v) {
-    statics_.push_back(std::move(v));
-    return statics_.back().data();
+  // Weights in XNNPACK's layouts, converted once and shared by every batch size's runtime.
+  struct OpStatics {
+    std::vector<size_t> filter_dims;
+    std::vector<float> filter, bias;
+  };
+
+  absl::StatusOr<BatchRuntime*> RuntimeFor(int batch) {
+    std::unique_ptr<BatchRuntime>& slot = runtimes_[batch - 1];
+    if (slot == nullptr) {
+      auto r = std::make_unique<BatchRuntime>();
+      if (absl::Status s = MakeRuntime(batch, r.get()); !s.ok()) return s;
+      slot = std::move(r);
+    }
+    return slot.get();
   }
 
+  absl::Status MakeRuntime(int batch, BatchRuntime* r);
+
+  NetDef def_;  // the ops without their weights (those live in statics_)
   Op input_;
-  std::vector<std::vector<float>> statics_;
-  std::vector<float> input_buffer_;
-  std::vector<std::vector<float>> output_buffers_;
+  std::vector<Node> outputs_;
+  std::vector<int> value_of_;
+  std::vector<Range> range_;
+  std::vector<OpStatics> statics_;
   std::vector<Node> output_shapes_;
-  xnn_runtime_t runtime_ = nullptr;
+  std::array<std::unique_ptr<BatchRuntime>, kMaxBatch> runtimes_;
 };
 
-absl::Status XnnpackNet::Build(const NetDef& def, const std::vector<Node>& outputs) {
+absl::Status XnnpackNet::Prepare(NetDef def, const std::vector<Node>& outputs) {
   if (absl::Status s = InitializeOnce(); !s.ok()) return s;
   const size_t n_ops = def.ops.size();
   input_ = def.ops[0];
+  outputs_ = outputs;
   std::vector<int> consumers(n_ops, 0);
   for (const Op& op : def.ops) {
     for (int in : op.inputs) ++consumers[in];
@@ -114,25 +162,69 @@ absl::Status XnnpackNet::Build(const NetDef& def, const std::vector<Node>& outpu
   std::vector<bool> is_output(n_ops, false);
   for (const Node& n : outputs) is_output[n.id] = true;
 
-  // value_of[i]: the op whose tensor holds op i's result (itself, or its producer after a fold).
-  std::vector<int> value_of(n_ops);
-  std::vector<Range> range(n_ops);
+  // value_of_[i]: the op whose tensor holds op i's result (itself, or its producer after a fold).
+  value_of_.resize(n_ops);
+  range_.assign(n_ops, Range{});
   for (size_t i = 0; i < n_ops; ++i) {
-    value_of[i] = static_cast<int>(i);
+    value_of_[i] = static_cast<int>(i);
     const Op& op = def.ops[i];
     const bool relu = op.kind == OpKind::kLeakyRelu && op.value == 0.0f;
     if (!relu && op.kind != OpKind::kClamp) continue;
     const int p = op.inputs[0];
-    if (value_of[p] != p || !Fusable(def.ops[p].kind) || consumers[p] != 1 || is_output[p]) {
+    if (value_of_[p] != p || !Fusable(def.ops[p].kind) || consumers[p] != 1 || is_output[p]) {
       continue;
     }
-    value_of[i] = p;
-    range[p].min = std::max(range[p].min, op.value);
-    range[p].max = relu ? range[p].max : std::min(range[p].max, op.value2);
+    value_of_[i] = p;
+    range_[p].min = std::max(range_[p].min, op.value);
+    range_[p].max = relu ? range_[p].max : std::min(range_[p].max, op.value2);
   }
 
+  statics_.resize(n_ops);
+  for (size_t i = 1; i < n_ops; ++i) {
+    Op& op = def.ops[i];
+    OpStatics& st = statics_[i];
+    st.bias = std::move(op.bias);
+    if (op.kind == OpKind::kConv) {
+      const size_t kh = op.kernel_h, kw = op.kernel_w, oc = op.c;
+      const size_t ic = op.weights.size() / (oc * kh * kw);
+      st.filter.resize(op.weights.size());
+      for (size_t o = 0; o < oc; ++o)
+        for (size_t c = 0; c < ic; ++c)
+          for (size_t y = 0; y < kh; ++y)
+            for (size_t x = 0; x < kw; ++x)
+              st.filter[((o * kh + y) * kw + x) * ic + c] =
+                  op.weights[((o * ic + c) * kh + y) * kw + x];
+      st.filter_dims = {oc, kh, kw, ic};
+    } else if (op.kind == OpKind::kDepthwise) {
+      const size_t kh = op.kernel_h, kw = op.kernel_w, ch = op.c;
+      st.filter.resize(op.weights.size());
+      for (size_t c = 0; c < ch; ++c)
+        for (size_t y = 0; y < kh; ++y)
+          for (size_t x = 0; x < kw; ++x)
+            st.filter[(y * kw + x) * ch + c] = op.weights[(c * kh + y) * kw + x];
+      st.filter_dims = {1, kh, kw, ch};
+    } else if (op.kind == OpKind::kFc) {
+      const size_t oc = op.c, ic = op.weights.size() / oc;
+      st.filter = std::move(op.weights);
+      st.filter_dims = {oc, ic};
+    }
+    op.weights = std::vector<float>();
+    op.bias = std::vector<float>();
+  }
+  for (const Node& n : outputs) {
+    const Op& op = def.ops[n.id];
+    output_shapes_.push_back(Node{n.id, op.c, op.h, op.w});
+  }
+  def_ = std::move(def);
+  auto first = RuntimeFor(1);
+  return first.ok() ? absl::OkStatus() : first.status();
+}
+
+absl::Status XnnpackNet::MakeRuntime(int batch, BatchRuntime* r) {
+  const size_t n_ops = def_.ops.size();
+  r->batch = batch;
   xnn_subgraph_t sub = nullptr;
-  const uint32_t n_external = static_cast<uint32_t>(1 + outputs.size());
+  const uint32_t n_external = static_cast<uint32_t>(1 + outputs_.size());
   if (absl::Status s = Check(xnn_create_subgraph(n_external, 0, &sub), "subgraph"); !s.ok()) {
     return s;
   }
@@ -141,88 +233,65 @@ absl::Status XnnpackNet::Build(const NetDef& def, const std::vector<Node>& outpu
     ~SubgraphDeleter() { xnn_delete_subgraph(s); }
   } deleter{sub};
 
-  auto define = [&](int c, int h, int w, const float* data, uint32_t external, uint32_t flags,
-                    uint32_t* id) {
-    const size_t dims[4] = {1, static_cast<size_t>(h), static_cast<size_t>(w),
-                            static_cast<size_t>(c)};
+  auto define = [&](int c, int h, int w, uint32_t external, uint32_t flags, uint32_t* id) {
+    const size_t dims[4] = {static_cast<size_t>(batch), static_cast<size_t>(h),
+                            static_cast<size_t>(w), static_cast<size_t>(c)};
     return Check(
-        xnn_define_tensor_value(sub, xnn_datatype_fp32, 4, dims, data, external, flags, id),
+        xnn_define_tensor_value(sub, xnn_datatype_fp32, 4, dims, nullptr, external, flags, id),
         "tensor");
   };
-  auto define_static = [&](std::initializer_list<size_t> dims, std::vector<float> data,
+  auto define_static = [&](const std::vector<size_t>& dims, const std::vector<float>& data,
                            uint32_t* id) {
-    const std::vector<size_t> d(dims);
-    return Check(xnn_define_tensor_value(sub, xnn_datatype_fp32, d.size(), d.data(),
-                                         Keep(std::move(data)), XNN_INVALID_VALUE_ID, 0, id),
+    return Check(xnn_define_tensor_value(sub, xnn_datatype_fp32, dims.size(), dims.data(),
+                                         data.data(), XNN_INVALID_VALUE_ID, 0, id),
                  "weights");
   };
 
   std::vector<uint32_t> id(n_ops, XNN_INVALID_VALUE_ID);
   for (size_t i = 0; i < n_ops; ++i) {
-    if (value_of[i] != static_cast<int>(i)) continue;
-    const Op& op = def.ops[i];
+    if (value_of_[i] != static_cast<int>(i)) continue;
+    const Op& op = def_.ops[i];
     uint32_t external = XNN_INVALID_VALUE_ID, flags = 0;
     if (i == 0) {
       external = 0;
       flags = XNN_VALUE_FLAG_EXTERNAL_INPUT;
     }
-    for (size_t k = 0; k < outputs.size(); ++k) {
-      if (value_of[outputs[k].id] == static_cast<int>(i)) {
+    for (size_t k = 0; k < outputs_.size(); ++k) {
+      if (value_of_[outputs_[k].id] == static_cast<int>(i)) {
         external = static_cast<uint32_t>(1 + k);
         flags |= XNN_VALUE_FLAG_EXTERNAL_OUTPUT;
       }
     }
-    if (absl::Status s = define(op.c, op.h, op.w, nullptr, external, flags, &id[i]); !s.ok()) {
-      return s;
-    }
+    if (absl::Status s = define(op.c, op.h, op.w, external, flags, &id[i]); !s.ok()) return s;
   }
 
   for (size_t i = 1; i < n_ops; ++i) {
-    const Op& op = def.ops[i];
-    if (value_of[i] != static_cast<int>(i)) continue;  // folded into its producer
-    const uint32_t in = id[value_of[op.inputs[0]]], out = id[i];
-    const float lo = range[i].min, hi = range[i].max;
+    const Op& op = def_.ops[i];
+    if (value_of_[i] != static_cast<int>(i)) continue;  // folded into its producer
+    const uint32_t in = id[value_of_[op.inputs[0]]], out = id[i];
+    const float lo = range_[i].min, hi = range_[i].max;
     const std::string what = absl::StrCat("op ", i);
+    const OpStatics& w = statics_[i];
     xnn_status st = xnn_status_success;
-    uint32_t bias = XNN_INVALID_VALUE_ID;
-    if (!op.bias.empty()) {
-      if (absl::Status s = define_static({op.bias.size()}, op.bias, &bias); !s.ok()) return s;
+    uint32_t bias = XNN_INVALID_VALUE_ID, filter = XNN_INVALID_VALUE_ID;
+    if (!w.bias.empty()) {
+      if (absl::Status s = define_static({w.bias.size()}, w.bias, &bias); !s.ok()) return s;
+    }
+    if (!w.filter.empty()) {
+      if (absl::Status s = define_static(w.filter_dims, w.filter, &filter); !s.ok()) return s;
     }
     switch (op.kind) {
       case OpKind::kConv: {
-        const size_t kh = op.kernel_h, kw = op.kernel_w, oc = op.c;
-        const size_t ic = op.weights.size() / (oc * kh * kw);
-        std::vector<float> ohwi(op.weights.size());
-        for (size_t o = 0; o < oc; ++o)
-          for (size_t c = 0; c < ic; ++c)
-            for (size_t y = 0; y < kh; ++y)
-              for (size_t x = 0; x < kw; ++x)
-                ohwi[((o * kh + y) * kw + x) * ic + c] =
-                    op.weights[((o * ic + c) * kh + y) * kw + x];
-        uint32_t filter = 0;
-        if (absl::Status s = define_static({oc, kh, kw, ic}, std::move(ohwi), &filter); !s.ok()) {
-          return s;
-        }
         const uint32_t ph = op.pad_h, pw = op.pad_w;
-        st =
-            xnn_define_convolution_2d(sub, ph, pw, ph, pw, op.kernel_h, op.kernel_w, op.stride,
-                                      op.stride, 1, 1, 1, ic, oc, lo, hi, in, filter, bias, out, 0);
+        st = xnn_define_convolution_2d(sub, ph, pw, ph, pw, op.kernel_h, op.kernel_w, op.stride,
+                                       op.stride, 1, 1, 1, w.filter_dims[3], op.c, lo, hi, in,
+                                       filter, bias, out, 0);
         break;
       }
       case OpKind::kDepthwise: {
-        const size_t kh = op.kernel_h, kw = op.kernel_w, ch = op.c;
-        std::vector<float> hwc(op.weights.size());
-        for (size_t c = 0; c < ch; ++c)
-          for (size_t y = 0; y < kh; ++y)
-            for (size_t x = 0; x < kw; ++x)
-              hwc[(y * kw + x) * ch + c] = op.weights[(c * kh + y) * kw + x];
-        uint32_t filter = 0;
-        if (absl::Status s = define_static({1, kh, kw, ch}, std::move(hwc), &filter); !s.ok()) {
-          return s;
-        }
         const uint32_t ph = op.pad_h, pw = op.pad_w;
         st = xnn_define_depthwise_convolution_2d(sub, ph, pw, ph, pw, op.kernel_h, op.kernel_w,
-                                                 op.stride, op.stride, 1, 1, 1, ch, lo, hi, in,
+                                                 op.stride, op.stride, 1, 1, 1, op.c, lo, hi, in,
                                                  filter, bias, out, 0);
         break;
       }
@@ -240,13 +309,12 @@ absl::Status XnnpackNet::Build(const NetDef& def, const std::vector<Node>& outpu
           const bool last = k + 1 == op.inputs.size();
           uint32_t dst = out;
           if (!last) {
-            if (absl::Status s = define(op.c, op.h, op.w, nullptr, XNN_INVALID_VALUE_ID, 0, &dst);
-                !s.ok()) {
+            if (absl::Status s = define(op.c, op.h, op.w, XNN_INVALID_VALUE_ID, 0, &dst); !s.ok()) {
               return s;
             }
           }
           st = xnn_define_add2(sub, last ? lo : -INFINITY, last ? hi : INFINITY, acc,
-                               id[value_of[op.inputs[k]]], dst, 0);
+                               id[value_of_[op.inputs[k]]], dst, 0);
           acc = dst;
         }
         break;
@@ -270,35 +338,30 @@ absl::Status XnnpackNet::Build(const NetDef& def, const std::vector<Node>& outpu
         st = xnn_define_static_constant_pad(sub, pre, post, op.value, in, out, 0);
         break;
       }
-      case OpKind::kFc: {
-        const size_t oc = op.c, ic = op.weights.size() / oc;
-        uint32_t filter = 0;
-        if (absl::Status s = define_static({oc, ic}, op.weights, &filter); !s.ok()) return s;
+      case OpKind::kFc:
         st = xnn_define_fully_connected(sub, lo, hi, in, filter, bias, out, 0);
         break;
-      }
       case OpKind::kInput:
         return absl::InvalidArgumentError(absl::StrCat("op ", i, ": a second input"));
     }
     if (absl::Status s = Check(st, what); !s.ok()) return s;
   }
 
-  if (absl::Status s = Check(xnn_create_runtime_v2(sub, nullptr, 0, &runtime_), "runtime");
+  if (absl::Status s = Check(xnn_create_runtime_v2(sub, nullptr, 0, &r->runtime), "runtime");
       !s.ok()) {
     return s;
   }
   // Buffers are sized once and never reallocated, so the runtime is set up once. XNNPACK may read
   // (never write) XNN_EXTRA_BYTES past the end of an input.
-  input_buffer_.assign(static_cast<size_t>(input_.h) * input_.w * 3 + XNN_EXTRA_BYTES, 0.0f);
-  std::vector<xnn_external_value> externals = {{0, input_buffer_.data()}};
-  output_buffers_.reserve(outputs.size());
-  for (size_t k = 0; k < outputs.size(); ++k) {
-    const Op& op = def.ops[outputs[k].id];
-    output_shapes_.push_back(Node{outputs[k].id, op.c, op.h, op.w});
-    output_buffers_.emplace_back(static_cast<size_t>(op.c) * op.h * op.w, 0.0f);
-    externals.push_back({static_cast<uint32_t>(1 + k), output_buffers_.back().data()});
+  r->input.assign(static_cast<size_t>(batch) * input_.h * input_.w * 3 + XNN_EXTRA_BYTES, 0.0f);
+  std::vector<xnn_external_value> externals = {{0, r->input.data()}};
+  r->outputs.reserve(output_shapes_.size());
+  for (size_t k = 0; k < output_shapes_.size(); ++k) {
+    const Node& o = output_shapes_[k];
+    r->outputs.emplace_back(static_cast<size_t>(batch) * o.c * o.h * o.w, 0.0f);
+    externals.push_back({static_cast<uint32_t>(1 + k), r->outputs.back().data()});
   }
-  return Check(xnn_setup_runtime(runtime_, externals.size(), externals.data()), "setup");
+  return Check(xnn_setup_runtime(r->runtime, externals.size(), externals.data()), "setup");
 }
 
 }  // namespace
@@ -306,7 +369,7 @@ absl::Status XnnpackNet::Build(const NetDef& def, const std::vector<Node>& outpu
 absl::StatusOr<std::unique_ptr<CompiledNet>> CompileXnnpack(const NetDef& def,
                                                             const std::vector<Node>& outputs) {
   auto net = std::make_unique<XnnpackNet>();
-  if (absl::Status s = net->Build(def, outputs); !s.ok()) return s;
+  if (absl::Status s = net->Prepare(def, outputs); !s.ok()) return s;
   return std::unique_ptr<CompiledNet>(std::move(net));
 }
 

@@ -90,6 +90,30 @@ absl::StatusOr<FaceRecognitionNet::Descriptor> FaceRecognitionNet::Run(const cv:
   return d;
 }
 
+absl::StatusOr<std::vector<FaceRecognitionNet::Descriptor>> FaceRecognitionNet::RunBgrBatch(
+    const std::vector<cv::Mat>& face_crops) {
+  std::vector<cv::Mat> inputs;
+  inputs.reserve(face_crops.size());
+  for (const cv::Mat& crop : face_crops) {
+    auto in = PrepareSquareInput(crop, kInputSize, true);
+    if (!in.ok()) return in.status();
+    inputs.push_back(std::move(*in));
+  }
+  std::lock_guard<std::mutex> lock(mu_);
+  auto outs = net_->RunBatch(inputs, {kFaceMeanRgb, 255.0f});
+  if (!outs.ok()) return outs.status();
+  std::vector<Descriptor> result;
+  for (const std::vector<cv::Mat>& o : *outs) {
+    if (o[0].total() != 128) {
+      return absl::InternalError(absl::StrCat("descriptor has ", o[0].total(), " values"));
+    }
+    Descriptor d;
+    for (int i = 0; i < 128; ++i) d[i] = o[0].ptr<float>()[i];
+    result.push_back(d);
+  }
+  return result;
+}
+
 absl::StatusOr<FaceRecognitionNet::Descriptor> FaceRecognitionNet::RunBgr(
     const cv::Mat& face_crop) {
   auto in = PrepareSquareInput(face_crop, kInputSize, true);
