@@ -306,4 +306,163 @@ absl::Status AnalyticsEngine::GetExpressionTimeline(const Caller& caller,
   return absl::OkStatus();
 }
 
+absl::Status AnalyticsEngine::GetPersonSummary(const Caller& caller,
+                                               const v1::GetPersonSummaryRequest& req,
+                                               v1::PersonSummary* resp) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
+  auto person_id = ParsePersonId(req.person_id(), "person_id");
+  if (!person_id.ok()) return person_id.status();
+  auto range = ToRange(req.range());
+  if (!range.ok()) return range.status();
+  if (req.faces() > kMaxSummaryFaces) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("faces = ", req.faces(), " is above ", kMaxSummaryFaces, "; ask for fewer"));
+  }
+  const size_t faces = req.faces() == 0 ? 5 : req.faces();
+  const double threshold = ToThreshold(req.threshold());
+  if (absl::Status s = an::ValidateThreshold(threshold); !s.ok()) return s;
+  auto person = store_->GetPerson(*person_id);
+  if (!person.ok()) return person.status();
+  if (absl::Status s = caller.CheckClassroom(person->classroom); !s.ok()) return s;
+  const std::string& classroom = person->classroom;
+
+  auto trials = Trials(classroom, *range);
+  if (!trials.ok()) return trials.status();
+  absl::flat_hash_map<std::string, const an::Activity*> trial;
+  for (const an::Activity& a : *trials) trial[a.id] = &a;
+
+  // Time with RUBI per day: the trials the child was present in.
+  auto presence = store_->Presence(classroom, *range);
+  if (!presence.ok()) return presence.status();
+  std::map<std::string, std::pair<double, uint32_t>> days;
+  for (const auto& [activity_id, pid] : *presence) {
+    if (pid != *person_id) continue;
+    auto it = trial.find(activity_id);
+    if (it == trial.end()) continue;
+    auto& d = days[absl::FormatTime("%Y-%m-%d", it->second->start, absl::UTCTimeZone())];
+    d.first += an::ClippedSeconds(*it->second, *range);
+    d.second += 1;
+  }
+
+  // The class's faces per activity name.
+  struct Joy {
+    uint64_t class_faces = 0, class_above = 0, child_faces = 0, child_above = 0;
+    double child_joy_sum = 0;
+  };
+  std::map<std::string, Joy> joy;
+  auto counts = store_->ExpressionCounts(classroom, *range, threshold);
+  if (!counts.ok()) return counts.status();
+  const size_t joy_channel = static_cast<size_t>(an::Channel::kJoy);
+  for (const ActivityExpressionCounts& c : *counts) {
+    auto it = trial.find(c.activity_id);
+    if (it == trial.end()) continue;
+    Joy& j = joy[it->second->name];
+    j.class_faces += c.faces;
+    j.class_above += c.above[joy_channel];
+  }
+
+  // The child's sightings, page by page.
+  struct Face {
+    int64_t id;
+    double joy;
+    const SightingRecord* record;
+  };
+  std::vector<ExportedSighting> sightings;
+  int64_t after = 0;
+  bool more = true;
+  while (more && sightings.size() < static_cast<size_t>(kMaxSummarySightings)) {
+    const int page = std::min<int>(1000, kMaxSummarySightings - static_cast<int>(sightings.size()));
+    auto exported = store_->ExportPerson(*person_id, after, page);
+    if (!exported.ok()) return exported.status();
+    more = exported->more_sightings;
+    if (exported->sightings.empty()) break;
+    after = exported->sightings.back().id;
+    for (ExportedSighting& s : exported->sightings) {
+      if (!range->Contains(s.record.capture_time) || !trial.count(s.record.activity_id)) continue;
+      if (!store_thumbnails_) s.record.thumbnail.clear();
+      s.record.feature.clear();
+      sightings.push_back(std::move(s));
+    }
+  }
+  std::vector<Face> with_thumbnail;
+  for (const ExportedSighting& s : sightings) {
+    const double j = s.record.expressions[joy_channel];
+    Joy& a = joy[trial[s.record.activity_id]->name];
+    a.child_faces += 1;
+    a.child_above += j > threshold ? 1 : 0;
+    a.child_joy_sum += j;
+    if (store_thumbnails_ && !s.record.thumbnail.empty()) {
+      with_thumbnail.push_back({s.id, j, &s.record});
+    }
+  }
+
+  resp->set_person_id(PersonIdString(person->id));
+  resp->set_classroom_id(classroom);
+  resp->set_name(person->name);
+  resp->set_threshold(threshold);
+  resp->set_thumbnails_enabled(store_thumbnails_);
+  resp->set_sightings_read(sightings.size());
+  resp->set_sightings_truncated(more);
+  for (const auto& [day, d] : days) {
+    auto* o = resp->add_days();
+    o->set_day(day);
+    o->set_seconds(d.first);
+    o->set_activities(d.second);
+  }
+  for (const auto& [name, j] : joy) {
+    auto* o = resp->add_activities();
+    o->set_name(name);
+    o->set_child_faces(j.child_faces);
+    o->set_child_share(j.child_faces ? static_cast<double>(j.child_above) / j.child_faces : 0.0);
+    o->set_child_mean_joy(j.child_faces ? j.child_joy_sum / j.child_faces : 0.0);
+    o->set_class_faces(j.class_faces);
+    o->set_class_share(j.class_faces ? static_cast<double>(j.class_above) / j.class_faces : 0.0);
+  }
+  // Ties by sighting id, so the answer is the same on every call.
+  auto add = [&](const Face& f, v1::SummaryFace* o) {
+    o->set_sighting_id(SightingIdString(f.id));
+    FromTime(f.record->capture_time, o->mutable_capture_time());
+    o->set_activity_id(f.record->activity_id);
+    o->set_activity_name(trial[f.record->activity_id]->name);
+    o->set_joy(f.joy);
+  };
+  std::sort(with_thumbnail.begin(), with_thumbnail.end(), [](const Face& a, const Face& b) {
+    return a.joy != b.joy ? a.joy > b.joy : a.id < b.id;
+  });
+  const size_t n = std::min(faces, with_thumbnail.size());
+  for (size_t i = 0; i < n; ++i) add(with_thumbnail[i], resp->add_top_joy());
+  for (size_t i = 0; i < n; ++i) {
+    add(with_thumbnail[with_thumbnail.size() - 1 - i], resp->add_bottom_joy());
+  }
+  return absl::OkStatus();
+}
+
+absl::Status AnalyticsEngine::GetFaceThumbnail(const Caller& caller,
+                                               const v1::GetFaceThumbnailRequest& req,
+                                               v1::FaceThumbnail* resp) {
+  if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
+  auto id = ParseSightingId(req.sighting_id(), "sighting_id");
+  if (!id.ok()) return id.status();
+  if (!store_thumbnails_) {
+    return absl::FailedPreconditionError(
+        "rubid does not store face thumbnails (privacy.store_thumbnails: false); a teacher who "
+        "wants faces shown turns it on in rubid.yaml");
+  }
+  auto sighting = store_->GetSighting(*id);
+  if (!sighting.ok()) return sighting.status();
+  if (absl::Status s = caller.CheckClassroom(sighting->classroom); !s.ok()) return s;
+  if (sighting->thumbnail.empty()) {
+    return absl::NotFoundError(absl::StrCat(
+        "sighting ", SightingIdString(*id),
+        " has no thumbnail (captured before thumbnails were on, or cleared by retention)"));
+  }
+  resp->set_sighting_id(SightingIdString(*id));
+  resp->set_classroom_id(sighting->classroom);
+  if (sighting->person_id) resp->set_person_id(PersonIdString(*sighting->person_id));
+  FromTime(sighting->capture_time, resp->mutable_capture_time());
+  resp->set_activity_id(sighting->activity_id);
+  resp->set_jpeg(std::move(sighting->thumbnail));
+  return absl::OkStatus();
+}
+
 }  // namespace rubi::server

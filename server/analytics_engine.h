@@ -33,7 +33,10 @@ namespace rubi::server {
 
 class AnalyticsEngine {
  public:
-  explicit AnalyticsEngine(Store* store) : store_(store) {}
+  // `store_thumbnails` is privacy.store_thumbnails: whether sightings carry
+  // thumbnails the child's page may show.
+  explicit AnalyticsEngine(Store* store, bool store_thumbnails = false)
+      : store_(store), store_thumbnails_(store_thumbnails) {}
 
   absl::Status GetRubiGram(const Caller& caller, const v1::GetRubiGramRequest& req,
                            v1::RubiGram* out);
@@ -45,6 +48,22 @@ class AnalyticsEngine {
   absl::Status GetExpressionTimeline(const Caller& caller,
                                      const v1::GetExpressionTimelineRequest& req,
                                      v1::ExpressionTimeline* out);
+  // One child's page (analytics.proto GetPersonSummary): the person's
+  // classroom must be in the caller's scope (checked after the person is
+  // read: PERMISSION_DENIED, as for a classroom). Reads the trials, the
+  // presence aggregate, the class's expression counts and at most
+  // kMaxSummarySightings of the child's sightings (Store::ExportPerson
+  // pages). Faces only when `store_thumbnails`.
+  absl::Status GetPersonSummary(const Caller& caller, const v1::GetPersonSummaryRequest& req,
+                                v1::PersonSummary* out);
+
+  // One sighting's stored thumbnail (analytics.proto GetFaceThumbnail);
+  // FAILED_PRECONDITION without `store_thumbnails`.
+  absl::Status GetFaceThumbnail(const Caller& caller, const v1::GetFaceThumbnailRequest& req,
+                                v1::FaceThumbnail* out);
+
+  static constexpr int kMaxSummarySightings = 20000;
+  static constexpr uint32_t kMaxSummaryFaces = 20;
 
  private:
   // Ended, non-idle activities that count in the range (the analysed trials).
@@ -56,6 +75,7 @@ class AnalyticsEngine {
                                                              double threshold);
 
   Store* store_;
+  bool store_thumbnails_;
 };
 
 }  // namespace rubi::server

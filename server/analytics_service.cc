@@ -54,4 +54,28 @@ grpc::ServerUnaryReactor* AnalyticsService::GetExpressionTimeline(
                       });
 }
 
+grpc::ServerUnaryReactor* AnalyticsService::GetPersonSummary(
+    grpc::CallbackServerContext* context, const v1::GetPersonSummaryRequest* request,
+    v1::PersonSummary* response) {
+  auto caller = auth_->Admit(*context, Audience::kTeacher, "rubi.v1.Analytics/GetPersonSummary");
+  if (!caller.ok()) return FinishDenied(context, caller.status());
+  AnalyticsEngine* engine = engine_;
+  return OffloadUnary(context, pool_, metrics_, Method::kGetPersonSummary,
+                      [engine, request, response, caller = *std::move(caller)] {
+                        return engine->GetPersonSummary(caller, *request, response);
+                      });
+}
+
+grpc::ServerUnaryReactor* AnalyticsService::GetFaceThumbnail(
+    grpc::CallbackServerContext* context, const v1::GetFaceThumbnailRequest* request,
+    v1::FaceThumbnail* response) {
+  auto caller = auth_->Admit(*context, Audience::kTeacher, "rubi.v1.Analytics/GetFaceThumbnail");
+  if (!caller.ok()) return FinishDenied(context, caller.status());
+  AnalyticsEngine* engine = engine_;
+  return OffloadUnary(context, pool_, metrics_, Method::kGetFaceThumbnail,
+                      [engine, request, response, caller = *std::move(caller)] {
+                        return engine->GetFaceThumbnail(caller, *request, response);
+                      });
+}
+
 }  // namespace rubi::server

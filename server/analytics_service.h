@@ -31,6 +31,12 @@ class AnalyticsService final : public v1::Analytics::CallbackService {
   grpc::ServerUnaryReactor* GetExpressionTimeline(grpc::CallbackServerContext* context,
                                                   const v1::GetExpressionTimelineRequest* request,
                                                   v1::ExpressionTimeline* response) override;
+  grpc::ServerUnaryReactor* GetPersonSummary(grpc::CallbackServerContext* context,
+                                             const v1::GetPersonSummaryRequest* request,
+                                             v1::PersonSummary* response) override;
+  grpc::ServerUnaryReactor* GetFaceThumbnail(grpc::CallbackServerContext* context,
+                                             const v1::GetFaceThumbnailRequest* request,
+                                             v1::FaceThumbnail* response) override;
 
  private:
   AnalyticsEngine* engine_;

@@ -11,10 +11,11 @@ from google.protobuf import symbol_database as _symbol_database
 _sym_db = _symbol_database.Default()
 
 
+from google.protobuf import timestamp_pb2 as google_dot_protobuf_dot_timestamp__pb2
 from rubi_client.v1 import classroom_pb2 as rubi_dot_v1_dot_classroom__pb2
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x17rubi/v1/analytics.proto\x12\x07rubi.v1\x1a\x17rubi/v1/classroom.proto\"\x91\x01\n\x12GetRubiGramRequest\x12\x14\n\x0c\x63lassroom_id\x18\x01 \x01(\t\x12!\n\x05range\x18\x02 \x01(\x0b\x32\x12.rubi.v1.TimeRange\x12-\n\tweighting\x18\x03 \x01(\x0e\x32\x1a.rubi.v1.RubiGramWeighting\x12\x13\n\x0bmin_support\x18\x04 \x01(\r\"h\n\x0cRubiGramNode\x12\x11\n\tperson_id\x18\x01 \x01(\t\x12\x0c\n\x04name\x18\x02 \x01(\t\x12\t\n\x01p\x18\x03 \x01(\x01\x12\x11\n\tintervals\x18\x04 \x01(\r\x12\x19\n\x11seconds_with_rubi\x18\x05 \x01(\x01\"\x99\x01\n\x0cRubiGramEdge\x12\x13\n\x0bperson_id_a\x18\x01 \x01(\t\x12\x13\n\x0bperson_id_b\x18\x02 \x01(\t\x12\x0f\n\x07p_joint\x18\x03 \x01(\x01\x12\x18\n\x10\x63hance_corrected\x18\x04 \x01(\x01\x12\x1a\n\x12intervals_together\x18\x05 \x01(\r\x12\x18\n\x10seconds_together\x18\x06 \x01(\x01\"\xb5\x01\n\x08RubiGram\x12-\n\tweighting\x18\x01 \x01(\x0e\x32\x1a.rubi.v1.RubiGramWeighting\x12\x17\n\x0ftotal_intervals\x18\x02 \x01(\r\x12\x15\n\rtotal_seconds\x18\x03 \x01(\x01\x12$\n\x05nodes\x18\x04 \x03(\x0b\x32\x15.rubi.v1.RubiGramNode\x12$\n\x05\x65\x64ges\x18\x05 \x03(\x0b\x32\x15.rubi.v1.RubiGramEdge\"\x98\x01\n\x1dGetActivityPreferencesRequest\x12\x14\n\x0c\x63lassroom_id\x18\x01 \x01(\t\x12!\n\x05range\x18\x02 \x01(\x0b\x32\x12.rubi.v1.TimeRange\x12+\n\x07\x63hannel\x18\x03 \x01(\x0e\x32\x1a.rubi.v1.ExpressionChannel\x12\x11\n\tthreshold\x18\x04 \x01(\x01\"\xf1\x01\n\x12\x41\x63tivityPreference\x12\x0c\n\x04name\x18\x01 \x01(\t\x12#\n\x04kind\x18\x02 \x01(\x0e\x32\x15.rubi.v1.ActivityKind\x12\x0e\n\x06trials\x18\x03 \x01(\r\x12\x18\n\x10\x61\x63tivity_seconds\x18\x04 \x01(\x01\x12\x12\n\nfaces_seen\x18\x05 \x01(\x04\x12\x11\n\traw_count\x18\x06 \x01(\x04\x12\x18\n\x10normalized_count\x18\x07 \x01(\x01\x12\x12\n\nper_minute\x18\x08 \x01(\x01\x12\x17\n\x0frank_normalized\x18\t \x01(\x01\x12\x10\n\x08rank_raw\x18\n \x01(\x01\"\x86\x01\n\x13\x41\x63tivityPreferences\x12+\n\x07\x63hannel\x18\x01 \x01(\x0e\x32\x1a.rubi.v1.ExpressionChannel\x12\x11\n\tthreshold\x18\x02 \x01(\x01\x12/\n\nactivities\x18\x03 \x03(\x0b\x32\x1b.rubi.v1.ActivityPreference\"|\n\x0cJudgeRanking\x12\r\n\x05judge\x18\x01 \x01(\t\x12/\n\x05ranks\x18\x02 \x03(\x0b\x32 .rubi.v1.JudgeRanking.RanksEntry\x1a,\n\nRanksEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x01:\x02\x38\x01\"\xb7\x01\n\x19\x43ompareWithRatingsRequest\x12\x14\n\x0c\x63lassroom_id\x18\x01 \x01(\t\x12!\n\x05range\x18\x02 \x01(\x0b\x32\x12.rubi.v1.TimeRange\x12\x11\n\tthreshold\x18\x03 \x01(\x01\x12\'\n\x05score\x18\x04 \x01(\x0e\x32\x18.rubi.v1.PreferenceScore\x12%\n\x06judges\x18\x05 \x03(\x0b\x32\x15.rubi.v1.JudgeRanking\"f\n\x0b\x43orrelation\x12\t\n\x01r\x18\x01 \x01(\x01\x12\x14\n\x0cp_two_tailed\x18\x02 \x01(\x01\x12\t\n\x01n\x18\x03 \x01(\r\x12\x1a\n\x12\x64\x65grees_of_freedom\x18\x04 \x01(\r\x12\x0f\n\x07\x64\x65\x66ined\x18\x05 \x01(\x08\"L\n\x10JudgeCorrelation\x12\r\n\x05judge\x18\x01 \x01(\t\x12)\n\x0b\x63orrelation\x18\x02 \x01(\x0b\x32\x14.rubi.v1.Correlation\"\xc0\x01\n\x10\x43hannelAgreement\x12+\n\x07\x63hannel\x18\x01 \x01(\x0e\x32\x1a.rubi.v1.ExpressionChannel\x12%\n\x07vs_mean\x18\x02 \x01(\x0b\x32\x14.rubi.v1.Correlation\x12,\n\tper_judge\x18\x03 \x03(\x0b\x32\x19.rubi.v1.JudgeCorrelation\x12\x1a\n\x12mean_r_over_judges\x18\x04 \x01(\x01\x12\x0e\n\x06scores\x18\x05 \x03(\x01\"X\n\tJudgePair\x12\x0f\n\x07judge_a\x18\x01 \x01(\t\x12\x0f\n\x07judge_b\x18\x02 \x01(\t\x12)\n\x0b\x63orrelation\x18\x03 \x01(\x0b\x32\x14.rubi.v1.Correlation\"\x88\x02\n\x11RatingsComparison\x12\'\n\x05score\x18\x01 \x01(\x0e\x32\x18.rubi.v1.PreferenceScore\x12\x11\n\tthreshold\x18\x02 \x01(\x01\x12\x12\n\nactivities\x18\x03 \x03(\t\x12\x12\n\nmean_ranks\x18\x04 \x03(\x01\x12+\n\x08\x63hannels\x18\x05 \x03(\x0b\x32\x19.rubi.v1.ChannelAgreement\x12\'\n\x0bjudge_pairs\x18\x06 \x03(\x0b\x32\x12.rubi.v1.JudgePair\x12\x1d\n\x15mean_pairwise_judge_r\x18\x07 \x01(\x01\x12\x1a\n\x12unrated_activities\x18\x08 \x03(\t\"\xb6\x01\n\x1cGetExpressionTimelineRequest\x12\x14\n\x0c\x63lassroom_id\x18\x01 \x01(\t\x12!\n\x05range\x18\x02 \x01(\x0b\x32\x12.rubi.v1.TimeRange\x12\x15\n\ractivity_name\x18\x03 \x01(\t\x12+\n\x07\x63hannel\x18\x04 \x01(\x0e\x32\x1a.rubi.v1.ExpressionChannel\x12\x19\n\x11\x62in_width_seconds\x18\x05 \x01(\x01\"\x81\x01\n\x0bTimelineBin\x12\x1c\n\x14start_offset_seconds\x18\x01 \x01(\x01\x12\x0c\n\x04mean\x18\x02 \x01(\x01\x12\x0b\n\x03std\x18\x03 \x01(\x01\x12\x0e\n\x06trials\x18\x04 \x01(\r\x12\x16\n\x0etrials_running\x18\x05 \x01(\r\x12\x11\n\tsightings\x18\x06 \x01(\x04\"\xa7\x01\n\x12\x45xpressionTimeline\x12\x15\n\ractivity_name\x18\x01 \x01(\t\x12+\n\x07\x63hannel\x18\x02 \x01(\x0e\x32\x1a.rubi.v1.ExpressionChannel\x12\x19\n\x11\x62in_width_seconds\x18\x03 \x01(\x01\x12\x0e\n\x06trials\x18\x04 \x01(\r\x12\"\n\x04\x62ins\x18\x05 \x03(\x0b\x32\x14.rubi.v1.TimelineBin*\x8f\x02\n\x11\x45xpressionChannel\x12\"\n\x1e\x45XPRESSION_CHANNEL_UNSPECIFIED\x10\x00\x12\x1c\n\x18\x45XPRESSION_CHANNEL_ANGER\x10\x01\x12\x1e\n\x1a\x45XPRESSION_CHANNEL_DISGUST\x10\x02\x12\x1b\n\x17\x45XPRESSION_CHANNEL_FEAR\x10\x03\x12\x1a\n\x16\x45XPRESSION_CHANNEL_JOY\x10\x04\x12\x1e\n\x1a\x45XPRESSION_CHANNEL_SADNESS\x10\x05\x12\x1f\n\x1b\x45XPRESSION_CHANNEL_SURPRISE\x10\x06\x12\x1e\n\x1a\x45XPRESSION_CHANNEL_NEUTRAL\x10\x07*y\n\x11RubiGramWeighting\x12\"\n\x1eRUBIGRAM_WEIGHTING_UNSPECIFIED\x10\x00\x12 \n\x1cRUBIGRAM_WEIGHTING_INTERVALS\x10\x01\x12\x1e\n\x1aRUBIGRAM_WEIGHTING_SECONDS\x10\x02*\x95\x01\n\x0fPreferenceScore\x12 \n\x1cPREFERENCE_SCORE_UNSPECIFIED\x10\x00\x12\x1e\n\x1aPREFERENCE_SCORE_RAW_COUNT\x10\x01\x12\x1f\n\x1bPREFERENCE_SCORE_NORMALIZED\x10\x02\x12\x1f\n\x1bPREFERENCE_SCORE_PER_MINUTE\x10\x03\x32\xdd\x02\n\tAnalytics\x12=\n\x0bGetRubiGram\x12\x1b.rubi.v1.GetRubiGramRequest\x1a\x11.rubi.v1.RubiGram\x12^\n\x16GetActivityPreferences\x12&.rubi.v1.GetActivityPreferencesRequest\x1a\x1c.rubi.v1.ActivityPreferences\x12T\n\x12\x43ompareWithRatings\x12\".rubi.v1.CompareWithRatingsRequest\x1a\x1a.rubi.v1.RatingsComparison\x12[\n\x15GetExpressionTimeline\x12%.rubi.v1.GetExpressionTimelineRequest\x1a\x1b.rubi.v1.ExpressionTimelineB\x03\xf8\x01\x01\x62\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x17rubi/v1/analytics.proto\x12\x07rubi.v1\x1a\x1fgoogle/protobuf/timestamp.proto\x1a\x17rubi/v1/classroom.proto\"\x91\x01\n\x12GetRubiGramRequest\x12\x14\n\x0c\x63lassroom_id\x18\x01 \x01(\t\x12!\n\x05range\x18\x02 \x01(\x0b\x32\x12.rubi.v1.TimeRange\x12-\n\tweighting\x18\x03 \x01(\x0e\x32\x1a.rubi.v1.RubiGramWeighting\x12\x13\n\x0bmin_support\x18\x04 \x01(\r\"h\n\x0cRubiGramNode\x12\x11\n\tperson_id\x18\x01 \x01(\t\x12\x0c\n\x04name\x18\x02 \x01(\t\x12\t\n\x01p\x18\x03 \x01(\x01\x12\x11\n\tintervals\x18\x04 \x01(\r\x12\x19\n\x11seconds_with_rubi\x18\x05 \x01(\x01\"\x99\x01\n\x0cRubiGramEdge\x12\x13\n\x0bperson_id_a\x18\x01 \x01(\t\x12\x13\n\x0bperson_id_b\x18\x02 \x01(\t\x12\x0f\n\x07p_joint\x18\x03 \x01(\x01\x12\x18\n\x10\x63hance_corrected\x18\x04 \x01(\x01\x12\x1a\n\x12intervals_together\x18\x05 \x01(\r\x12\x18\n\x10seconds_together\x18\x06 \x01(\x01\"\xb5\x01\n\x08RubiGram\x12-\n\tweighting\x18\x01 \x01(\x0e\x32\x1a.rubi.v1.RubiGramWeighting\x12\x17\n\x0ftotal_intervals\x18\x02 \x01(\r\x12\x15\n\rtotal_seconds\x18\x03 \x01(\x01\x12$\n\x05nodes\x18\x04 \x03(\x0b\x32\x15.rubi.v1.RubiGramNode\x12$\n\x05\x65\x64ges\x18\x05 \x03(\x0b\x32\x15.rubi.v1.RubiGramEdge\"\x98\x01\n\x1dGetActivityPreferencesRequest\x12\x14\n\x0c\x63lassroom_id\x18\x01 \x01(\t\x12!\n\x05range\x18\x02 \x01(\x0b\x32\x12.rubi.v1.TimeRange\x12+\n\x07\x63hannel\x18\x03 \x01(\x0e\x32\x1a.rubi.v1.ExpressionChannel\x12\x11\n\tthreshold\x18\x04 \x01(\x01\"\xf1\x01\n\x12\x41\x63tivityPreference\x12\x0c\n\x04name\x18\x01 \x01(\t\x12#\n\x04kind\x18\x02 \x01(\x0e\x32\x15.rubi.v1.ActivityKind\x12\x0e\n\x06trials\x18\x03 \x01(\r\x12\x18\n\x10\x61\x63tivity_seconds\x18\x04 \x01(\x01\x12\x12\n\nfaces_seen\x18\x05 \x01(\x04\x12\x11\n\traw_count\x18\x06 \x01(\x04\x12\x18\n\x10normalized_count\x18\x07 \x01(\x01\x12\x12\n\nper_minute\x18\x08 \x01(\x01\x12\x17\n\x0frank_normalized\x18\t \x01(\x01\x12\x10\n\x08rank_raw\x18\n \x01(\x01\"\x86\x01\n\x13\x41\x63tivityPreferences\x12+\n\x07\x63hannel\x18\x01 \x01(\x0e\x32\x1a.rubi.v1.ExpressionChannel\x12\x11\n\tthreshold\x18\x02 \x01(\x01\x12/\n\nactivities\x18\x03 \x03(\x0b\x32\x1b.rubi.v1.ActivityPreference\"|\n\x0cJudgeRanking\x12\r\n\x05judge\x18\x01 \x01(\t\x12/\n\x05ranks\x18\x02 \x03(\x0b\x32 .rubi.v1.JudgeRanking.RanksEntry\x1a,\n\nRanksEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x01:\x02\x38\x01\"\xb7\x01\n\x19\x43ompareWithRatingsRequest\x12\x14\n\x0c\x63lassroom_id\x18\x01 \x01(\t\x12!\n\x05range\x18\x02 \x01(\x0b\x32\x12.rubi.v1.TimeRange\x12\x11\n\tthreshold\x18\x03 \x01(\x01\x12\'\n\x05score\x18\x04 \x01(\x0e\x32\x18.rubi.v1.PreferenceScore\x12%\n\x06judges\x18\x05 \x03(\x0b\x32\x15.rubi.v1.JudgeRanking\"f\n\x0b\x43orrelation\x12\t\n\x01r\x18\x01 \x01(\x01\x12\x14\n\x0cp_two_tailed\x18\x02 \x01(\x01\x12\t\n\x01n\x18\x03 \x01(\r\x12\x1a\n\x12\x64\x65grees_of_freedom\x18\x04 \x01(\r\x12\x0f\n\x07\x64\x65\x66ined\x18\x05 \x01(\x08\"L\n\x10JudgeCorrelation\x12\r\n\x05judge\x18\x01 \x01(\t\x12)\n\x0b\x63orrelation\x18\x02 \x01(\x0b\x32\x14.rubi.v1.Correlation\"\xc0\x01\n\x10\x43hannelAgreement\x12+\n\x07\x63hannel\x18\x01 \x01(\x0e\x32\x1a.rubi.v1.ExpressionChannel\x12%\n\x07vs_mean\x18\x02 \x01(\x0b\x32\x14.rubi.v1.Correlation\x12,\n\tper_judge\x18\x03 \x03(\x0b\x32\x19.rubi.v1.JudgeCorrelation\x12\x1a\n\x12mean_r_over_judges\x18\x04 \x01(\x01\x12\x0e\n\x06scores\x18\x05 \x03(\x01\"X\n\tJudgePair\x12\x0f\n\x07judge_a\x18\x01 \x01(\t\x12\x0f\n\x07judge_b\x18\x02 \x01(\t\x12)\n\x0b\x63orrelation\x18\x03 \x01(\x0b\x32\x14.rubi.v1.Correlation\"\x88\x02\n\x11RatingsComparison\x12\'\n\x05score\x18\x01 \x01(\x0e\x32\x18.rubi.v1.PreferenceScore\x12\x11\n\tthreshold\x18\x02 \x01(\x01\x12\x12\n\nactivities\x18\x03 \x03(\t\x12\x12\n\nmean_ranks\x18\x04 \x03(\x01\x12+\n\x08\x63hannels\x18\x05 \x03(\x0b\x32\x19.rubi.v1.ChannelAgreement\x12\'\n\x0bjudge_pairs\x18\x06 \x03(\x0b\x32\x12.rubi.v1.JudgePair\x12\x1d\n\x15mean_pairwise_judge_r\x18\x07 \x01(\x01\x12\x1a\n\x12unrated_activities\x18\x08 \x03(\t\"\xb6\x01\n\x1cGetExpressionTimelineRequest\x12\x14\n\x0c\x63lassroom_id\x18\x01 \x01(\t\x12!\n\x05range\x18\x02 \x01(\x0b\x32\x12.rubi.v1.TimeRange\x12\x15\n\ractivity_name\x18\x03 \x01(\t\x12+\n\x07\x63hannel\x18\x04 \x01(\x0e\x32\x1a.rubi.v1.ExpressionChannel\x12\x19\n\x11\x62in_width_seconds\x18\x05 \x01(\x01\"\x81\x01\n\x0bTimelineBin\x12\x1c\n\x14start_offset_seconds\x18\x01 \x01(\x01\x12\x0c\n\x04mean\x18\x02 \x01(\x01\x12\x0b\n\x03std\x18\x03 \x01(\x01\x12\x0e\n\x06trials\x18\x04 \x01(\r\x12\x16\n\x0etrials_running\x18\x05 \x01(\r\x12\x11\n\tsightings\x18\x06 \x01(\x04\"\xa7\x01\n\x12\x45xpressionTimeline\x12\x15\n\ractivity_name\x18\x01 \x01(\t\x12+\n\x07\x63hannel\x18\x02 \x01(\x0e\x32\x1a.rubi.v1.ExpressionChannel\x12\x19\n\x11\x62in_width_seconds\x18\x03 \x01(\x01\x12\x0e\n\x06trials\x18\x04 \x01(\r\x12\"\n\x04\x62ins\x18\x05 \x03(\x0b\x32\x14.rubi.v1.TimelineBin\"q\n\x17GetPersonSummaryRequest\x12\x11\n\tperson_id\x18\x01 \x01(\t\x12!\n\x05range\x18\x02 \x01(\x0b\x32\x12.rubi.v1.TimeRange\x12\r\n\x05\x66\x61\x63\x65s\x18\x03 \x01(\r\x12\x11\n\tthreshold\x18\x04 \x01(\x01\";\n\x07\x44\x61yTime\x12\x0b\n\x03\x64\x61y\x18\x01 \x01(\t\x12\x0f\n\x07seconds\x18\x02 \x01(\x01\x12\x12\n\nactivities\x18\x03 \x01(\r\"\x87\x01\n\x0b\x41\x63tivityJoy\x12\x0c\n\x04name\x18\x01 \x01(\t\x12\x13\n\x0b\x63hild_faces\x18\x02 \x01(\x04\x12\x13\n\x0b\x63hild_share\x18\x03 \x01(\x01\x12\x16\n\x0e\x63hild_mean_joy\x18\x04 \x01(\x01\x12\x13\n\x0b\x63lass_faces\x18\x05 \x01(\x04\x12\x13\n\x0b\x63lass_share\x18\x06 \x01(\x01\"\x8d\x01\n\x0bSummaryFace\x12\x13\n\x0bsighting_id\x18\x01 \x01(\t\x12\x30\n\x0c\x63\x61pture_time\x18\x02 \x01(\x0b\x32\x1a.google.protobuf.Timestamp\x12\x13\n\x0b\x61\x63tivity_id\x18\x03 \x01(\t\x12\x15\n\ractivity_name\x18\x04 \x01(\t\x12\x0b\n\x03joy\x18\x05 \x01(\x01\"\xc5\x02\n\rPersonSummary\x12\x11\n\tperson_id\x18\x01 \x01(\t\x12\x14\n\x0c\x63lassroom_id\x18\x02 \x01(\t\x12\x0c\n\x04name\x18\x03 \x01(\t\x12\x1e\n\x04\x64\x61ys\x18\x04 \x03(\x0b\x32\x10.rubi.v1.DayTime\x12(\n\nactivities\x18\x05 \x03(\x0b\x32\x14.rubi.v1.ActivityJoy\x12\x1a\n\x12thumbnails_enabled\x18\x06 \x01(\x08\x12%\n\x07top_joy\x18\x07 \x03(\x0b\x32\x14.rubi.v1.SummaryFace\x12(\n\nbottom_joy\x18\x08 \x03(\x0b\x32\x14.rubi.v1.SummaryFace\x12\x16\n\x0esightings_read\x18\t \x01(\x04\x12\x1b\n\x13sightings_truncated\x18\n \x01(\x08\x12\x11\n\tthreshold\x18\x0b \x01(\x01\".\n\x17GetFaceThumbnailRequest\x12\x13\n\x0bsighting_id\x18\x01 \x01(\t\"\xa2\x01\n\rFaceThumbnail\x12\x13\n\x0bsighting_id\x18\x01 \x01(\t\x12\x14\n\x0c\x63lassroom_id\x18\x02 \x01(\t\x12\x11\n\tperson_id\x18\x03 \x01(\t\x12\x30\n\x0c\x63\x61pture_time\x18\x04 \x01(\x0b\x32\x1a.google.protobuf.Timestamp\x12\x13\n\x0b\x61\x63tivity_id\x18\x05 \x01(\t\x12\x0c\n\x04jpeg\x18\x06 \x01(\x0c*\x8f\x02\n\x11\x45xpressionChannel\x12\"\n\x1e\x45XPRESSION_CHANNEL_UNSPECIFIED\x10\x00\x12\x1c\n\x18\x45XPRESSION_CHANNEL_ANGER\x10\x01\x12\x1e\n\x1a\x45XPRESSION_CHANNEL_DISGUST\x10\x02\x12\x1b\n\x17\x45XPRESSION_CHANNEL_FEAR\x10\x03\x12\x1a\n\x16\x45XPRESSION_CHANNEL_JOY\x10\x04\x12\x1e\n\x1a\x45XPRESSION_CHANNEL_SADNESS\x10\x05\x12\x1f\n\x1b\x45XPRESSION_CHANNEL_SURPRISE\x10\x06\x12\x1e\n\x1a\x45XPRESSION_CHANNEL_NEUTRAL\x10\x07*y\n\x11RubiGramWeighting\x12\"\n\x1eRUBIGRAM_WEIGHTING_UNSPECIFIED\x10\x00\x12 \n\x1cRUBIGRAM_WEIGHTING_INTERVALS\x10\x01\x12\x1e\n\x1aRUBIGRAM_WEIGHTING_SECONDS\x10\x02*\x95\x01\n\x0fPreferenceScore\x12 \n\x1cPREFERENCE_SCORE_UNSPECIFIED\x10\x00\x12\x1e\n\x1aPREFERENCE_SCORE_RAW_COUNT\x10\x01\x12\x1f\n\x1bPREFERENCE_SCORE_NORMALIZED\x10\x02\x12\x1f\n\x1bPREFERENCE_SCORE_PER_MINUTE\x10\x03\x32\xf9\x03\n\tAnalytics\x12=\n\x0bGetRubiGram\x12\x1b.rubi.v1.GetRubiGramRequest\x1a\x11.rubi.v1.RubiGram\x12^\n\x16GetActivityPreferences\x12&.rubi.v1.GetActivityPreferencesRequest\x1a\x1c.rubi.v1.ActivityPreferences\x12T\n\x12\x43ompareWithRatings\x12\".rubi.v1.CompareWithRatingsRequest\x1a\x1a.rubi.v1.RatingsComparison\x12[\n\x15GetExpressionTimeline\x12%.rubi.v1.GetExpressionTimelineRequest\x1a\x1b.rubi.v1.ExpressionTimeline\x12L\n\x10GetPersonSummary\x12 .rubi.v1.GetPersonSummaryRequest\x1a\x16.rubi.v1.PersonSummary\x12L\n\x10GetFaceThumbnail\x12 .rubi.v1.GetFaceThumbnailRequest\x1a\x16.rubi.v1.FaceThumbnailB\x03\xf8\x01\x01\x62\x06proto3')
 
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, globals())
 _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'rubi.v1.analytics_pb2', globals())
@@ -24,48 +25,62 @@ if _descriptor._USE_C_DESCRIPTORS == False:
   DESCRIPTOR._serialized_options = b'\370\001\001'
   _JUDGERANKING_RANKSENTRY._options = None
   _JUDGERANKING_RANKSENTRY._serialized_options = b'8\001'
-  _EXPRESSIONCHANNEL._serialized_start=2725
-  _EXPRESSIONCHANNEL._serialized_end=2996
-  _RUBIGRAMWEIGHTING._serialized_start=2998
-  _RUBIGRAMWEIGHTING._serialized_end=3119
-  _PREFERENCESCORE._serialized_start=3122
-  _PREFERENCESCORE._serialized_end=3271
-  _GETRUBIGRAMREQUEST._serialized_start=62
-  _GETRUBIGRAMREQUEST._serialized_end=207
-  _RUBIGRAMNODE._serialized_start=209
-  _RUBIGRAMNODE._serialized_end=313
-  _RUBIGRAMEDGE._serialized_start=316
-  _RUBIGRAMEDGE._serialized_end=469
-  _RUBIGRAM._serialized_start=472
-  _RUBIGRAM._serialized_end=653
-  _GETACTIVITYPREFERENCESREQUEST._serialized_start=656
-  _GETACTIVITYPREFERENCESREQUEST._serialized_end=808
-  _ACTIVITYPREFERENCE._serialized_start=811
-  _ACTIVITYPREFERENCE._serialized_end=1052
-  _ACTIVITYPREFERENCES._serialized_start=1055
-  _ACTIVITYPREFERENCES._serialized_end=1189
-  _JUDGERANKING._serialized_start=1191
-  _JUDGERANKING._serialized_end=1315
-  _JUDGERANKING_RANKSENTRY._serialized_start=1271
-  _JUDGERANKING_RANKSENTRY._serialized_end=1315
-  _COMPAREWITHRATINGSREQUEST._serialized_start=1318
-  _COMPAREWITHRATINGSREQUEST._serialized_end=1501
-  _CORRELATION._serialized_start=1503
-  _CORRELATION._serialized_end=1605
-  _JUDGECORRELATION._serialized_start=1607
-  _JUDGECORRELATION._serialized_end=1683
-  _CHANNELAGREEMENT._serialized_start=1686
-  _CHANNELAGREEMENT._serialized_end=1878
-  _JUDGEPAIR._serialized_start=1880
-  _JUDGEPAIR._serialized_end=1968
-  _RATINGSCOMPARISON._serialized_start=1971
-  _RATINGSCOMPARISON._serialized_end=2235
-  _GETEXPRESSIONTIMELINEREQUEST._serialized_start=2238
-  _GETEXPRESSIONTIMELINEREQUEST._serialized_end=2420
-  _TIMELINEBIN._serialized_start=2423
-  _TIMELINEBIN._serialized_end=2552
-  _EXPRESSIONTIMELINE._serialized_start=2555
-  _EXPRESSIONTIMELINE._serialized_end=2722
-  _ANALYTICS._serialized_start=3274
-  _ANALYTICS._serialized_end=3623
+  _EXPRESSIONCHANNEL._serialized_start=3757
+  _EXPRESSIONCHANNEL._serialized_end=4028
+  _RUBIGRAMWEIGHTING._serialized_start=4030
+  _RUBIGRAMWEIGHTING._serialized_end=4151
+  _PREFERENCESCORE._serialized_start=4154
+  _PREFERENCESCORE._serialized_end=4303
+  _GETRUBIGRAMREQUEST._serialized_start=95
+  _GETRUBIGRAMREQUEST._serialized_end=240
+  _RUBIGRAMNODE._serialized_start=242
+  _RUBIGRAMNODE._serialized_end=346
+  _RUBIGRAMEDGE._serialized_start=349
+  _RUBIGRAMEDGE._serialized_end=502
+  _RUBIGRAM._serialized_start=505
+  _RUBIGRAM._serialized_end=686
+  _GETACTIVITYPREFERENCESREQUEST._serialized_start=689
+  _GETACTIVITYPREFERENCESREQUEST._serialized_end=841
+  _ACTIVITYPREFERENCE._serialized_start=844
+  _ACTIVITYPREFERENCE._serialized_end=1085
+  _ACTIVITYPREFERENCES._serialized_start=1088
+  _ACTIVITYPREFERENCES._serialized_end=1222
+  _JUDGERANKING._serialized_start=1224
+  _JUDGERANKING._serialized_end=1348
+  _JUDGERANKING_RANKSENTRY._serialized_start=1304
+  _JUDGERANKING_RANKSENTRY._serialized_end=1348
+  _COMPAREWITHRATINGSREQUEST._serialized_start=1351
+  _COMPAREWITHRATINGSREQUEST._serialized_end=1534
+  _CORRELATION._serialized_start=1536
+  _CORRELATION._serialized_end=1638
+  _JUDGECORRELATION._serialized_start=1640
+  _JUDGECORRELATION._serialized_end=1716
+  _CHANNELAGREEMENT._serialized_start=1719
+  _CHANNELAGREEMENT._serialized_end=1911
+  _JUDGEPAIR._serialized_start=1913
+  _JUDGEPAIR._serialized_end=2001
+  _RATINGSCOMPARISON._serialized_start=2004
+  _RATINGSCOMPARISON._serialized_end=2268
+  _GETEXPRESSIONTIMELINEREQUEST._serialized_start=2271
+  _GETEXPRESSIONTIMELINEREQUEST._serialized_end=2453
+  _TIMELINEBIN._serialized_start=2456
+  _TIMELINEBIN._serialized_end=2585
+  _EXPRESSIONTIMELINE._serialized_start=2588
+  _EXPRESSIONTIMELINE._serialized_end=2755
+  _GETPERSONSUMMARYREQUEST._serialized_start=2757
+  _GETPERSONSUMMARYREQUEST._serialized_end=2870
+  _DAYTIME._serialized_start=2872
+  _DAYTIME._serialized_end=2931
+  _ACTIVITYJOY._serialized_start=2934
+  _ACTIVITYJOY._serialized_end=3069
+  _SUMMARYFACE._serialized_start=3072
+  _SUMMARYFACE._serialized_end=3213
+  _PERSONSUMMARY._serialized_start=3216
+  _PERSONSUMMARY._serialized_end=3541
+  _GETFACETHUMBNAILREQUEST._serialized_start=3543
+  _GETFACETHUMBNAILREQUEST._serialized_end=3589
+  _FACETHUMBNAIL._serialized_start=3592
+  _FACETHUMBNAIL._serialized_end=3754
+  _ANALYTICS._serialized_start=4306
+  _ANALYTICS._serialized_end=4811
 # @@protoc_insertion_point(module_scope)

@@ -34,6 +34,16 @@ class AnalyticsStub(object):
                 request_serializer=rubi_dot_v1_dot_analytics__pb2.GetExpressionTimelineRequest.SerializeToString,
                 response_deserializer=rubi_dot_v1_dot_analytics__pb2.ExpressionTimeline.FromString,
                 )
+        self.GetPersonSummary = channel.unary_unary(
+                '/rubi.v1.Analytics/GetPersonSummary',
+                request_serializer=rubi_dot_v1_dot_analytics__pb2.GetPersonSummaryRequest.SerializeToString,
+                response_deserializer=rubi_dot_v1_dot_analytics__pb2.PersonSummary.FromString,
+                )
+        self.GetFaceThumbnail = channel.unary_unary(
+                '/rubi.v1.Analytics/GetFaceThumbnail',
+                request_serializer=rubi_dot_v1_dot_analytics__pb2.GetFaceThumbnailRequest.SerializeToString,
+                response_deserializer=rubi_dot_v1_dot_analytics__pb2.FaceThumbnail.FromString,
+                )
 
 
 class AnalyticsServicer(object):
@@ -72,6 +82,34 @@ class AnalyticsServicer(object):
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def GetPersonSummary(self, request, context):
+        """One child over the range (the dashboard's child page; docs/analytics.md
+        "A child's summary"): time with RUBI per UTC day, joy per activity
+        against the whole class, and - only with privacy.store_thumbnails - the
+        child's highest- and lowest-joy faces with their thumbnails. Errors
+        beyond the common ones: NOT_FOUND (unknown person), INVALID_ARGUMENT
+        (person_id not "p_<n>", faces above 20, a threshold outside (0, 1)),
+        PERMISSION_DENIED (a person of a classroom outside the caller's scope).
+        Reads at most 20,000 of the child's sightings in the range (the oldest
+        first); sightings_truncated says when more exist.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
+    def GetFaceThumbnail(self, request, context):
+        """The stored JPEG thumbnail of one sighting (a face on the child's page or
+        in an unknown-face cluster). Errors: FAILED_PRECONDITION (rubid does not
+        store thumbnails: privacy.store_thumbnails is false), NOT_FOUND (no such
+        sighting, or it has no thumbnail - captured before thumbnails were on,
+        or cleared by retention.thumbnail_days), INVALID_ARGUMENT (sighting_id
+        not "s_<n>"), PERMISSION_DENIED (a sighting of a classroom outside the
+        caller's scope).
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
 
 def add_AnalyticsServicer_to_server(servicer, server):
     rpc_method_handlers = {
@@ -94,6 +132,16 @@ def add_AnalyticsServicer_to_server(servicer, server):
                     servicer.GetExpressionTimeline,
                     request_deserializer=rubi_dot_v1_dot_analytics__pb2.GetExpressionTimelineRequest.FromString,
                     response_serializer=rubi_dot_v1_dot_analytics__pb2.ExpressionTimeline.SerializeToString,
+            ),
+            'GetPersonSummary': grpc.unary_unary_rpc_method_handler(
+                    servicer.GetPersonSummary,
+                    request_deserializer=rubi_dot_v1_dot_analytics__pb2.GetPersonSummaryRequest.FromString,
+                    response_serializer=rubi_dot_v1_dot_analytics__pb2.PersonSummary.SerializeToString,
+            ),
+            'GetFaceThumbnail': grpc.unary_unary_rpc_method_handler(
+                    servicer.GetFaceThumbnail,
+                    request_deserializer=rubi_dot_v1_dot_analytics__pb2.GetFaceThumbnailRequest.FromString,
+                    response_serializer=rubi_dot_v1_dot_analytics__pb2.FaceThumbnail.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -170,5 +218,39 @@ class Analytics(object):
         return grpc.experimental.unary_unary(request, target, '/rubi.v1.Analytics/GetExpressionTimeline',
             rubi_dot_v1_dot_analytics__pb2.GetExpressionTimelineRequest.SerializeToString,
             rubi_dot_v1_dot_analytics__pb2.ExpressionTimeline.FromString,
+            options, channel_credentials,
+            insecure, call_credentials, compression, wait_for_ready, timeout, metadata)
+
+    @staticmethod
+    def GetPersonSummary(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(request, target, '/rubi.v1.Analytics/GetPersonSummary',
+            rubi_dot_v1_dot_analytics__pb2.GetPersonSummaryRequest.SerializeToString,
+            rubi_dot_v1_dot_analytics__pb2.PersonSummary.FromString,
+            options, channel_credentials,
+            insecure, call_credentials, compression, wait_for_ready, timeout, metadata)
+
+    @staticmethod
+    def GetFaceThumbnail(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(request, target, '/rubi.v1.Analytics/GetFaceThumbnail',
+            rubi_dot_v1_dot_analytics__pb2.GetFaceThumbnailRequest.SerializeToString,
+            rubi_dot_v1_dot_analytics__pb2.FaceThumbnail.FromString,
             options, channel_credentials,
             insecure, call_credentials, compression, wait_for_ready, timeout, metadata)
