@@ -2,11 +2,13 @@
 
 #include <cmath>
 #include <optional>
+#include <regex>
 #include <set>
 #include <utility>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/escaping.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
@@ -130,6 +132,99 @@ std::string CodeName(grpc::StatusCode code) {
 
 HttpReply BadRequest(const Bad& bad) {
   return DashboardApi::Error(400, "INVALID_ARGUMENT", bad.message);
+}
+
+// A POST body: a JSON object with only `allowed` keys.
+std::optional<Bad> ParseBody(const std::string& body, const std::set<std::string>& allowed,
+                             json* doc) {
+  *doc = json::parse(body, nullptr, /*allow_exceptions=*/false);
+  if (doc->is_discarded() || !doc->is_object()) return Bad{"the request body is not a JSON object"};
+  for (auto it = doc->begin(); it != doc->end(); ++it) {
+    if (!allowed.count(it.key())) {
+      return Bad{absl::StrCat("unknown key '", it.key(), "'; allowed: ", Allowed(allowed))};
+    }
+  }
+  return std::nullopt;
+}
+
+// A string member (absent: empty unless `required`).
+std::optional<Bad> GetString(const json& doc, const char* key, bool required, std::string* out) {
+  if (!doc.contains(key)) {
+    if (required) return Bad{absl::StrCat("'", key, "' is required")};
+    return std::nullopt;
+  }
+  if (!doc[key].is_string()) return Bad{absl::StrCat("'", key, "' must be a string")};
+  *out = doc[key].get<std::string>();
+  if (out->size() > 1024) return Bad{absl::StrCat("'", key, "' is longer than 1024 bytes")};
+  if (required && out->empty()) return Bad{absl::StrCat("'", key, "' is empty")};
+  return std::nullopt;
+}
+
+std::optional<Bad> ParseRole(const std::string& text, v1::Role* out) {
+  if (text.empty() || text == "toddler") {
+    *out = v1::ROLE_TODDLER;
+  } else if (text == "adult") {
+    *out = v1::ROLE_ADULT;
+  } else if (text == "teacher") {
+    *out = v1::ROLE_TEACHER;
+  } else {
+    return Bad{absl::StrCat("role = '", text, "' is not toddler, adult or teacher")};
+  }
+  return std::nullopt;
+}
+
+json ToJson(const google::protobuf::Message& m) {
+  google::protobuf::util::JsonPrintOptions options;
+  options.preserve_proto_field_names = true;
+  options.always_print_primitive_fields = true;
+  std::string out;
+  if (!google::protobuf::util::MessageToJsonString(m, &out, options).ok()) return json();
+  return json::parse(out, nullptr, false);
+}
+
+// One uploaded photo and what rubid said about it.
+struct Photo {
+  std::string name, bytes, reason;
+  bool ok = true;
+};
+
+std::optional<Bad> DecodePhotos(const json& list, std::vector<Photo>* out) {
+  if (!list.is_array() || list.empty() || list.size() > DashboardApi::kMaxPhotos) {
+    return Bad{absl::StrCat("'photos' must be an array of 1 to ", DashboardApi::kMaxPhotos,
+                            " {\"name\": ..., \"data\": <base64>} objects")};
+  }
+  for (size_t i = 0; i < list.size(); ++i) {
+    const json& p = list[i];
+    const std::string where = absl::StrCat("photos[", i, "]");
+    if (!p.is_object() || !p.contains("data") || !p["data"].is_string()) {
+      return Bad{absl::StrCat(where, " must be {\"name\": string, \"data\": base64 string}")};
+    }
+    Photo photo;
+    if (p.contains("name") && p["name"].is_string()) photo.name = p["name"].get<std::string>();
+    if (photo.name.size() > 200) photo.name.resize(200);
+    if (photo.name.empty()) photo.name = absl::StrCat("photo ", i + 1);
+    const std::string& data = p["data"].get_ref<const std::string&>();
+    if (data.size() > DashboardApi::kMaxPhotoBytes / 3 * 4 + 8 ||
+        !absl::Base64Unescape(data, &photo.bytes)) {
+      photo.ok = false;
+      photo.reason = data.size() > DashboardApi::kMaxPhotoBytes / 3 * 4 + 8
+                         ? absl::StrCat("larger than ", DashboardApi::kMaxPhotoBytes >> 20,
+                                        " MiB; use a smaller photo")
+                         : "the upload is not base64 (the page sends it so; try again)";
+    } else if (photo.bytes.empty()) {
+      photo.ok = false;
+      photo.reason = "the file is empty";
+    }
+    out->push_back(std::move(photo));
+  }
+  return std::nullopt;
+}
+
+json PhotosJson(const std::vector<Photo>& photos) {
+  json out = json::array();
+  for (const Photo& p : photos)
+    out.push_back({{"name", p.name}, {"ok", p.ok}, {"reason", p.reason}});
+  return out;
 }
 
 }  // namespace
@@ -290,6 +385,50 @@ HttpReply DashboardApi::Timeline(const Query& q, const std::string& token) const
   return FromGrpc(analytics_->GetExpressionTimeline(&ctx, req, &resp), resp);
 }
 
+template <typename Request, typename Call>
+HttpReply DashboardApi::SendPhotos(const json& list, Request* req, Call call) const {
+  std::vector<Photo> photos;
+  if (auto b = DecodePhotos(list, &photos)) return BadRequest(*b);
+  // rubid checks the images in order and names the first it refuses
+  // ("images[i]..."): leave that one out with rubid's reason and send the
+  // rest again, until rubid accepts them all or none is left.
+  static const std::regex kIndex(R"(^images\[(\d+)\](\.image)?:?\s*)");
+  for (size_t round = 0; round <= photos.size(); ++round) {
+    req->clear_images();
+    std::vector<size_t> sent;
+    for (size_t i = 0; i < photos.size(); ++i) {
+      if (!photos[i].ok) continue;
+      req->add_images()->mutable_image()->set_encoded(photos[i].bytes);
+      sent.push_back(i);
+    }
+    if (sent.empty()) {
+      return {400,
+              json{{"error", "no photo showed exactly one face; each photo's reason is listed"},
+                   {"code", "INVALID_ARGUMENT"},
+                   {"person", nullptr},
+                   {"photos", PhotosJson(photos)}}
+                  .dump()};
+    }
+    grpc::ClientContext ctx;
+    v1::Person person;
+    const grpc::Status s = call(&ctx, *req, &person);
+    if (s.ok()) {
+      return {200, json{{"person", ToJson(person)}, {"photos", PhotosJson(photos)}}.dump()};
+    }
+    std::smatch m;
+    const std::string& message = s.error_message();
+    size_t index = 0;
+    if (s.error_code() != grpc::StatusCode::INVALID_ARGUMENT ||
+        !std::regex_search(message, m, kIndex) || !absl::SimpleAtoi(m[1].str(), &index) ||
+        index >= sent.size()) {
+      return FromGrpc(s, person);
+    }
+    photos[sent[index]].ok = false;
+    photos[sent[index]].reason = message.substr(m.length(0));
+  }
+  return Error(500, "INTERNAL", "rubid kept refusing photos");
+}
+
 HttpReply DashboardApi::Compare(const Query&, const std::string& body,
                                 const std::string& token) const {
   json doc = json::parse(body, nullptr, /*allow_exceptions=*/false);
@@ -355,6 +494,176 @@ HttpReply DashboardApi::Compare(const Query&, const std::string& body,
   Prepare(&ctx, token);
   v1::RatingsComparison resp;
   return FromGrpc(analytics_->CompareWithRatings(&ctx, req, &resp), resp);
+}
+
+HttpReply DashboardApi::People(const Query& q, const std::string& token) const {
+  if (auto b = CheckParams(q, {"classroom"})) return BadRequest(*b);
+  const std::string* c = Get(q, "classroom");
+  if (!c) return BadRequest({"query parameter 'classroom' is required (the classroom id)"});
+  v1::ListPeopleRequest req;
+  req.set_classroom_id(*c);
+  grpc::ClientContext ctx;
+  Prepare(&ctx, token);
+  v1::ListPeopleResponse resp;
+  return FromGrpc(people_->ListPeople(&ctx, req, &resp), resp);
+}
+
+HttpReply DashboardApi::Enroll(const std::string& body, const std::string& token) const {
+  json doc;
+  if (auto b = ParseBody(body, {"classroom", "name", "role", "photos"}, &doc)) {
+    return BadRequest(*b);
+  }
+  v1::EnrollPersonRequest req;
+  std::string role;
+  if (auto b = GetString(doc, "classroom", true, req.mutable_classroom_id())) return BadRequest(*b);
+  if (auto b = GetString(doc, "name", true, req.mutable_name())) return BadRequest(*b);
+  if (auto b = GetString(doc, "role", false, &role)) return BadRequest(*b);
+  v1::Role r;
+  if (auto b = ParseRole(role, &r)) return BadRequest(*b);
+  req.set_role(r);
+  if (!doc.contains("photos")) return BadRequest({"'photos' is required"});
+  return SendPhotos(
+      doc["photos"], &req,
+      [&](grpc::ClientContext* ctx, const v1::EnrollPersonRequest& rq, v1::Person* out) {
+        Prepare(ctx, token);
+        return people_->EnrollPerson(ctx, rq, out);
+      });
+}
+
+HttpReply DashboardApi::AddPhotos(const std::string& body, const std::string& token) const {
+  json doc;
+  if (auto b = ParseBody(body, {"person_id", "photos"}, &doc)) return BadRequest(*b);
+  v1::AddImagesRequest req;
+  if (auto b = GetString(doc, "person_id", true, req.mutable_person_id())) return BadRequest(*b);
+  if (!doc.contains("photos")) return BadRequest({"'photos' is required"});
+  return SendPhotos(doc["photos"], &req,
+                    [&](grpc::ClientContext* ctx, const v1::AddImagesRequest& rq, v1::Person* out) {
+                      Prepare(ctx, token);
+                      return people_->AddImages(ctx, rq, out);
+                    });
+}
+
+HttpReply DashboardApi::DeletePerson(const std::string& body, const std::string& token) const {
+  json doc;
+  if (auto b = ParseBody(body, {"person_id"}, &doc)) return BadRequest(*b);
+  v1::DeletePersonRequest req;
+  if (auto b = GetString(doc, "person_id", true, req.mutable_person_id())) return BadRequest(*b);
+  grpc::ClientContext ctx;
+  Prepare(&ctx, token);
+  v1::DeletePersonResponse resp;
+  return FromGrpc(people_->DeletePerson(&ctx, req, &resp), resp);
+}
+
+HttpReply DashboardApi::Relabel(const std::string& body, const std::string& token) const {
+  json doc;
+  if (auto b = ParseBody(body, {"sighting_id", "person_id"}, &doc)) return BadRequest(*b);
+  v1::RelabelRequest req;
+  if (auto b = GetString(doc, "sighting_id", true, req.mutable_sighting_id())) {
+    return BadRequest(*b);
+  }
+  if (auto b = GetString(doc, "person_id", false, req.mutable_person_id())) return BadRequest(*b);
+  grpc::ClientContext ctx;
+  Prepare(&ctx, token);
+  v1::RelabelResponse resp;
+  return FromGrpc(people_->Relabel(&ctx, req, &resp), resp);
+}
+
+HttpReply DashboardApi::Clusters(const Query& q, const std::string& token) const {
+  if (auto b = CheckParams(q, {"classroom", "min_size"})) return BadRequest(*b);
+  const std::string* c = Get(q, "classroom");
+  if (!c) return BadRequest({"query parameter 'classroom' is required (the classroom id)"});
+  v1::ListUnknownClustersRequest req;
+  req.set_classroom_id(*c);
+  if (const std::string* m = Get(q, "min_size")) {
+    uint32_t v = 0;
+    if (!absl::SimpleAtoi(*m, &v) || v < 1 || v > 5000) {
+      return BadRequest({absl::StrCat("min_size = '", *m, "' is not an integer in [1, 5000]")});
+    }
+    req.set_min_size(v);
+  }
+  grpc::ClientContext ctx;
+  Prepare(&ctx, token);
+  v1::ListUnknownClustersResponse resp;
+  return FromGrpc(people_->ListUnknownClusters(&ctx, req, &resp), resp);
+}
+
+HttpReply DashboardApi::LabelCluster(const std::string& body, const std::string& token) const {
+  json doc;
+  if (auto b =
+          ParseBody(body, {"classroom", "sighting_ids", "person_id", "new_name", "role"}, &doc)) {
+    return BadRequest(*b);
+  }
+  v1::LabelClusterRequest req;
+  if (auto b = GetString(doc, "classroom", true, req.mutable_classroom_id())) return BadRequest(*b);
+  std::string new_name, role;
+  if (auto b = GetString(doc, "person_id", false, req.mutable_person_id())) return BadRequest(*b);
+  if (auto b = GetString(doc, "new_name", false, &new_name)) return BadRequest(*b);
+  if (auto b = GetString(doc, "role", false, &role)) return BadRequest(*b);
+  if (req.person_id().empty() == new_name.empty()) {
+    return BadRequest({"give exactly one of 'person_id' (an enrolled person) and 'new_name'"});
+  }
+  if (!new_name.empty()) {
+    v1::Role r;
+    if (auto b = ParseRole(role, &r)) return BadRequest(*b);
+    req.mutable_new_person()->set_name(new_name);
+    req.mutable_new_person()->set_role(r);
+  }
+  const json* ids = doc.contains("sighting_ids") ? &doc["sighting_ids"] : nullptr;
+  if (!ids || !ids->is_array() || ids->empty() || ids->size() > 5000) {
+    return BadRequest({"'sighting_ids' must be an array of 1 to 5000 sighting ids"});
+  }
+  for (const json& id : *ids) {
+    if (!id.is_string()) return BadRequest({"every sighting id must be a string (\"s_<n>\")"});
+    req.add_sighting_ids(id.get<std::string>());
+  }
+  grpc::ClientContext ctx;
+  Prepare(&ctx, token);
+  v1::LabelClusterResponse resp;
+  return FromGrpc(people_->LabelCluster(&ctx, req, &resp), resp);
+}
+
+HttpReply DashboardApi::PersonSummary(const Query& q, const std::string& token) const {
+  if (auto b = CheckParams(q, {"person", "from", "to", "faces", "threshold"})) {
+    return BadRequest(*b);
+  }
+  const std::string* person = Get(q, "person");
+  if (!person) return BadRequest({"query parameter 'person' is required (a person id, p_<n>)"});
+  v1::GetPersonSummaryRequest req;
+  req.set_person_id(*person);
+  Query with_classroom = q;
+  with_classroom.params["classroom"] = "-";
+  std::string unused;
+  if (auto b = SetCommon(with_classroom, &unused, req.mutable_range())) return BadRequest(*b);
+  if (const std::string* f = Get(q, "faces")) {
+    uint32_t v = 0;
+    if (!absl::SimpleAtoi(*f, &v) || v > 20) {
+      return BadRequest({absl::StrCat("faces = '", *f, "' is not an integer in [0, 20]")});
+    }
+    req.set_faces(v);
+  }
+  if (const std::string* t = Get(q, "threshold")) {
+    double v = 0;
+    if (auto b = ParseNumber(*t, "threshold", &v)) return BadRequest(*b);
+    req.set_threshold(v);
+  }
+  grpc::ClientContext ctx;
+  Prepare(&ctx, token);
+  v1::PersonSummary resp;
+  return FromGrpc(analytics_->GetPersonSummary(&ctx, req, &resp), resp);
+}
+
+HttpReply DashboardApi::Thumbnail(const Query& q, const std::string& token) const {
+  if (auto b = CheckParams(q, {"sighting"})) return BadRequest(*b);
+  const std::string* sighting = Get(q, "sighting");
+  if (!sighting) return BadRequest({"query parameter 'sighting' is required (s_<n>)"});
+  v1::GetFaceThumbnailRequest req;
+  req.set_sighting_id(*sighting);
+  grpc::ClientContext ctx;
+  Prepare(&ctx, token);
+  v1::FaceThumbnail resp;
+  const grpc::Status s = analytics_->GetFaceThumbnail(&ctx, req, &resp);
+  if (!s.ok()) return FromGrpc(s, resp);
+  return {200, resp.jpeg(), "image/jpeg"};
 }
 
 }  // namespace rubi::dashboard

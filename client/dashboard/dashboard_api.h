@@ -32,6 +32,7 @@
 #include <string>
 
 #include "grpcpp/grpcpp.h"
+#include "nlohmann/json.hpp"
 #include "rubi/v1/analytics.grpc.pb.h"
 #include "rubi/v1/classroom.grpc.pb.h"
 #include "rubi/v1/people.grpc.pb.h"
@@ -40,7 +41,8 @@ namespace rubi::dashboard {
 
 struct HttpReply {
   int status = 200;
-  std::string body;  // JSON
+  std::string body;  // JSON unless content_type says otherwise
+  std::string content_type = "application/json";
 };
 
 // Query parameters as parsed by the HTTP layer; a parameter given twice is
@@ -65,11 +67,50 @@ class DashboardApi {
   //             "judges": [{"judge": "T1", "ranks": {"Bus Song": 3, ...}}, ...]}
   HttpReply Compare(const Query& q, const std::string& body, const std::string& token) const;
 
+  // People management (docs/dashboard.md "People"). Every one is one or
+  // more rubi.v1.People calls with the teacher's token.
+  // GET ?classroom=  -> ListPeople.
+  HttpReply People(const Query& q, const std::string& token) const;
+  // POST {"classroom", "name", "role": "toddler|adult|teacher",
+  //       "photos": [{"name": "file.jpg", "data": "<base64 JPEG/PNG>"}, ...]}
+  // (1 to kMaxPhotos photos, each at most kMaxPhotoBytes decoded). Each photo
+  // is checked by rubid: a photo rubid refuses (no face, several faces, not
+  // an image - its message names the photo's index) is left out with that
+  // reason and the rest are sent again, so the answer is
+  // {"person": Person or null, "photos": [{"name", "ok", "reason"}...]}:
+  // 200 when the person was enrolled from the photos marked ok, 400 with the
+  // same body when no photo showed a single face. Other rubid errors
+  // (ALREADY_EXISTS a name taken: 409) map as usual.
+  HttpReply Enroll(const std::string& body, const std::string& token) const;
+  // POST {"person_id", "photos": [...]} -> AddImages, photos checked as Enroll.
+  HttpReply AddPhotos(const std::string& body, const std::string& token) const;
+  // POST {"person_id"} -> DeletePerson.
+  HttpReply DeletePerson(const std::string& body, const std::string& token) const;
+  // POST {"sighting_id", "person_id" (empty: unknown)} -> Relabel.
+  HttpReply Relabel(const std::string& body, const std::string& token) const;
+  // GET ?classroom=&min_size= -> ListUnknownClusters.
+  HttpReply Clusters(const Query& q, const std::string& token) const;
+  // POST {"classroom", "sighting_ids": [...], "person_id"} or
+  //      {"classroom", "sighting_ids": [...], "new_name", "role"} -> LabelCluster.
+  HttpReply LabelCluster(const std::string& body, const std::string& token) const;
+  // GET ?person=&from=&to=&faces=&threshold= -> Analytics.GetPersonSummary.
+  HttpReply PersonSummary(const Query& q, const std::string& token) const;
+  // GET ?sighting= -> Analytics.GetFaceThumbnail; success is the JPEG
+  // itself (`content_type` image/jpeg), errors JSON.
+  HttpReply Thumbnail(const Query& q, const std::string& token) const;
+
+  static constexpr size_t kMaxPhotos = 20;
+  static constexpr size_t kMaxPhotoBytes = 4 * 1024 * 1024;
+
   static HttpReply Error(int http_status, const std::string& code, const std::string& message);
 
  private:
   void Prepare(grpc::ClientContext* ctx, const std::string& token) const;
   static HttpReply FromGrpc(const grpc::Status& status, const google::protobuf::Message& answer);
+  // The photo-checking loop of Enroll and AddPhotos: `call` sends the
+  // request with the photos still in it.
+  template <typename Request, typename Call>
+  HttpReply SendPhotos(const nlohmann::json& photos, Request* req, Call call) const;
 
   std::chrono::milliseconds timeout_;
   std::unique_ptr<v1::Analytics::Stub> analytics_;

@@ -10,7 +10,7 @@
 //                  prints a --users-file entry (dashboard_users.h)
 //
 // GET  /                      the dashboard when signed in, else the sign-in view
-// GET  /static/{dashboard.css,dashboard.js,login.js}
+// GET  /static/<file>         the embedded web app (client/dashboard/web/)
 // POST /api/login             {"token": "..."} (or, with --users-file, {"username",
 //                             "password"}) -> session cookie + {"csrf_token", ...}
 // GET  /api/session           {"csrf_token", "expires_at", ...} or 401
@@ -20,14 +20,23 @@
 // GET  /api/preferences       ?classroom=&from=&to=&channel=&threshold=
 // GET  /api/timeline          ?classroom=&from=&to=&activity=&channel=&bin=
 // POST /api/compare           JSON body (dashboard_api.h)
+// GET  /api/people            ?classroom=                 people with role and photo count
+// GET  /api/clusters          ?classroom=&min_size=       unknown-face clusters
+// GET  /api/person-summary    ?person=&from=&to=&faces=   a child's page
+// GET  /api/thumbnail         ?sighting=                  a stored face (image/jpeg)
+// POST /api/people/enroll     {"classroom","name","role","photos"} (photos checked one by one)
+// POST /api/people/add-photos {"person_id","photos"}
+// POST /api/people/delete     {"person_id"}
+// POST /api/people/relabel    {"sighting_id","person_id"}
+// POST /api/clusters/label    {"classroom","sighting_ids","person_id"|"new_name","role"}
 // GET  /healthz               "ok"
 //
 // Every request: Host in the allow-list (421), Origin, if sent, one of ours
 // (403), GET/HEAD/POST only (405), a POST's Content-Type application/json
-// (415), at most 256 KiB of body (413). Every /api/ endpoint but login needs a
-// live session (401); every POST but login also the session's X-CSRF-Token
-// (403). Each rubid call carries the signed-in teacher's own token, so rubid
-// enforces role and classroom scope (its 403s pass through).
+// (415), at most 256 KiB of body (413; photo uploads 24 MiB). Every /api/ endpoint but login needs
+// a live session (401); every POST but login also the session's X-CSRF-Token (403). Each rubid call
+// carries the signed-in teacher's own token, so rubid enforces role and classroom scope (its 403s
+// pass through).
 //
 // Listening beyond loopback needs HTTPS (--https-cert/--https-key): without
 // it rubi-dashboard exits 1 saying what to add. Port 0 picks a free port;
@@ -76,6 +85,12 @@ using rubi::dashboard::SessionView;
 using rubi::dashboard::Users;
 
 constexpr size_t kMaxBody = 256 * 1024;
+// Photo uploads (enrol, add photos) are base64 in JSON: 24 MiB per request.
+constexpr size_t kMaxPhotoBody = 24 * 1024 * 1024;
+
+bool IsPhotoUpload(const std::string& path) {
+  return path == "/api/people/enroll" || path == "/api/people/add-photos";
+}
 
 Query ToQuery(const httplib::Request& req) {
   Query q;
@@ -87,7 +102,7 @@ Query ToQuery(const httplib::Request& req) {
 
 void Send(httplib::Response& res, const HttpReply& reply) {
   res.status = reply.status;
-  res.set_content(reply.body, "application/json");
+  res.set_content(reply.body, reply.content_type);
 }
 
 void Refuse(httplib::Response& res, const Refusal& r) {
@@ -126,7 +141,10 @@ class Dashboard {
     httplib::Headers headers;
     for (const auto& [k, v] : rubi::dashboard::SecurityHeaders()) headers.emplace(k, v);
     server->set_default_headers(headers);
-    server->set_payload_max_length(kMaxBody);
+    // httplib's cap is the photo uploads'; every other POST is held to
+    // kMaxBody by its Content-Length before the body is read, and by its size
+    // after (a chunked body has none).
+    server->set_payload_max_length(kMaxPhotoBody);
 
     // Header-only checks, before httplib reads a body.
     server->set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
@@ -137,6 +155,15 @@ class Dashboard {
       if (!r) r = hosts_->CheckHost(Header(req, "Host"));
       if (!r) r = hosts_->CheckOrigin(Header(req, "Origin"));
       if (!r) r = rubi::dashboard::CheckJsonBody(req.method, Header(req, "Content-Type"));
+      if (!r && !IsPhotoUpload(req.path)) {
+        const std::string* length = Header(req, "Content-Length");
+        size_t n = 0;
+        if (length != nullptr && absl::SimpleAtoi(*length, &n) && n > kMaxBody) {
+          r = Refusal{413, "PAYLOAD_TOO_LARGE",
+                      absl::StrCat("the request body is larger than the dashboard's limit of ",
+                                   kMaxBody / 1024, " KiB")};
+        }
+      }
       if (!r) return httplib::Server::HandlerResponse::Unhandled;
       Refuse(res, *r);
       res.set_header("Connection", "close");  // the unread body must not become a request
@@ -151,11 +178,17 @@ class Dashboard {
         res.set_content(rubi::dashboard::LoginHtml(users_ != nullptr), "text/html; charset=utf-8");
       }
     });
-    Static(server, "/static/dashboard.css", rubi::dashboard::PageCss(), "text/css; charset=utf-8");
-    Static(server, "/static/dashboard.js", rubi::dashboard::PageJs(),
-           "text/javascript; charset=utf-8");
-    Static(server, "/static/login.js", rubi::dashboard::LoginJs(),
-           "text/javascript; charset=utf-8");
+    // Every embedded file of client/dashboard/web/ but the two pages.
+    server->Get(R"(/static/([A-Za-z0-9_.-]{1,64}))",
+                [](const httplib::Request& req, httplib::Response& res) {
+                  const std::string name = req.matches[1];
+                  const rubi::dashboard::WebFile* f = rubi::dashboard::FindWebFile(name);
+                  if (f == nullptr || name.ends_with(".html")) {
+                    Send(res, DashboardApi::Error(404, "NOT_FOUND", "no such file: " + req.path));
+                    return;
+                  }
+                  res.set_content(f->data, f->size, rubi::dashboard::ContentTypeFor(name));
+                });
     server->Get("/healthz", [](const httplib::Request&, httplib::Response& res) {
       res.set_content("ok\n", "text/plain");
     });
@@ -185,6 +218,15 @@ class Dashboard {
       if (!s || !RequireCsrf(req, res, *s)) return;
       Send(res, api_->Compare(ToQuery(req), req.body, s->token));
     });
+    Read(server, "/api/people", &DashboardApi::People);
+    Read(server, "/api/clusters", &DashboardApi::Clusters);
+    Read(server, "/api/person-summary", &DashboardApi::PersonSummary);
+    Read(server, "/api/thumbnail", &DashboardApi::Thumbnail);
+    Write(server, "/api/people/enroll", &DashboardApi::Enroll);
+    Write(server, "/api/people/add-photos", &DashboardApi::AddPhotos);
+    Write(server, "/api/people/delete", &DashboardApi::DeletePerson);
+    Write(server, "/api/people/relabel", &DashboardApi::Relabel);
+    Write(server, "/api/clusters/label", &DashboardApi::LabelCluster);
 
     server->set_error_handler([](const httplib::Request& req, httplib::Response& res) {
       if (!res.body.empty()) return;  // a handler already answered (e.g. 400 JSON)
@@ -195,7 +237,7 @@ class Dashboard {
       } else if (res.status == 413) {
         code = "PAYLOAD_TOO_LARGE";
         msg = absl::StrCat("the request body is larger than the dashboard's limit of ",
-                           kMaxBody / 1024, " KiB");
+                           (IsPhotoUpload(req.path) ? kMaxPhotoBody : kMaxBody) / 1024, " KiB");
       }
       Send(res, DashboardApi::Error(res.status, code, msg));
     });
@@ -208,11 +250,21 @@ class Dashboard {
 
  private:
   using ReadFn = HttpReply (DashboardApi::*)(const Query&, const std::string&) const;
+  using WriteFn = HttpReply (DashboardApi::*)(const std::string&, const std::string&) const;
 
-  static void Static(httplib::Server* server, const char* path, const char* body,
-                     const char* type) {
-    server->Get(path, [body, type](const httplib::Request&, httplib::Response& res) {
-      res.set_content(body, type);
+  // A POST with a JSON body: session, CSRF token, then the body's size.
+  void Write(httplib::Server* server, const char* path, WriteFn fn) {
+    server->Post(path, [this, fn](const httplib::Request& req, httplib::Response& res) {
+      std::optional<SessionView> s = RequireSession(req, res);
+      if (!s || !RequireCsrf(req, res, *s)) return;
+      if (!IsPhotoUpload(req.path) && req.body.size() > kMaxBody) {
+        Send(res, DashboardApi::Error(413, "PAYLOAD_TOO_LARGE",
+                                      absl::StrCat("the request body is larger than the "
+                                                   "dashboard's limit of ",
+                                                   kMaxBody / 1024, " KiB")));
+        return;
+      }
+      Send(res, (api_->*fn)(req.body, s->token));
     });
   }
 

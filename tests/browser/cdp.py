@@ -170,11 +170,33 @@ class Browser:
     def click(self, selector):
         """A real mouse click at the element's centre."""
         box = self.evaluate(
-            f"(() => {{ const r = document.querySelector({json.dumps(selector)})"
-            ".getBoundingClientRect(); return [r.x + r.width / 2, r.y + r.height / 2]; })()")
+            f"(() => {{ const e = document.querySelector({json.dumps(selector)}); "
+            "e.scrollIntoView({block: 'center'}); const r = e.getBoundingClientRect(); "
+            "return [r.x + r.width / 2, r.y + r.height / 2]; })()")
         for kind in ("mousePressed", "mouseReleased"):
             self.call("Input.dispatchMouseEvent", {"type": kind, "x": box[0], "y": box[1],
                                                    "button": "left", "clickCount": 1})
+
+    def set_files(self, selector, paths):
+        """Puts `paths` into the file input `selector` (what choosing them in the dialog does)."""
+        root = self.call("DOM.getDocument", {"depth": 0})["root"]["nodeId"]
+        node = self.call("DOM.querySelector", {"nodeId": root, "selector": selector})["nodeId"]
+        # Chromium fires the input's change event, as for a user's choice.
+        self.call("DOM.setFileInputFiles", {"nodeId": node, "files": list(paths)})
+
+    def key(self, key, code=None, text=None):
+        """One key press (keyDown + keyUp) on the focused element: 'Tab', 'Enter', ' '."""
+        codes = {"Tab": 9, "Enter": 13, " ": 32, "Escape": 27}
+        params = {"key": key, "code": code or key, "windowsVirtualKeyCode": codes.get(key, 0)}
+        down = dict(params, type="keyDown")
+        if text is not None:
+            down["text"] = text
+        self.call("Input.dispatchKeyEvent", down)
+        self.call("Input.dispatchKeyEvent", dict(params, type="keyUp"))
+
+    def resize(self, width, height):
+        self.call("Emulation.setDeviceMetricsOverride",
+                  {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": False})
 
     def screenshot(self):
         return base64.b64decode(self.call("Page.captureScreenshot", {"format": "png"})["data"])
