@@ -198,6 +198,14 @@ TEST(AggregateOverRunsTest, SeedIndependentRowsKeepTheirEvaluationSpread) {
   EXPECT_EQ((*agg)[1].seeds, 2);
   EXPECT_NEAR((*agg)[1].mean[1], 0.75, 1e-12);
   EXPECT_NEAR((*agg)[1].std[1], std::sqrt(0.005), 1e-12);
+  // A learned row whose runs agree still reports its training-seed spread (0).
+  EvalResult acg = Result("acg", {0.5, 0.7}, {0.0, 0.0}, 1);
+  acg.learned = true;
+  absl::StatusOr<std::vector<EvalResult>> same = AggregateOverRuns({{acg}, {acg}, {acg}});
+  ASSERT_TRUE(same.ok()) << same.status();
+  EXPECT_TRUE((*same)[0].over_training_seeds);
+  EXPECT_EQ((*same)[0].seeds, 3);
+  EXPECT_NE(ResultsMarkdown(*same).find("| acg | 3 train |"), std::string::npos);
   const std::string md = StepsToAccuracyMarkdown(*agg, {0.55, 0.65, 0.9});
   EXPECT_NE(md.find("| random | 0.600 (1) | 1 | - | - |"), std::string::npos) << md;
   EXPECT_NE(md.find("| gnfq | 0.750 (1) | 1 | 1 | - |"), std::string::npos) << md;
