@@ -57,7 +57,7 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
     UnknownKeys(faces,
                 {"enabled", "faceapi_dir", "detector", "identity", "net_backend", "yunet_model",
                  "haar_cascade", "workers", "max_pixels", "max_clock_skew_seconds",
-                 "stream_drop_policy", "cluster_unknown", "unknown_retention_days"},
+                 "stream_drop_policy", "cluster_unknown", "unknown_retention_days", "age_gender"},
                 "faces.", &unknown);
   }
   YAML::Node store = root["store"];
@@ -131,6 +131,7 @@ absl::StatusOr<Config> ParseYamlNode(const YAML::Node& root, const std::string& 
     Read(faces, "max_clock_skew_seconds", &c.max_clock_skew_seconds);
     Read(faces, "stream_drop_policy", &c.stream_drop_policy);
     Read(faces, "cluster_unknown", &c.cluster_unknown);
+    Read(faces, "age_gender", &c.face_age_gender);
     Read(faces, "unknown_retention_days", &c.unknown_retention_days);
   }
   if (store) {
@@ -216,7 +217,9 @@ std::optional<int> ParseFlags(int argc, char** argv, Flags* flags) {
                  "Face services: auto (on when the face-api weights exist), true, false");
   app.add_option("--faceapi-dir", flags->faceapi_dir, "face-api weights directory");
   app.add_option("--face-detector", flags->face_detector, "auto|tiny|ssd|haar|yunet");
-  app.add_option("--face-identity", flags->face_identity, "deep|classic");
+  app.add_option("--face-identity", flags->face_identity, "fused|deep|classic");
+  app.add_option("--face-age-gender", flags->face_age_gender,
+                 "all|unknown|off: faces that get face-api's age/gender estimate");
   app.add_option("--face-net-backend", flags->face_net_backend,
                  "xnnpack|opencv: inference library of the face-api nets");
   app.add_option("--yunet-model", flags->yunet_model,
@@ -321,6 +324,7 @@ absl::StatusOr<Config> BuildConfig(const Flags& flags) {
   if (flags.faceapi_dir) c.faceapi_dir = *flags.faceapi_dir;
   if (flags.face_detector) c.face_detector = *flags.face_detector;
   if (flags.face_identity) c.face_identity = *flags.face_identity;
+  if (flags.face_age_gender) c.face_age_gender = *flags.face_age_gender;
   if (flags.face_net_backend) c.face_net_backend = *flags.face_net_backend;
   if (flags.yunet_model) c.yunet_model = *flags.yunet_model;
   if (flags.face_workers) c.face_workers = *flags.face_workers;
@@ -391,13 +395,17 @@ absl::Status ValidateConfig(const Config& c) {
   if (c.face_detector == "yunet" && c.yunet_model.empty()) {
     return bad("faces.detector yunet needs faces.yunet_model (--yunet-model), the ONNX file");
   }
-  if (c.face_identity != "deep" && c.face_identity != "classic") {
-    return bad("faces.identity (--face-identity) \"%s\" is not one of deep, classic",
+  if (c.face_identity != "fused" && c.face_identity != "deep" && c.face_identity != "classic") {
+    return bad("faces.identity (--face-identity) \"%s\" is not one of fused, deep, classic",
                c.face_identity);
   }
-  if (c.cluster_unknown && c.face_identity != "deep") {
+  if (c.face_age_gender != "all" && c.face_age_gender != "unknown" && c.face_age_gender != "off") {
+    return bad("faces.age_gender (--face-age-gender) \"%s\" is not one of all, unknown, off",
+               c.face_age_gender);
+  }
+  if (c.cluster_unknown && c.face_identity == "classic") {
     return bad(
-        "faces.cluster_unknown (--cluster-unknown) needs faces.identity: deep (clusters "
+        "faces.cluster_unknown (--cluster-unknown) needs faces.identity: deep or fused (clusters "
         "compare face-api descriptors), got \"%s\"",
         c.face_identity);
   }

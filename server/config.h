@@ -36,8 +36,10 @@ struct Config {
   std::string faces_enabled = "auto";  // auto | true | false
   std::string faceapi_dir = "var/models/face-api";
   std::string face_detector = "auto";        // auto | tiny | ssd | haar | yunet
-  std::string face_identity = "deep";        // deep | classic
+  std::string face_identity = "deep";        // deep | fused | classic (docs/faces.md)
   std::string face_net_backend = "xnnpack";  // xnnpack | opencv (models/faces/net_backend.h)
+  // face-api's age/gender net: all | unknown (faces left unknown) | off.
+  std::string face_age_gender = "all";
   std::string yunet_model;
   std::string haar_cascade;  // empty: opencv-data's frontalface_alt2
   int face_workers = 0;      // 0: one per core
@@ -99,6 +101,7 @@ struct Flags {
   std::optional<std::string> models_dir;
   std::optional<double> idle_timeout, shutdown_grace;
   std::optional<int64_t> max_episodes, max_message_bytes;
+  std::optional<std::string> face_age_gender;
   std::optional<std::string> faces_enabled, faceapi_dir, face_detector, face_identity,
       face_net_backend, yunet_model, stream_drop_policy, store_path, store_backend, postgres_dsn,
       postgres_password_file;

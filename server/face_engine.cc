@@ -262,6 +262,7 @@ absl::Status FaceEngine::DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* ou
   timings->set_landmarks_ms(result->times.landmarks_ms);
   timings->set_identity_ms(result->times.identity_ms);
   timings->set_expression_ms(result->times.expression_ms);
+  timings->set_age_gender_ms(result->times.age_gender_ms);
   metrics_->Stage(FrameStage::kDetect, result->times.detect_ms / 1000.0);
   metrics_->Stage(FrameStage::kLandmarks, result->times.landmarks_ms / 1000.0);
   metrics_->Stage(FrameStage::kIdentity, result->times.identity_ms / 1000.0);
@@ -309,6 +310,13 @@ absl::Status FaceEngine::DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* ou
     ex->set_sadness(e.sadness);
     ex->set_surprise(e.surprise);
     ex->set_neutral(e.neutral);
+    if (f.age_gender) {
+      v1::AgeGenderEstimate* ag = fa->mutable_age_gender();
+      ag->set_age_years(f.age_gender->age_years);
+      ag->set_gender(f.age_gender->male() ? v1::GENDER_MALE : v1::GENDER_FEMALE);
+      ag->set_gender_probability(f.age_gender->gender_probability());
+      if (!rec.person_id) rec.age_years = f.age_gender->age_years;
+    }
 
     rec.classroom = frame.classroom_id();
     rec.robot = frame.robot_id();

@@ -6,6 +6,7 @@
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_format.h"
+#include "models/faces/identity.h"
 #include "models/faces/unknown_clusters.h"
 #include "server/face_engine.h"
 #include "server/lifecycle_engine.h"
@@ -96,6 +97,11 @@ absl::Status FaceEngine::ListUnknownClusters(const Caller& caller,
   descriptors.reserve(rows->size());
   frames.reserve(rows->size());
   for (UnknownFaceRecord& r : *rows) {
+    // A fused feature starts with the face-api descriptor the clustering compares.
+    if (pipeline_->config().identity == faces::IdentityPipeline::kFused &&
+        r.descriptor.size() > static_cast<size_t>(faces::kDeepDims)) {
+      r.descriptor.resize(faces::kDeepDims);
+    }
     descriptors.push_back(std::move(r.descriptor));
     frames.push_back(r.frame_key);
   }

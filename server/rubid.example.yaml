@@ -21,7 +21,8 @@ faces:
   enabled: auto                # auto: on when the face-api weights exist; true: missing weights stop startup
   faceapi_dir: /var/lib/rubi/models/face-api   # scripts/fetch-face-models.sh
   detector: auto               # auto | tiny | ssd | haar | yunet
-  identity: deep               # deep (128-d descriptor) | classic (LBP pyramid + PCA + LR)
+  identity: deep               # deep (128-d descriptor) | fused (deep + classic) | classic (LBP pyramid + PCA + LR)
+  age_gender: all              # all | unknown | off: faces that get the age/gender estimate
   net_backend: xnnpack         # xnnpack | opencv: inference library of the face-api nets
   workers: 0                   # 0 = one per core
   max_pixels: 16777216         # refuse larger images before decoding

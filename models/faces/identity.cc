@@ -64,9 +64,35 @@ MatrixXd ClassMeans(const MatrixXd& x, const std::vector<int>& labels, int class
   return m;
 }
 
-// Every class in [0, classes) must have at least one sample.
+std::unique_ptr<Scorer> TrainScorer(IdentityPipeline pipeline, const MatrixXd& x,
+                                    const std::vector<int>& labels, int classes);
+
+// The fused distance (identity.h): each part's distance divided by its own scale, averaged.
+class FusedScorer : public Scorer {
+ public:
+  FusedScorer(std::unique_ptr<Scorer> deep, std::unique_ptr<Scorer> classic, FusionScales scales)
+      : deep_(std::move(deep)), classic_(std::move(classic)), scales_(scales) {}
+  VectorXd Distances(const VectorXd& x) const override {
+    const VectorXd d = deep_->Distances(x.head(kDeepDims));
+    const VectorXd c = classic_->Distances(x.tail(x.size() - kDeepDims));
+    return FuseDistances(d, c, scales_);
+  }
+
+ private:
+  std::unique_ptr<Scorer> deep_, classic_;
+  FusionScales scales_;
+};
+
+// Every class in [0, classes) must have at least one sample. A fused scorer gets scales 1 here
+// (TrainFused sets the real ones).
 std::unique_ptr<Scorer> TrainScorer(IdentityPipeline pipeline, const MatrixXd& x,
                                     const std::vector<int>& labels, int classes) {
+  if (pipeline == IdentityPipeline::kFused) {
+    return std::make_unique<FusedScorer>(
+        TrainScorer(IdentityPipeline::kDeep, x.leftCols(kDeepDims), labels, classes),
+        TrainScorer(IdentityPipeline::kClassic, x.rightCols(x.cols() - kDeepDims), labels, classes),
+        FusionScales{});
+  }
   if (pipeline == IdentityPipeline::kDeep) {
     return std::make_unique<MeanScorer>(ClassMeans(x, labels, classes), std::nullopt);
   }
@@ -98,46 +124,90 @@ Dataset MakeDataset(const std::vector<LabelledFeature>& enrolled) {
   return d;
 }
 
-HeldOutDistances HeldOut(IdentityPipeline pipeline, const Dataset& d) {
-  const int n = static_cast<int>(d.x.rows());
+// Held-out distances of every sample to every class, from a scorer trained without the sample
+// (deep: exact leave-one-out; classic: kClassicFolds folds by index within the class). Row i is
+// NaN for classes absent from sample i's training part; all NaN when nothing could be held out.
+MatrixXd HeldOutMatrix(IdentityPipeline pipeline, const MatrixXd& xs, const Dataset& d) {
+  const int n = static_cast<int>(xs.rows());
   const int classes = static_cast<int>(d.names.size());
-  // Fold of each sample: its index within its class modulo the fold count (deep: one sample per
-  // fold, i.e. exact leave-one-out).
+  MatrixXd out = MatrixXd::Constant(n, classes, std::numeric_limits<double>::quiet_NaN());
   std::vector<int> within(n), count(classes, 0);
   for (int i = 0; i < n; ++i) within[i] = count[d.labels[i]]++;
   const int max_count = *std::max_element(count.begin(), count.end());
+  if (max_count < 2) return out;
   const bool loo = pipeline == IdentityPipeline::kDeep;
   const int folds = loo ? n : std::min(kClassicFolds, max_count);
-  HeldOutDistances out;
-  if (max_count < 2) return out;
   for (int f = 0; f < folds; ++f) {
     std::vector<int> train, test;
     for (int i = 0; i < n; ++i) ((loo ? i : within[i] % folds) == f ? test : train).push_back(i);
     if (train.empty() || test.empty()) continue;
     // Remap the classes present in the training part to 0..k-1.
-    std::vector<int> remap(classes, -1);
-    int k = 0;
+    std::vector<int> remap(classes, -1), back;
     for (int i : train) {
-      if (remap[d.labels[i]] < 0) remap[d.labels[i]] = k++;
+      if (remap[d.labels[i]] < 0) {
+        remap[d.labels[i]] = static_cast<int>(back.size());
+        back.push_back(d.labels[i]);
+      }
     }
-    MatrixXd x(train.size(), d.x.cols());
+    MatrixXd x(train.size(), xs.cols());
     std::vector<int> labels;
     for (size_t r = 0; r < train.size(); ++r) {
-      x.row(r) = d.x.row(train[r]);
+      x.row(r) = xs.row(train[r]);
       labels.push_back(remap[d.labels[train[r]]]);
     }
-    const auto scorer = TrainScorer(pipeline, x, labels, k);
+    const auto scorer = TrainScorer(pipeline, x, labels, static_cast<int>(back.size()));
     for (int i : test) {
-      const VectorXd dist = scorer->Distances(d.x.row(i).transpose());
-      const int own = remap[d.labels[i]];
-      if (own >= 0) out.genuine.push_back(static_cast<float>(dist[own]));
-      double other = std::numeric_limits<double>::infinity();
-      for (int c = 0; c < k; ++c) {
-        if (c != own) other = std::min(other, dist[c]);
-      }
-      if (std::isfinite(other)) out.impostor.push_back(static_cast<float>(other));
+      const VectorXd dist = scorer->Distances(xs.row(i).transpose());
+      for (size_t c = 0; c < back.size(); ++c) out(i, back[c]) = dist[static_cast<Eigen::Index>(c)];
     }
   }
+  return out;
+}
+
+HeldOutDistances FromMatrix(const MatrixXd& m, const Dataset& d) {
+  HeldOutDistances out;
+  for (Eigen::Index i = 0; i < m.rows(); ++i) {
+    const double own = m(i, d.labels[i]);
+    if (!std::isnan(own)) out.genuine.push_back(static_cast<float>(own));
+    double other = std::numeric_limits<double>::infinity();
+    for (Eigen::Index c = 0; c < m.cols(); ++c) {
+      if (c != d.labels[i] && !std::isnan(m(i, c))) other = std::min(other, m(i, c));
+    }
+    if (std::isfinite(other)) out.impostor.push_back(static_cast<float>(other));
+  }
+  return out;
+}
+
+// Scales of the fused distance from the parts' held-out genuine distances (identity.h).
+FusionScales ScalesFrom(const HeldOutDistances& deep, const HeldOutDistances& classic) {
+  FusionScales s;
+  s.deep = std::max(CalibrateThreshold(deep.genuine, kKeepGenuine, kDeepFallbackThreshold), 1e-3f);
+  s.classic =
+      std::max(CalibrateThreshold(classic.genuine, kKeepGenuine, kClassicFallbackThreshold), 1e-3f);
+  return s;
+}
+
+struct HeldOutAll {
+  HeldOutDistances distances;
+  FusionScales scales;  // fused only
+};
+
+HeldOutAll HeldOut(IdentityPipeline pipeline, const Dataset& d) {
+  HeldOutAll out;
+  if (pipeline != IdentityPipeline::kFused) {
+    out.distances = FromMatrix(HeldOutMatrix(pipeline, d.x, d), d);
+    return out;
+  }
+  const MatrixXd deep = HeldOutMatrix(IdentityPipeline::kDeep, d.x.leftCols(kDeepDims), d);
+  const MatrixXd classic =
+      HeldOutMatrix(IdentityPipeline::kClassic, d.x.rightCols(d.x.cols() - kDeepDims), d);
+  out.scales = ScalesFrom(FromMatrix(deep, d), FromMatrix(classic, d));
+  MatrixXd fused(deep.rows(), deep.cols());
+  for (Eigen::Index i = 0; i < deep.rows(); ++i) {
+    fused.row(i) =
+        FuseDistances(deep.row(i).transpose(), classic.row(i).transpose(), out.scales).transpose();
+  }
+  out.distances = FromMatrix(fused, d);
   return out;
 }
 
@@ -195,12 +265,16 @@ class Classifier : public IdentityClassifier {
   float threshold_;
 };
 
-absl::Status Validate(const std::vector<LabelledFeature>& enrolled) {
+absl::Status Validate(IdentityPipeline pipeline, const std::vector<LabelledFeature>& enrolled) {
   if (enrolled.empty()) {
     return absl::InvalidArgumentError("no enrolled features to train the identity classifier on");
   }
   const size_t dims = enrolled[0].feature.size();
   if (dims == 0) return absl::InvalidArgumentError("enrolled feature 0 is empty");
+  if (pipeline == IdentityPipeline::kFused && dims <= static_cast<size_t>(kDeepDims)) {
+    return absl::InvalidArgumentError(absl::StrCat("a fused feature has more than ", kDeepDims,
+                                                   " values (descriptor + classic); got ", dims));
+  }
   for (size_t i = 0; i < enrolled.size(); ++i) {
     if (enrolled[i].feature.size() != dims) {
       return absl::InvalidArgumentError(
@@ -340,22 +414,67 @@ float CalibrateThreshold(std::vector<float> genuine, double keep, float fallback
 
 HeldOutDistances HeldOutIdentityDistances(IdentityPipeline pipeline,
                                           const std::vector<LabelledFeature>& enrolled) {
-  if (!Validate(enrolled).ok()) return {};
-  return HeldOut(pipeline, MakeDataset(enrolled));
+  if (!Validate(pipeline, enrolled).ok()) return {};
+  return HeldOut(pipeline, MakeDataset(enrolled)).distances;
+}
+
+float CalibrateOpenSetThreshold(const HeldOutDistances& held_out, float fallback,
+                                const OpenSetCalibration& calibration) {
+  const float genuine = CalibrateThreshold(held_out.genuine, calibration.keep_genuine, fallback);
+  if (held_out.genuine.empty() || held_out.impostor.empty()) return genuine;
+  const float impostor = CalibrateThreshold(held_out.impostor, calibration.impostor_quantile, 0);
+  if (impostor <= genuine) return genuine;
+  return genuine + static_cast<float>(calibration.toward_impostors) * (impostor - genuine);
+}
+
+OpenSetCalibration DefaultCalibration(IdentityPipeline pipeline) {
+  OpenSetCalibration c;
+  switch (pipeline) {
+    case IdentityPipeline::kClassic:
+      c.toward_impostors = kClassicTowardImpostors;
+      break;
+    case IdentityPipeline::kDeep:
+      c.toward_impostors = kDeepTowardImpostors;
+      break;
+    case IdentityPipeline::kFused:
+      c.toward_impostors = kFusedTowardImpostors;
+      break;
+  }
+  return c;
+}
+
+VectorXd FuseDistances(const VectorXd& deep, const VectorXd& classic, const FusionScales& s) {
+  return (deep / s.deep + classic / s.classic) / 2.0;
 }
 
 absl::StatusOr<std::shared_ptr<const IdentityClassifier>> TrainIdentityClassifier(
     IdentityPipeline pipeline, const std::vector<LabelledFeature>& enrolled,
     const IdentityTrainOptions& options) {
-  if (absl::Status s = Validate(enrolled); !s.ok()) return s;
+  if (absl::Status s = Validate(pipeline, enrolled); !s.ok()) return s;
   const Dataset d = MakeDataset(enrolled);
   float threshold = options.threshold_override;
-  if (std::isnan(threshold)) {
-    const float fallback =
-        pipeline == IdentityPipeline::kDeep ? kDeepFallbackThreshold : kClassicFallbackThreshold;
-    threshold = CalibrateThreshold(HeldOut(pipeline, d).genuine, kKeepGenuine, fallback);
+  const OpenSetCalibration calibration = options.calibration.value_or(DefaultCalibration(pipeline));
+  const int classes = static_cast<int>(d.names.size());
+  std::unique_ptr<Scorer> scorer;
+  if (pipeline == IdentityPipeline::kFused) {
+    // The scales need the parts' held-out distances whether or not the threshold is overridden.
+    const HeldOutAll held = HeldOut(pipeline, d);
+    if (std::isnan(threshold)) {
+      threshold = CalibrateOpenSetThreshold(held.distances, kFusedFallbackThreshold, calibration);
+    }
+    scorer = std::make_unique<FusedScorer>(
+        TrainScorer(IdentityPipeline::kDeep, d.x.leftCols(kDeepDims), d.labels, classes),
+        TrainScorer(IdentityPipeline::kClassic, d.x.rightCols(d.x.cols() - kDeepDims), d.labels,
+                    classes),
+        held.scales);
+  } else {
+    if (std::isnan(threshold)) {
+      const float fallback =
+          pipeline == IdentityPipeline::kDeep ? kDeepFallbackThreshold : kClassicFallbackThreshold;
+      threshold = CalibrateOpenSetThreshold(HeldOut(pipeline, d).distances, fallback, calibration);
+    }
+    scorer = TrainScorer(pipeline, d.x, d.labels, classes);
   }
-  auto scorer = TrainScorer(pipeline, d.x, d.labels, static_cast<int>(d.names.size()));
   return std::shared_ptr<const IdentityClassifier>(std::make_shared<Classifier>(
       pipeline, d.names, static_cast<size_t>(d.x.cols()), std::move(scorer), threshold));
 }

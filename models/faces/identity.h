@@ -8,11 +8,18 @@
 // mean in PCA space instead.
 // Deep: per-person mean descriptor, distance = Euclidean distance to the nearest mean.
 //
-// Open-set threshold: the kKeepGenuine quantile of the held-out "genuine" distances of the
-// enrolment data (each enrolment feature against its own class trained without it: exact
+// Fused: the feature is the deep descriptor (kDeepDims values) followed by the classic feature;
+// each part is trained as above, and the distance to a class is the mean of the two parts'
+// distances, each divided by its scale (FusionScales: the kKeepGenuine quantile of that part's
+// held-out genuine distances), so 1 means "at the part's own old threshold".
+//
+// Open-set threshold (CalibrateOpenSetThreshold, OpenSetCalibration in pipeline.h): from the
+// held-out distances of the enrolment data - "genuine": each enrolment feature against its own
+// class trained without it; "impostor": the same feature against the nearest other class (exact
 // leave-one-out for deep and one-person classic, kClassicFolds-fold for classic LR, because LR
-// retraining per sample is too slow at enrolment). Without any held-out genuine distance (every
-// person has one image) the fallback threshold of the pipeline is used.
+// retraining per sample is too slow at enrolment; fused: both, on the same samples). Without any
+// held-out genuine distance (every person has one image) the fallback threshold of the pipeline
+// is used; without impostors (one person) the genuine quantile alone.
 #ifndef RUBI_MODELS_FACES_IDENTITY_H_
 #define RUBI_MODELS_FACES_IDENTITY_H_
 
@@ -30,6 +37,14 @@ inline constexpr int kClassicFolds = 5;
 inline constexpr double kSoftmaxL2 = 1e-4;
 inline constexpr float kDeepFallbackThreshold = 0.6f;     // dlib's "same person" distance
 inline constexpr float kClassicFallbackThreshold = 0.5f;  // top posterior below 0.5
+inline constexpr float kFusedFallbackThreshold = 1.0f;    // both parts at their scale
+// OpenSetCalibration::toward_impostors of each pipeline's default (tuning: docs/faces-results.md).
+// rubi-faces-openset's tuning split chose these (the old rule was 0 for every pipeline); deep,
+// the only one meeting the goal there, is the default pipeline.
+inline constexpr double kClassicTowardImpostors = 0.45;
+inline constexpr double kDeepTowardImpostors = 0.35;
+inline constexpr double kFusedTowardImpostors = 0.55;
+inline constexpr int kDeepDims = 128;  // the descriptor part of a fused feature
 
 struct Pca {
   Eigen::VectorXd mean;
@@ -51,12 +66,26 @@ SoftmaxModel FitSoftmax(const Eigen::MatrixXd& z, const std::vector<int>& labels
 // The `keep` quantile (linear interpolation) of `genuine`; `fallback` when empty.
 float CalibrateThreshold(std::vector<float> genuine, double keep, float fallback);
 
+struct FusionScales {
+  float deep = 1.0f, classic = 1.0f;
+};
+// Per class: (deep / scales.deep + classic / scales.classic) / 2.
+Eigen::VectorXd FuseDistances(const Eigen::VectorXd& deep, const Eigen::VectorXd& classic,
+                              const FusionScales& scales);
+
 struct HeldOutDistances {
   std::vector<float> genuine;   // each feature to its own class trained without it
   std::vector<float> impostor;  // each feature to the nearest other class
 };
 HeldOutDistances HeldOutIdentityDistances(IdentityPipeline pipeline,
                                           const std::vector<LabelledFeature>& enrolled);
+
+// Each pipeline's calibration when IdentityTrainOptions::calibration is unset.
+OpenSetCalibration DefaultCalibration(IdentityPipeline pipeline);
+
+// The open-set threshold from held-out distances (see the top and OpenSetCalibration).
+float CalibrateOpenSetThreshold(const HeldOutDistances& held_out, float fallback,
+                                const OpenSetCalibration& calibration);
 
 }  // namespace rubi::faces
 

@@ -28,6 +28,7 @@ struct Worker {
   std::unique_ptr<FaceLandmark68Net> landmarks;
   std::unique_ptr<FaceRecognitionNet> recognition;  // deep only
   std::unique_ptr<FaceExpressionNet> expression;    // when expressions are on
+  std::unique_ptr<AgeGenderNet> age_gender;         // unless age_gender is kOff
 };
 
 absl::Status CheckFrame(const cv::Mat& image) {
@@ -65,7 +66,7 @@ class PipelineImpl : public FacePipeline {
                                           config_.detector.net_backend);
       if (!lm.ok()) return lm.status();
       w->landmarks = std::move(*lm);
-      if (config_.identity == IdentityPipeline::kDeep) {
+      if (config_.identity != IdentityPipeline::kClassic) {
         auto rec =
             FaceRecognitionNet::Create(config_.detector.faceapi_dir, config_.detector.net_backend);
         if (!rec.ok()) return rec.status();
@@ -76,6 +77,11 @@ class PipelineImpl : public FacePipeline {
             FaceExpressionNet::Create(config_.detector.faceapi_dir, config_.detector.net_backend);
         if (!ex.ok()) return ex.status();
         w->expression = std::move(*ex);
+      }
+      if (config_.age_gender != AgeGenderMode::kOff) {
+        auto ag = AgeGenderNet::Create(config_.detector.faceapi_dir, config_.detector.net_backend);
+        if (!ag.ok()) return ag.status();
+        w->age_gender = std::move(*ag);
       }
       free_.push_back(w.get());
       workers_.push_back(std::move(w));
@@ -226,15 +232,29 @@ class PipelineImpl : public FacePipeline {
       times->identity_ms += MsSince(t0);
     }
 
+    // The expression and age/gender nets share face-api's crop (the landmarks' bounding box).
+    const bool age =
+        expressions && w.age_gender &&
+        (config_.age_gender == AgeGenderMode::kAll || !face->identity || !face->identity->known);
+    cv::Mat crop;
+    if ((expressions && w.expression) || age) {
+      crop = CropBox(image, MinBboxAlignBox(face->landmarks));
+    }
     if (expressions && w.expression) {
       t0 = std::chrono::steady_clock::now();
-      const cv::Mat crop = CropBox(image, MinBboxAlignBox(face->landmarks));
       if (!crop.empty()) {
         auto p = w.expression->RunBgr(crop);
         if (!p.ok()) return p.status();
         face->expressions = ExpressionsFromFaceApi(*p);
       }
       times->expression_ms += MsSince(t0);
+    }
+    if (age && !crop.empty()) {
+      t0 = std::chrono::steady_clock::now();
+      auto ag = w.age_gender->RunBgr(crop);
+      if (!ag.ok()) return ag.status();
+      face->age_gender = *ag;
+      times->age_gender_ms += MsSince(t0);
     }
     return absl::OkStatus();
   }
@@ -244,6 +264,19 @@ class PipelineImpl : public FacePipeline {
     if (config_.identity == IdentityPipeline::kClassic) {
       return ClassicEmbed(AlignFace(image, lm, kClassicFaceSize, true));
     }
+    if (config_.identity == IdentityPipeline::kFused) {
+      auto deep = DeepFeature(w, image, lm);
+      if (!deep.ok() || deep->empty()) return deep;
+      std::vector<float> classic = ClassicEmbed(AlignFace(image, lm, kClassicFaceSize, true));
+      if (classic.empty()) return std::vector<float>();
+      deep->insert(deep->end(), classic.begin(), classic.end());
+      return deep;
+    }
+    return DeepFeature(w, image, lm);
+  }
+
+  absl::StatusOr<std::vector<float>> DeepFeature(Worker& w, const cv::Mat& image,
+                                                 const std::vector<cv::Point2f>& lm) {
     const cv::Mat crop = config_.deep_crop == DeepFaceCrop::kPackageBox
                              ? CropBox(image, DlibAlignBox(lm))
                              : AlignFace(image, lm, FaceRecognitionNet::kInputSize);
@@ -270,15 +303,44 @@ Expressions ExpressionsFromFaceApi(const std::array<float, 7>& p) {
   return e;
 }
 
+const char* AgeGenderModeName(AgeGenderMode m) {
+  switch (m) {
+    case AgeGenderMode::kOff:
+      return "off";
+    case AgeGenderMode::kUnknownOnly:
+      return "unknown";
+    case AgeGenderMode::kAll:
+      return "all";
+  }
+  return "?";
+}
+
+absl::StatusOr<AgeGenderMode> ParseAgeGenderMode(std::string_view name) {
+  if (name == "off") return AgeGenderMode::kOff;
+  if (name == "unknown") return AgeGenderMode::kUnknownOnly;
+  if (name == "all") return AgeGenderMode::kAll;
+  return absl::InvalidArgumentError(absl::StrCat("unknown age_gender mode '", std::string(name),
+                                                 "'; expected off, unknown or all"));
+}
+
 const char* IdentityPipelineName(IdentityPipeline p) {
-  return p == IdentityPipeline::kClassic ? "classic" : "deep";
+  switch (p) {
+    case IdentityPipeline::kClassic:
+      return "classic";
+    case IdentityPipeline::kDeep:
+      return "deep";
+    case IdentityPipeline::kFused:
+      return "fused";
+  }
+  return "?";
 }
 
 absl::StatusOr<IdentityPipeline> ParseIdentityPipeline(std::string_view name) {
   if (name == "classic") return IdentityPipeline::kClassic;
   if (name == "deep") return IdentityPipeline::kDeep;
+  if (name == "fused") return IdentityPipeline::kFused;
   return absl::InvalidArgumentError(absl::StrCat("unknown identity pipeline '", std::string(name),
-                                                 "'; expected classic or deep"));
+                                                 "'; expected fused, deep or classic"));
 }
 
 absl::StatusOr<std::unique_ptr<FacePipeline>> FacePipeline::Create(const PipelineConfig& config) {

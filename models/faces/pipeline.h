@@ -28,6 +28,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "models/faces/age_gender_net.h"
 #include "models/faces/net_backend.h"
 
 namespace rubi::faces {
@@ -80,8 +81,10 @@ enum class IdentityPipeline {
   kClassic,  // Gaussian pyramid (x1.2) + LBP histograms on overlapping patches
              // -> PCA -> multinomial logistic regression (dissertation ch. 2-3)
   kDeep,     // face-api 128-d descriptor -> per-classroom classifier
+  kFused,    // both: feature = the 128-d descriptor followed by the classic feature; the
+             // classifier fuses the two normalised distances (identity.h)
 };
-const char* IdentityPipelineName(IdentityPipeline p);  // "classic" / "deep"
+const char* IdentityPipelineName(IdentityPipeline p);  // "classic" / "deep" / "fused"
 absl::StatusOr<IdentityPipeline> ParseIdentityPipeline(std::string_view name);
 
 // A feature vector of one enrolled face image, labelled with its person.
@@ -111,9 +114,24 @@ class IdentityClassifier {
   virtual int num_people() const = 0;
 };
 
+// How the open-set threshold is calibrated on the enrolment data (identity.h,
+// CalibrateOpenSetThreshold): g = the keep_genuine quantile of the held-out genuine distances,
+// i = the impostor_quantile quantile of the held-out impostor distances (each enrolment feature
+// to the nearest *other* person, a stand-in for strangers); threshold = g + toward_impostors *
+// (i - g) when i > g, else g. Each pipeline's default (DefaultCalibration, identity.h) was
+// chosen on a tuning split of ORL and Yale subjects disjoint from the reported one
+// (docs/faces-results.md, "Open set").
+struct OpenSetCalibration {
+  double keep_genuine = 0.95;
+  double impostor_quantile = 0.05;
+  double toward_impostors = 0.0;
+};
+
 struct IdentityTrainOptions {
   // Override the calibrated threshold (NaN keeps the calibration).
   float threshold_override = std::numeric_limits<float>::quiet_NaN();
+  // nullopt: the pipeline's default (DefaultCalibration in identity.h).
+  std::optional<OpenSetCalibration> calibration;
   uint64_t seed = 1;
 };
 
@@ -137,6 +155,7 @@ Expressions ExpressionsFromFaceApi(const std::array<float, 7>& probabilities);
 
 struct StageTimes {
   double detect_ms = 0, landmarks_ms = 0, identity_ms = 0, expression_ms = 0;
+  double age_gender_ms = 0;  // face-api's age/gender net (PipelineConfig::age_gender)
 };
 
 struct AnalyzedFace {
@@ -145,6 +164,9 @@ struct AnalyzedFace {
   std::vector<float> feature;              // identity feature of the configured pipeline
   std::optional<IdentityResult> identity;  // set when a classifier was given
   Expressions expressions;
+  // face-api's age/gender estimate (age_gender_net.h) on the expression net's crop; unset when
+  // PipelineConfig::age_gender skipped this face.
+  std::optional<AgeGender> age_gender;
 };
 
 struct FrameResult {
@@ -158,11 +180,19 @@ enum class DeepFaceCrop {
   kSimilarity,  // AlignFace: rotated so the eyes are level, same scale and centre
 };
 
+// Which faces get face-api's age/gender net (one more 112x112 net per face, measured costlier than
+// the landmark net; docs/faces.md, "Age and gender"). kUnknownOnly skips the faces the classifier names (with no classifier every
+// face is unknown). Enrolment never runs it.
+enum class AgeGenderMode { kOff, kUnknownOnly, kAll };
+const char* AgeGenderModeName(AgeGenderMode m);  // "off" / "unknown" / "all"
+absl::StatusOr<AgeGenderMode> ParseAgeGenderMode(std::string_view name);
+
 struct PipelineConfig {
   DetectorConfig detector;
   IdentityPipeline identity = IdentityPipeline::kDeep;
   DeepFaceCrop deep_crop = DeepFaceCrop::kPackageBox;
   bool expressions = true;
+  AgeGenderMode age_gender = AgeGenderMode::kAll;
   int max_faces = 16;  // per frame, largest first
   int workers = 2;     // concurrent Analyze calls (one net set each)
 };

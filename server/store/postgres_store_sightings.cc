@@ -28,7 +28,7 @@ constexpr int kMaxBatchAttempts = 4;
 constexpr char kInsertSightings[] =
     "INSERT INTO sightings (person_id, classroom, robot, camera, capture_time, activity_id, "
     "box_x, box_y, box_w, box_h, identity_confidence, anger, disgust, fear, joy, sadness, "
-    "surprise, neutral, pipeline, feature, thumbnail) "
+    "surprise, neutral, pipeline, feature, thumbnail, age_years) "
     "SELECT t.person_id, t.classroom, t.robot, t.camera, t.capture_time, "
     "CASE WHEN t.activity_id <> '' THEN t.activity_id ELSE COALESCE((SELECT 'a_' || a.id "
     "FROM activities a WHERE a.robot = t.robot AND a.classroom = t.classroom AND "
@@ -36,13 +36,14 @@ constexpr char kInsertSightings[] =
     "ORDER BY a.start_time DESC LIMIT 1), '') END, "
     "t.box_x, t.box_y, t.box_w, t.box_h, t.identity_confidence, t.anger, t.disgust, t.fear, "
     "t.joy, t.sadness, t.surprise, t.neutral, t.pipeline, NULLIF(t.feature, ''::bytea), "
-    "NULLIF(t.thumbnail, ''::bytea) "
+    "NULLIF(t.thumbnail, ''::bytea), t.age_years "
     "FROM unnest($1::int8[], $2::text[], $3::text[], $4::text[], $5::int8[], $6::text[], "
     "$7::float4[], $8::float4[], $9::float4[], $10::float4[], $11::float4[], $12::float4[], "
     "$13::float4[], $14::float4[], $15::float4[], $16::float4[], $17::float4[], $18::float4[], "
-    "$19::text[], $20::bytea[], $21::bytea[]) WITH ORDINALITY AS t(person_id, classroom, robot, "
-    "camera, capture_time, activity_id, box_x, box_y, box_w, box_h, identity_confidence, anger, "
-    "disgust, fear, joy, sadness, surprise, neutral, pipeline, feature, thumbnail, ord) "
+    "$19::text[], $20::bytea[], $21::bytea[], $22::float4[]) WITH ORDINALITY AS t(person_id, "
+    "classroom, robot, camera, capture_time, activity_id, box_x, box_y, box_w, box_h, "
+    "identity_confidence, anger, disgust, fear, joy, sadness, surprise, neutral, pipeline, "
+    "feature, thumbnail, age_years, ord) "
     "ORDER BY t.ord RETURNING id";
 
 constexpr char kInsertUnknownFaces[] =
@@ -72,13 +73,14 @@ std::vector<std::vector<int64_t>> InsertFrames(
     std::span<const std::vector<SightingRecord>* const> batch, const std::vector<size_t>& frames) {
   using pg::ArrayParam;
   std::vector<ArrayParam> cols;
-  cols.reserve(21);
+  cols.reserve(22);
   for (uint32_t oid : {ArrayParam::kInt8, ArrayParam::kText, ArrayParam::kText, ArrayParam::kText,
                        ArrayParam::kInt8, ArrayParam::kText}) {
     cols.emplace_back(oid);
   }
   for (int i = 0; i < 12; ++i) cols.emplace_back(ArrayParam::kFloat4);
-  for (uint32_t oid : {ArrayParam::kText, ArrayParam::kBytea, ArrayParam::kBytea}) {
+  for (uint32_t oid :
+       {ArrayParam::kText, ArrayParam::kBytea, ArrayParam::kBytea, ArrayParam::kFloat4}) {
     cols.emplace_back(oid);
   }
   size_t rows = 0;
@@ -109,6 +111,11 @@ std::vector<std::vector<int64_t>> InsertFrames(
         cols[19].Null();
       }
       cols[20].Bytes(r.thumbnail);
+      if (!r.person_id && r.age_years) {
+        cols[21].Float4(*r.age_years);
+      } else {
+        cols[21].Null();
+      }
       any_unknown |= r.keep_unknown_descriptor && !r.person_id && !r.feature.empty();
     }
   }
@@ -318,7 +325,9 @@ absl::StatusOr<SightingRecord> PostgresStore::GetSighting(int64_t sighting_id) {
               [&](pqxx::transaction_base& txn) -> absl::StatusOr<SightingRecord> {
                 const pqxx::result res = txn.exec_prepared("get_sighting", sighting_id);
                 if (res.empty()) return SightingNotFoundError(sighting_id);
-                return pg::ReadSighting(res[0], 0);
+                SightingRecord r = pg::ReadSighting(res[0], 0);
+                if (!res[0][21].is_null()) r.age_years = res[0][21].as<float>();
+                return r;
               });
 }
 

@@ -59,6 +59,10 @@ struct SightingRecord {
   // Also keep `feature` in unknown_faces when the face is unknown
   // (faces.cluster_unknown); same savepoint as the sighting.
   bool keep_unknown_descriptor = false;
+  // face-api's age estimate in years (models/faces/age_gender_net.h), stored
+  // for unknown faces only (column sightings.age_years, NULL otherwise) so
+  // analytics can leave out unknown adults; a known face's age is not kept.
+  std::optional<float> age_years;
 };
 
 struct UnknownFaceRecord {

@@ -173,6 +173,11 @@ CREATE TABLE audit_log (
 CREATE INDEX audit_log_by_time ON audit_log(time);
 UPDATE sightings SET feature = NULL WHERE person_id IS NULL AND feature IS NOT NULL;
 )sql",
+    // v7: face-api's age estimate of an unknown face (NULL for known faces
+    // and rows written before), so analytics can leave out unknown adults.
+    R"sql(
+ALTER TABLE sightings ADD COLUMN age_years REAL;
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
@@ -206,12 +211,12 @@ const std::map<std::string, const char*>& Statements() {
       {"insert_sighting",
        "INSERT INTO sightings (person_id, classroom, robot, camera, capture_time, activity_id, "
        "box_x, box_y, box_w, box_h, identity_confidence, anger, disgust, fear, joy, sadness, "
-       "surprise, neutral, pipeline, feature, thumbnail) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, "
-       "?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, ?20, ?21)"},
+       "surprise, neutral, pipeline, feature, thumbnail, age_years) VALUES (?1, ?2, ?3, ?4, ?5, "
+       "?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, ?20, ?21, ?22)"},
       {"get_sighting",
        "SELECT person_id, classroom, robot, camera, capture_time, activity_id, box_x, box_y, "
        "box_w, box_h, identity_confidence, anger, disgust, fear, joy, sadness, surprise, "
-       "neutral, pipeline, feature, thumbnail FROM sightings WHERE id = ?1"},
+       "neutral, pipeline, feature, thumbnail, age_years FROM sightings WHERE id = ?1"},
       {"count_sightings", "SELECT COUNT(*) FROM sightings"},
       {"relabel", "UPDATE sightings SET person_id = ?2 WHERE id = ?1"},
       {"insert_unknown_face",

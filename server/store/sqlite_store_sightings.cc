@@ -51,6 +51,7 @@ absl::StatusOr<std::vector<int64_t>> SqliteStore::InsertSightingsLocked(
     // when faces.cluster_unknown keeps it, under its retention.
     q.Floats(20, r.person_id ? r.feature : std::vector<float>{});
     q.Blob(21, r.thumbnail);
+    if (!r.person_id && r.age_years) q.Real(22, *r.age_years);
     const int rc = q.Step();
     if (rc == SQLITE_CONSTRAINT && r.person_id) {
       // The only constraint a sighting can break: its person was deleted
@@ -130,7 +131,9 @@ absl::StatusOr<SightingRecord> SqliteStore::GetSighting(int64_t sighting_id) {
   int rc = q.Step();
   if (rc == SQLITE_DONE) return SightingNotFoundError(sighting_id);
   if (rc != SQLITE_ROW) return Error("reading a sighting");
-  return sqlite::ReadSighting(q, 0);
+  SightingRecord r = sqlite::ReadSighting(q, 0);
+  if (!q.ColNull(21)) r.age_years = static_cast<float>(q.ColReal(21));
+  return r;
 }
 
 absl::StatusOr<int64_t> SqliteStore::CountSightings() {

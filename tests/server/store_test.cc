@@ -201,6 +201,27 @@ TEST_P(StoreTest, OneFailingFrameIsRolledBackAloneInItsBatch) {
   EXPECT_TRUE(store_->GetSighting((*results[2])[0])->feature.empty());
 }
 
+// The age estimate is kept for unknown faces only (records.h), NULL otherwise.
+TEST_P(StoreTest, AgeEstimateIsStoredWithUnknownSightingsOnly) {
+  SightingRecord unknown = Row(std::nullopt, "a_1", 1, "cam");
+  unknown.age_years = 34.5f;
+  SightingRecord known = Row(people_[0], "a_1", 1, "cam");
+  known.age_years = 8.0f;
+  SightingRecord unestimated = Row(std::nullopt, "a_1", 1, "cam");
+  std::vector<Ids> results = SubmitAll({{unknown, known, unestimated}});
+  ASSERT_TRUE(results[0].ok()) << results[0].status();
+  ASSERT_THAT(*results[0], SizeIs(3));
+  auto a = store_->GetSighting((*results[0])[0]);
+  auto b = store_->GetSighting((*results[0])[1]);
+  auto c = store_->GetSighting((*results[0])[2]);
+  ASSERT_TRUE(a.ok() && b.ok() && c.ok());
+  ASSERT_TRUE(a->age_years.has_value());
+  EXPECT_FLOAT_EQ(*a->age_years, 34.5f);
+  EXPECT_FALSE(b->age_years.has_value());
+  EXPECT_FALSE(c->age_years.has_value());
+  EXPECT_EQ(RawCount("SELECT COUNT(*) FROM sightings WHERE age_years IS NOT NULL"), 1);
+}
+
 TEST_P(StoreTest, ManyConcurrentWritersEachGetTheirOwnRows) {
   constexpr int kThreads = 8, kCalls = 40;
   std::vector<std::vector<std::pair<std::string, int64_t>>> got(kThreads);
@@ -569,11 +590,12 @@ TEST(SqliteStoreMigrationTest, VersionThreeBackfillsThePresenceOfExistingSightin
     ann = p->id;
   }
   // Make the file a version-2 store holding sightings the triggers never saw
-  // (and without v4's unknown_faces, v5 and v6, which the reopen adds again).
+  // (and without v4's unknown_faces, v5, v6 and v7, which the reopen adds again).
   ASSERT_TRUE(testing::ExecRawSql(
                   *options,
                   "DROP TRIGGER unknown_faces_named; DROP TABLE unknown_faces; "
                   "DROP TABLE enrolment_versions; DROP TABLE audit_log; "
+                  "ALTER TABLE sightings DROP COLUMN age_years; "
                   "DROP TRIGGER sighting_presence_insert; DROP TRIGGER sighting_presence_delete; "
                   "DROP TRIGGER sighting_presence_update; DROP TABLE sighting_presence; "
                   "DELETE FROM schema_migrations WHERE version >= 3;")
@@ -594,7 +616,7 @@ TEST(SqliteStoreMigrationTest, VersionThreeBackfillsThePresenceOfExistingSightin
   auto store = OpenStore(*options);
   ASSERT_TRUE(store.ok()) << store.status();
   EXPECT_EQ((*store)->schema_version(), SqliteStore::latest_schema_version());
-  EXPECT_EQ(SqliteStore::latest_schema_version(), 6);
+  EXPECT_EQ(SqliteStore::latest_schema_version(), 7);
   auto rows = (*store)->PresenceAggregate("room");
   ASSERT_TRUE(rows.ok());
   ASSERT_THAT(*rows, SizeIs(1));
