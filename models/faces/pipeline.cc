@@ -112,41 +112,8 @@ class PipelineImpl : public FacePipeline {
       return a.box.area() > b.box.area();
     });
     if (static_cast<int>(dets->size()) > config_.max_faces) dets->resize(config_.max_faces);
-    if (!options.skip_identity) {
-      for (const DetectedFace& d : *dets) {
-        AnalyzedFace face;
-        face.detection = d;
-        if (absl::Status s = AnalyzeFace(w, bgr, d.box, classifier, &face, &result.times);
-            !s.ok()) {
-          return s;
-        }
-        result.faces.push_back(std::move(face));
-      }
-      return result;
-    }
-    // With the hook: every face's landmarks first, then the hook, then the rest per face.
-    result.faces.resize(dets->size());
-    for (size_t i = 0; i < dets->size(); ++i) {
-      AnalyzedFace& face = result.faces[i];
-      face.detection = (*dets)[i];
-      auto t1 = std::chrono::steady_clock::now();
-      auto lm = LandmarksInFrame(*w.landmarks, bgr, face.detection.box);
-      if (!lm.ok()) return lm.status();
-      face.landmarks = std::move(*lm);
-      result.times.landmarks_ms += MsSince(t1);
-    }
-    const std::vector<bool> skip = options.skip_identity(result.faces);
-    if (skip.size() != result.faces.size()) {
-      return absl::InternalError(absl::StrCat("the skip-identity hook answered ", skip.size(),
-                                              " decisions for ", result.faces.size(), " faces"));
-    }
-    for (size_t i = 0; i < result.faces.size(); ++i) {
-      if (absl::Status s = AnalyzeFace(w, bgr, result.faces[i].detection.box, classifier,
-                                       &result.faces[i], &result.times, true,
-                                       /*landmarks_done=*/true, /*identity=*/!skip[i]);
-          !s.ok()) {
-        return s;
-      }
+    if (absl::Status s = AnalyzeFaces(w, bgr, *dets, classifier, options, &result); !s.ok()) {
+      return s;
     }
     return result;
   }
@@ -208,6 +175,118 @@ class PipelineImpl : public FacePipeline {
     PipelineImpl& pipeline;
     Worker* worker = nullptr;
   };
+
+  // A frame's faces stage by stage, each stage's crops batched through its net (net_backend.h,
+  // RunBatch): landmarks of every face, the skip-identity hook, identity features, expressions
+  // (and age/gender). Per face the arithmetic is AnalyzeFace's.
+  absl::Status AnalyzeFaces(Worker& w, const cv::Mat& image, const std::vector<DetectedFace>& dets,
+                            const IdentityClassifier* classifier, const AnalyzeOptions& options,
+                            FrameResult* result) {
+    std::vector<AnalyzedFace>& faces = result->faces;
+    StageTimes& times = result->times;
+    faces.resize(dets.size());
+    if (faces.empty()) return absl::OkStatus();
+    auto t0 = std::chrono::steady_clock::now();
+    std::vector<cv::Rect2f> boxes;
+    for (const DetectedFace& d : dets) boxes.push_back(d.box);
+    auto lms = LandmarksInFrameBatch(*w.landmarks, image, boxes);
+    if (!lms.ok()) return lms.status();
+    for (size_t i = 0; i < faces.size(); ++i) {
+      faces[i].detection = dets[i];
+      faces[i].landmarks = std::move((*lms)[i]);
+    }
+    times.landmarks_ms += MsSince(t0);
+
+    std::vector<bool> skip(faces.size(), false);
+    if (options.skip_identity) {
+      skip = options.skip_identity(faces);
+      if (skip.size() != faces.size()) {
+        return absl::InternalError(absl::StrCat("the skip-identity hook answered ", skip.size(),
+                                                " decisions for ", faces.size(), " faces"));
+      }
+    }
+
+    t0 = std::chrono::steady_clock::now();
+    if (config_.identity != IdentityPipeline::kClassic &&
+        config_.deep_crop == DeepFaceCrop::kPackageBox) {
+      std::vector<cv::Mat> crops;
+      std::vector<size_t> who;
+      for (size_t i = 0; i < faces.size(); ++i) {
+        if (skip[i]) continue;
+        const cv::Size landmark_crop = ClipBoxToImage(boxes[i], image.size()).size();
+        cv::Mat crop = CropBox(image, DlibAlignBox(faces[i].landmarks, landmark_crop));
+        if (crop.empty()) continue;  // no feature, as in AnalyzeFace
+        crops.push_back(crop);
+        who.push_back(i);
+      }
+      if (!crops.empty()) {
+        auto d = w.recognition->RunBgrBatch(crops);
+        if (!d.ok()) return d.status();
+        for (size_t k = 0; k < who.size(); ++k) {
+          std::vector<float>& f = faces[who[k]].feature;
+          f.assign((*d)[k].begin(), (*d)[k].end());
+          if (config_.identity == IdentityPipeline::kFused) {  // as IdentityFeature: + classic
+            const std::vector<float> classic =
+                ClassicEmbed(AlignFace(image, faces[who[k]].landmarks, kClassicFaceSize, true));
+            if (classic.empty()) {
+              f.clear();
+            } else {
+              f.insert(f.end(), classic.begin(), classic.end());
+            }
+          }
+        }
+      }
+    } else {
+      for (size_t i = 0; i < faces.size(); ++i) {
+        if (skip[i]) continue;
+        auto feature = IdentityFeature(w, image, faces[i].landmarks);
+        if (!feature.ok()) return feature.status();
+        faces[i].feature = std::move(*feature);
+      }
+    }
+    for (AnalyzedFace& face : faces) {
+      if (classifier && !face.feature.empty()) face.identity = classifier->Classify(face.feature);
+    }
+    times.identity_ms += MsSince(t0);
+
+    // The expression and age/gender nets share face-api's crop (the landmarks' bounding box).
+    std::vector<cv::Mat> crops(faces.size());
+    for (size_t i = 0; i < faces.size(); ++i) {
+      crops[i] = CropBox(image, MinBboxAlignBox(faces[i].landmarks));
+    }
+    if (w.expression) {
+      t0 = std::chrono::steady_clock::now();
+      std::vector<cv::Mat> batch;
+      std::vector<size_t> who;
+      for (size_t i = 0; i < faces.size(); ++i) {
+        if (crops[i].empty()) continue;
+        batch.push_back(crops[i]);
+        who.push_back(i);
+      }
+      if (!batch.empty()) {
+        auto p = w.expression->RunBgrBatch(batch);
+        if (!p.ok()) return p.status();
+        for (size_t k = 0; k < who.size(); ++k) {
+          faces[who[k]].expressions = ExpressionsFromFaceApi((*p)[k]);
+        }
+      }
+      times.expression_ms += MsSince(t0);
+    }
+    if (w.age_gender) {
+      t0 = std::chrono::steady_clock::now();
+      for (size_t i = 0; i < faces.size(); ++i) {
+        AnalyzedFace& face = faces[i];
+        const bool age =
+            config_.age_gender == AgeGenderMode::kAll || !face.identity || !face.identity->known;
+        if (!age || crops[i].empty()) continue;
+        auto ag = w.age_gender->RunBgr(crops[i]);
+        if (!ag.ok()) return ag.status();
+        face.age_gender = *ag;
+      }
+      times.age_gender_ms += MsSince(t0);
+    }
+    return absl::OkStatus();
+  }
 
   absl::Status AnalyzeFace(Worker& w, const cv::Mat& image, const cv::Rect2f& box,
                            const IdentityClassifier* classifier, AnalyzedFace* face,
