@@ -71,6 +71,7 @@ def main():
             failures.append(msg)
 
     def shot(name):
+        browser.evaluate("window.scrollTo(0, 0)")
         png = browser.screenshot()
         path = os.path.join(shots, name)
         with open(path, "wb") as f:
