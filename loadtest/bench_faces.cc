@@ -36,6 +36,7 @@
 #include "models/faces/pipeline.h"
 #include "models/faces/tools/bench_frames.h"
 #include "models/faces/tools/results_file.h"
+#include "models/faces/tracker.h"
 
 using namespace rubi;               // NOLINT: a tool's main file
 using namespace rubi::bench_faces;  // NOLINT
@@ -129,6 +130,21 @@ int main(int argc, char** argv) {
   const int input_size = pc.detector.tiny_input_size;
   auto pipeline = faces::FacePipeline::Create(pc);
   if (!pipeline.ok()) return std::fprintf(stderr, "%s\n", pipeline.status().ToString().c_str()), 1;
+  // (b') tracks on: 3 cameras, each a 5 frames/s sequence of the 3-face frame drifting right by
+  // one pixel per frame (a smooth walk; camera c starts c pixels in), every camera with its own
+  // FaceTracker around Analyze (skip_identity for confident tracks, as rubid's streams run).
+  constexpr int kCameras = 3;
+  const int seq_len = 2 * iterations + 8;
+  std::vector<std::vector<cv::Mat>> seq(kCameras);
+  for (int c = 0; c < kCameras; ++c) {
+    for (int k = 0; k < seq_len; ++k) {
+      const int dx = c + k;
+      cv::Mat f(frames[kMaxFaces - 1].size(), CV_8UC3, cv::Scalar(120, 120, 120));
+      frames[kMaxFaces - 1](cv::Rect(0, 0, f.cols - dx, f.rows))
+          .copyTo(f(cv::Rect(dx, 0, f.cols - dx, f.rows)));
+      seq[c].push_back(f);
+    }
+  }
   std::vector<faces::LabelledFeature> enrolled;
   for (const char* who : kWho) {
     auto f = (*pipeline)->EnrollmentFeature(
@@ -171,6 +187,8 @@ int main(int argc, char** argv) {
   std::fprintf(stderr, "work dir %s, every side on CPU %d\n", work.c_str(), cpu);
 
   std::vector<Samples> node_s(kMaxFaces), inproc(kMaxFaces);
+  Samples tracked;             // per frame of the 3-camera sequence, tracks on
+  size_t tracked_skipped = 0;  // faces whose descriptor the trackers skipped
   std::map<std::string, std::vector<Samples>> unary, stream;
   std::string backend = "-";
   for (int slice = 0; slice < slices; ++slice) {
@@ -194,6 +212,36 @@ int main(int argc, char** argv) {
         s.detect.push_back(r->times.detect_ms), s.landmarks.push_back(r->times.landmarks_ms);
         s.identity.push_back(r->times.identity_ms), s.expression.push_back(r->times.expression_ms);
         s.faces = r->faces.size();
+      }
+      if (n == kMaxFaces) {  // the 3-camera sequence, cameras interleaved frame by frame
+        std::vector<faces::FaceTracker> trackers(kCameras);
+        const absl::Time start = absl::Now();
+        for (int k = 0; k < seq_len; ++k) {
+          for (int c = 0; c < kCameras; ++c) {
+            std::vector<faces::FaceTracker::Assignment> assigned;
+            faces::AnalyzeOptions opts;
+            const absl::Time at = start + absl::Milliseconds(200 * k);
+            opts.skip_identity = [&](const std::vector<faces::AnalyzedFace>& fs) {
+              assigned = trackers[c].Associate(at, fs);
+              std::vector<bool> skip;
+              for (const auto& a : assigned) skip.push_back(a.skip_identity);
+              return skip;
+            };
+            const auto t0 = Clock::now();
+            auto r = (*pipeline)->Analyze(seq[c][k], classifier->get(), opts);
+            if (!r.ok()) return std::fprintf(stderr, "%s\n", r.status().ToString().c_str()), 1;
+            trackers[c].Observe(assigned, r->faces);
+            const double ms = MsSince(t0);
+            if (k < 2) continue;  // warm-up: the first frames of every track
+            for (const auto& a : assigned) tracked_skipped += a.skip_identity;
+            tracked.total.push_back(ms);
+            tracked.detect.push_back(r->times.detect_ms);
+            tracked.landmarks.push_back(r->times.landmarks_ms);
+            tracked.identity.push_back(r->times.identity_ms);
+            tracked.expression.push_back(r->times.expression_ms);
+            tracked.faces = r->faces.size();
+          }
+        }
       }
       sched_setaffinity(0, sizeof(allowed), &allowed);
       const v1::Frame proto = ToFrame(frame);
@@ -258,6 +306,9 @@ int main(int argc, char** argv) {
       row("rubid StreamFrames (" + r.name + " store)", n, st, 1000.0 * st.frames / st.wall_ms);
     }
   }
+  if (!tracked.total.empty()) {
+    row("in-process, tracks on (3 cameras)", kMaxFaces, tracked, 1000.0 / Mean(tracked.total));
+  }
   md << "\nframes/s: one call at a time = 1000 / mean latency; StreamFrames = frames / wall "
         "time of the stream (the next frame is already waiting, so this is throughput). Stream "
         "latency runs from the start of a frame's Write to its analysis, so it includes the "
@@ -285,6 +336,22 @@ int main(int argc, char** argv) {
       md << absl::StrFormat(" %.1f vs %.1f (%+.1f%%) |", fps, in_fps, 100.0 * (in_fps / fps - 1));
     }
     md << "\n";
+  }
+  if (!tracked.total.empty()) {
+    md << "\nTracks on (issue 14 item 5): 3 cameras x " << seq_len - 2
+       << " timed frames per slice of the 3-face frame drifting 1 px per frame (5 frames/s capture "
+          "times), one FaceTracker per camera, descriptor skipped for confident tracks ("
+       << tracked_skipped << " of " << tracked.total.size() * kMaxFaces
+       << " faces skipped); Node has no tracks, so its 3-face frame is its cost for every frame "
+          "of the sequence. Speed-up, means (the sequence mixes skipping and refresh frames): "
+       << (node.skip.empty()
+               ? absl::StrFormat("%.1fx", Mean(node_s[kMaxFaces - 1].total) / Mean(tracked.total))
+               : "skipped: " + node.skip)
+       << "; medians: "
+       << (node.skip.empty() ? absl::StrFormat("%.1fx", Median(node_s[kMaxFaces - 1].total) /
+                                                            Median(tracked.total))
+                             : "skipped")
+       << " (goal >= 10x).\n";
   }
   md << "\nGoals (issue 3 item 9): >= 5x faster than face-api in Node; gRPC overhead <= 10%; "
         ">= 20 frames/s per core end to end with one face.\n";
