@@ -5,19 +5,21 @@ Starts its own rubid (faces on, SQLite store in a temporary directory, a
 simulated 20-object AOR model from rubi-sim, metrics on loopback) and runs, in
 order, each part a series of rubi-loadgen runs against it:
 
-  frames    robots with --cameras cameras at --fps frames/s each (StreamFrames,
-            DROP_OLDEST), 1, 2, 3, ... robots until a run misses the goal:
-            frame p99 < --frame-p99-ms with no frame dropped or failed.
+  frames    camera streams at --fps frames/s each (StreamFrames, DROP_OLDEST),
+            1, 2, 3, ... streams until a run misses the goal: frame p99 <
+            --frame-p99-ms with no frame dropped or failed; then the robots
+            that fit (streams / --cameras) are run as robots with --cameras
+            streams on one connection each, one robot fewer while that misses.
   episodes  AOR episode chains at --episode-rate calls/s each (StartEpisode,
             Observe until done, EndEpisode), doubling from --episodes-start,
             then bisecting between the last pass and the first miss; goal:
             Observe p99 < --observe-p99-ms with no error.
-  overload  twice the frame capacity, as AnalyzeFrame calls (so that shedding
+  overload  twice the frame capacity (camera streams), as AnalyzeFrame calls (so that shedding
             shows as a status: RESOURCE_EXHAUSTED once limits.frame_queue
             frames wait), then as streams (DROP_OLDEST replaces waiting
             frames); rubid's RSS is sampled throughout and it must answer a
             health check afterwards.
-  soak      70% of the frame capacity (in camera streams: robots x cameras)
+  soak      70% of the frame capacity (in camera streams)
             together with 10% of the episode capacity (the frames are what
             fills the cores; both at 70% would be 140% of one machine), for
             --soak-minutes consecutive one-minute runs against the same rubid:
@@ -86,6 +88,18 @@ class Rss:
         self._thread.join()
 
 
+def copy_binaries(build, tmp):
+    """Copies the four tools into tmp, so a rebuild during the run cannot swap them."""
+    bins = {}
+    for name, sub in (("rubid", "server"), ("rubictl", "client"), ("rubi-loadgen", "loadtest"),
+                      ("rubi-sim", "models")):
+        src = os.path.join(build, sub, name)
+        if not os.path.exists(src):
+            sys.exit(f"{src} is missing: build it first (cmake --build {build})")
+        bins[name] = shutil.copy2(src, os.path.join(tmp, name))
+    return bins
+
+
 class Rubid:
     def __init__(self, args, tmp):
         self.args, self.tmp = args, tmp
@@ -93,10 +107,10 @@ class Rubid:
         metrics_file = os.path.join(tmp, "metrics_port")
         model_dir = os.path.join(tmp, "models", "sim-toys")
         os.makedirs(os.path.dirname(model_dir))
-        subprocess.run([os.path.join(args.build, "models", "rubi-sim"), "--out-model", model_dir,
+        subprocess.run([args.bins["rubi-sim"], "--out-model", model_dir,
                         "--out-tracks", os.path.join(tmp, "tracks.csv"), "--objects", "20"],
                        check=True, stdout=subprocess.DEVNULL)
-        cmd = [os.path.join(args.build, "server", "rubid"), "--listen", "127.0.0.1:0",
+        cmd = [args.bins["rubid"], "--listen", "127.0.0.1:0",
                "--port-file", port_file, "--metrics-listen", "127.0.0.1:0",
                "--metrics-port-file", metrics_file, "--model-dir", model_dir,
                "--store", os.path.join(tmp, "rubi.db"), "--faces", "true",
@@ -118,7 +132,7 @@ class Rubid:
         sys.exit("rubid did not start within 60 s")
 
     def healthy(self):
-        r = subprocess.run([os.path.join(self.args.build, "client", "rubictl"), "--target",
+        r = subprocess.run([self.args.bins["rubictl"], "--target",
                             self.target, "health"], capture_output=True, text=True, timeout=30)
         return self.proc.poll() is None and r.returncode == 0
 
@@ -142,7 +156,7 @@ def kind(report, name):
 def loadgen(args, rubid, out, name, extra, duration):
     """One rubi-loadgen run; returns its JSON report."""
     path = os.path.join(out, f"{name}.json")
-    cmd = [os.path.join(args.build, "loadtest", "rubi-loadgen"), "--target", rubid.target,
+    cmd = [args.bins["rubi-loadgen"], "--target", rubid.target,
            "--metrics", rubid.metrics, "--duration", duration, "--json", path,
            "--dashboard-qps", "0", "--max-error-ratio", "1", "--seed", "7"] + extra
     r = subprocess.run(cmd, capture_output=True, text=True)
@@ -162,8 +176,9 @@ def summarize(k):
             "max_ms": k["latency_ms"]["max"]}
 
 
-def frames_extra(args, robots, rpc="stream"):
-    return ["--robots", str(robots), "--cameras", str(args.cameras), "--fps", str(args.fps),
+def frames_extra(args, robots, rpc="stream", cameras=None):
+    cameras = args.cameras if cameras is None else cameras
+    return ["--robots", str(robots), "--cameras", str(cameras), "--fps", str(args.fps),
             "--frames-rpc", rpc, "--episodes", "0"]
 
 
@@ -199,7 +214,7 @@ def main():
     ap.add_argument("--observe-p99-ms", type=float, default=20)
     ap.add_argument("--episodes-start", type=int, default=100)
     ap.add_argument("--episodes-max", type=int, default=20000)
-    ap.add_argument("--step-seconds", default="30s")
+    ap.add_argument("--step-seconds", default="20s")
     ap.add_argument("--soak-minutes", type=int, default=10)
     ap.add_argument("--quick", action="store_true",
                     help="10 s steps, 1-minute soak: checks the script, not the machine")
@@ -210,6 +225,7 @@ def main():
         sys.exit(f"--faceapi-dir {args.faceapi_dir} is missing (scripts/fetch-face-models.sh)")
     os.makedirs(args.out, exist_ok=True)
     tmp = tempfile.mkdtemp(prefix="rubi-capacity-")
+    args.bins = copy_binaries(args.build, tmp)
     results = {"started": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
                "loadavg_before": loadavg(), "cores": os.cpu_count(),
                "goal": {"cameras": args.cameras, "fps": args.fps,
@@ -219,23 +235,38 @@ def main():
     rubid = Rubid(args, tmp)
     rss = Rss(rubid.proc.pid)
     try:
-        # Frames: 1, 2, 3, ... robots.
+        # Frames: 1, 2, 3, ... camera streams (each on its own connection),
+        # then the robots that fit, confirmed as robots with --cameras each.
         rss.phase = "frames"
         results["frames"] = []
-        capacity_robots = 0
-        for robots in range(1, 65):
-            r = loadgen(args, rubid, args.out, f"frames-{robots}", frames_extra(args, robots),
-                        args.step_seconds)
+        max_streams = 0
+        for streams in range(1, 200):
+            r = loadgen(args, rubid, args.out, f"frames-{streams}",
+                        frames_extra(args, streams, cameras=1), args.step_seconds)
             s = summarize(kind(r, "StreamFrames"))
-            s["robots"] = robots
+            s["streams"] = streams
             s["passed"] = frames_pass(args, s)
             results["frames"].append(s)
-            log(f"frames: {robots} robots x {args.cameras} cameras: p99 {s['p99_ms']:.1f} ms, "
-                f"dropped {s['dropped']}, errors {s['errors']} -> "
-                f"{'pass' if s['passed'] else 'miss'}")
+            log(f"frames: {streams} camera streams: p99 {s['p99_ms']:.1f} ms, dropped "
+                f"{s['dropped']}, errors {s['errors']} -> {'pass' if s['passed'] else 'miss'}")
             if not s["passed"]:
                 break
-            capacity_robots = robots
+            max_streams = streams
+        results["max_streams"] = max_streams
+        capacity_robots = max_streams // args.cameras
+        results["robots_confirm"] = []
+        while capacity_robots > 0:
+            r = loadgen(args, rubid, args.out, f"robots-{capacity_robots}",
+                        frames_extra(args, capacity_robots), args.step_seconds)
+            s = summarize(kind(r, "StreamFrames"))
+            s["robots"] = capacity_robots
+            s["passed"] = frames_pass(args, s)
+            results["robots_confirm"].append(s)
+            log(f"robots: {capacity_robots} x {args.cameras} cameras: p99 {s['p99_ms']:.1f} ms, "
+                f"dropped {s['dropped']} -> {'pass' if s['passed'] else 'miss'}")
+            if s["passed"]:
+                break
+            capacity_robots -= 1
         results["capacity_robots"] = capacity_robots
 
         # Episodes: double, then bisect.
@@ -271,25 +302,25 @@ def main():
                     failed = mid
         results["capacity_episodes"] = passed
 
-        # Overload: twice the frame capacity, unary then stream.
-        over = max(2, 2 * capacity_robots)
-        results["overload"] = {"robots": over}
+        # Overload: twice the frame capacity in camera streams, unary then stream.
+        over = max(2, 2 * max_streams)
+        results["overload"] = {"streams": over}
         for rpc, name in (("unary", "AnalyzeFrame"), ("stream", "StreamFrames")):
             rss.phase = f"overload-{rpc}"
-            r = loadgen(args, rubid, args.out, f"overload-{rpc}", frames_extra(args, over, rpc),
+            r = loadgen(args, rubid, args.out, f"overload-{rpc}", frames_extra(args, over, rpc, cameras=1),
                         "60s" if not args.quick else "15s")
             s = summarize(kind(r, name))
             s["rss_max_mib"] = rss.max_in(rss.phase)
             s["server"] = r.get("server")
             results["overload"][rpc] = s
-            log(f"overload ({rpc}, {over} robots): ok {s['ok']} of {s['sent']}, errors "
+            log(f"overload ({rpc}, {over} camera streams): ok {s['ok']} of {s['sent']}, errors "
                 f"{s['error_codes']}, dropped {s['dropped']}, p99 {s['p99_ms']:.0f} ms, RSS max "
                 f"{s['rss_max_mib']:.0f} MiB")
         results["overload"]["healthy_after"] = rubid.healthy()
         log(f"overload: rubid healthy afterwards: {results['overload']['healthy_after']}")
 
         # Soak: 70% of the frames, 10% of the episodes, one-minute runs.
-        soak_cameras = max(1, int(0.7 * capacity_robots * args.cameras))
+        soak_cameras = max(1, int(0.7 * max_streams))
         soak_episodes = max(1, int(0.1 * passed))
         results["soak"] = {"cameras": soak_cameras, "episodes": soak_episodes, "minutes": []}
         soak_traffic = ["--robots", str(soak_cameras), "--cameras", "1", "--fps", str(args.fps),
@@ -325,14 +356,20 @@ def main():
 def write_summary(args, res):
     lines = [f"Run {res['started']}, {res['cores']} cores, load average before {res['loadavg_before']}"
              f", after {res['loadavg_after']}; {res['step']} per step.", "",
-             f"**Robots** ({args.cameras} cameras x {args.fps:g} frames/s each): capacity "
-             f"**{res['capacity_robots']}** (frame p99 < {args.frame_p99_ms:g} ms, nothing dropped)",
-             "", "| robots | frames/s | sent | ok | dropped | errors | p50 ms | p99 ms | max ms | goal |",
+             f"**Frames**: at most **{res['max_streams']}** camera streams at {args.fps:g} frames/s "
+             f"(frame p99 < {args.frame_p99_ms:g} ms, nothing dropped or failed), so "
+             f"**{res['capacity_robots']}** robots with {args.cameras} cameras each", "",
+             "| camera streams | frames/s | sent | ok | dropped | errors | p50 ms | p99 ms | max ms | goal |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for s in res["frames"]:
-        lines.append(f"| {s['robots']} | {s['robots'] * args.cameras * args.fps:g} | {s['sent']} | "
+        lines.append(f"| {s['streams']} | {s['streams'] * args.fps:g} | {s['sent']} | "
                      f"{s['ok']} | {s['dropped']} | {s['errors']} | {s['p50_ms']:.1f} | "
                      f"{s['p99_ms']:.1f} | {s['max_ms']:.1f} | {'pass' if s['passed'] else 'miss'} |")
+    for s in res["robots_confirm"]:
+        lines.append(f"| {s['robots']} robots x {args.cameras} | "
+                     f"{s['robots'] * args.cameras * args.fps:g} | {s['sent']} | {s['ok']} | "
+                     f"{s['dropped']} | {s['errors']} | {s['p50_ms']:.1f} | {s['p99_ms']:.1f} | "
+                     f"{s['max_ms']:.1f} | {'pass' if s['passed'] else 'miss'} |")
     lines += ["", f"**AOR episodes** ({args.episode_rate:g} calls/s each): capacity "
               f"**{res['capacity_episodes']}** (Observe p99 < {args.observe_p99_ms:g} ms, no error)",
               "", "| episodes | Observe sent | errors | p50 ms | p99 ms | max ms | goal |",
@@ -341,7 +378,7 @@ def write_summary(args, res):
         lines.append(f"| {s['episodes']} | {s['sent']} | {s['errors']} | {s['p50_ms']:.2f} | "
                      f"{s['p99_ms']:.2f} | {s['max_ms']:.1f} | {'pass' if s['passed'] else 'miss'} |")
     o = res["overload"]
-    lines += ["", f"**Overload** ({o['robots']} robots, 2x capacity), rubid healthy afterwards: "
+    lines += ["", f"**Overload** ({o['streams']} camera streams, 2x capacity), rubid healthy afterwards: "
               f"{o['healthy_after']}", "",
               "| frames as | sent | ok | errors by code | dropped | p99 ms | RSS max MiB |",
               "|---|---|---|---|---|---|---|"]
@@ -378,10 +415,10 @@ def plot(args, res):
         return
     fig, axes = plt.subplots(1, 3, figsize=(15, 4))
     f = res["frames"]
-    axes[0].plot([s["robots"] for s in f], [s["p99_ms"] for s in f], "o-", label="p99")
-    axes[0].plot([s["robots"] for s in f], [s["p50_ms"] for s in f], "s--", label="p50")
+    axes[0].plot([s["streams"] for s in f], [s["p99_ms"] for s in f], "o-", label="p99")
+    axes[0].plot([s["streams"] for s in f], [s["p50_ms"] for s in f], "s--", label="p50")
     axes[0].axhline(args.frame_p99_ms, color="red", lw=0.8, label="goal")
-    axes[0].set(xlabel=f"robots ({args.cameras} cameras x {args.fps:g} fps)",
+    axes[0].set(xlabel=f"camera streams ({args.fps:g} frames/s each)",
                 ylabel="frame latency (ms)", yscale="log", title="Frames")
     axes[0].legend()
     e = sorted(res["episodes"], key=lambda s: s["episodes"])
