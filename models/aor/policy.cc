@@ -53,9 +53,13 @@ class SequentialPolicy : public Policy {
     const ActionSet& actions = ctx.model->actions;
     const AngleRange& range = ctx.model->arm_range[static_cast<int>(ctx.arm)];
     const int A = static_cast<int>(actions.size());
+    // An offset within the model's angle tolerance reaches the same pose (the
+    // same frame of a recorded track): with revisits allowed, counting it as
+    // a move would keep the wrist where it is for ever.
+    const double no_move = std::max(kNoMove, ctx.model->angle_tolerance);
     auto moves = [&](int a) {
       return std::abs(actions.TargetAngle(a, ctx.current_angle, range) - ctx.current_angle) >
-             kNoMove;
+             no_move;
     };
     if (actions.kind == ActionKind::kAbsolute) {
       for (int k = 0; k < A; ++k) {

@@ -108,6 +108,19 @@ TEST(SequentialPolicy, RelativeSweepReversesAtRangeEnd) {
   EXPECT_EQ((*p)->SelectAction(ctx.Get(kPi / 2)), 2);
 }
 
+TEST(SequentialPolicy, OffsetWithinTheAngleToleranceIsNoMove) {
+  // With tolerance 0.5 rad, +pi/8 reaches the same pose: the sweep takes +pi/4
+  // (with revisits allowed, +pi/8 would keep the wrist in place for ever).
+  ObjectModel m = MakeTestModel();
+  m.angle_tolerance = 0.5;
+  Ctx ctx(m);
+  auto p = MakePolicy(m, Arm::kRight, "sequential", 0);
+  ASSERT_TRUE(p.ok());
+  EXPECT_EQ((*p)->SelectAction(ctx.Get(kPi / 2)), 3);
+  // Near the end +pi/4 is clamped to within the tolerance: reverse to -pi/4.
+  EXPECT_EQ((*p)->SelectAction(ctx.Get(kPi - 0.3)), 0);
+}
+
 TEST(SequentialPolicy, AbsoluteVisitsPositionsInOrder) {
   TestModelSpec spec;
   spec.kind = ActionKind::kAbsolute;
