@@ -9,4 +9,7 @@ target_compile_definitions(daor_test PRIVATE RUBI_SHARED_DIR="${RUBI_SHARED_DIR}
   RUBID_PATH="$<TARGET_FILE:rubid>" RUBICTL_PATH="$<TARGET_FILE:rubictl>"
   RUBI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(daor_test rubid)
-gtest_discover_tests(daor_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "unit;daor" TIMEOUT 300)
+# One CTest entry for the whole binary: the fixture trains once (about 15 s)
+# instead of once per test case.
+add_test(NAME daor_test COMMAND daor_test)
+set_tests_properties(daor_test PROPERTIES LABELS "unit;daor" TIMEOUT 300)
