@@ -36,8 +36,72 @@ TEST(DeepIdentity, LeaveOneOutDistances) {
   EXPECT_EQ(im, (std::vector<float>{9, 9.5, 10.5, 11.5, 12}));
 }
 
-TEST(DeepIdentity, CalibratedOpenSetDecisions) {
+// The open-set rule g + a (i - g): g = 0.95 quantile of the genuine, i = 0.05 quantile of the
+// impostor held-out distances; i <= g leaves g; no impostors leave g.
+TEST(CalibrateOpenSetThreshold, MovesTowardTheImpostors) {
+  HeldOutDistances d;
+  d.genuine = {0, 1.5, 1.5, 3, 3};        // g = 3
+  d.impostor = {12, 9, 11.5, 9.5, 10.5};  // i = 9 + 0.2 * 0.5 = 9.1
+  OpenSetCalibration c;
+  c.toward_impostors = 0.5;
+  EXPECT_FLOAT_EQ(CalibrateOpenSetThreshold(d, -1, c), 3 + 0.5f * 6.1f);
+  c.toward_impostors = 0;
+  EXPECT_FLOAT_EQ(CalibrateOpenSetThreshold(d, -1, c), 3);
+  c.toward_impostors = 0.5;
+  d.impostor = {2, 2.5};  // below g: g alone
+  EXPECT_FLOAT_EQ(CalibrateOpenSetThreshold(d, -1, c), 3);
+  d.impostor.clear();
+  EXPECT_FLOAT_EQ(CalibrateOpenSetThreshold(d, -1, c), 3);
+  d.genuine.clear();
+  EXPECT_FLOAT_EQ(CalibrateOpenSetThreshold(d, 0.6f, c), 0.6f);  // the fallback
+}
+
+TEST(DeepIdentity, DefaultCalibrationIsTheTunedOne) {
   auto clf = TrainIdentityClassifier(IdentityPipeline::kDeep, OneD());
+  ASSERT_TRUE(clf.ok()) << clf.status();
+  // g = 3, impostors {9, 9.5, 10.5, 11.5, 12} -> i = 9.1.
+  EXPECT_NEAR((*clf)->threshold(), 3 + kDeepTowardImpostors * 6.1, 1e-5);
+  EXPECT_GT(kDeepTowardImpostors, 0.0);
+}
+
+std::vector<LabelledFeature> Clusters(int per_class, double offset);
+
+// Fused: descriptor (kDeepDims values) + classic part; both must agree for a confident match.
+TEST(FusedIdentity, TrainsOnBothPartsAndRejectsAFaceFarFromEveryone) {
+  std::vector<LabelledFeature> train;
+  const std::vector<LabelledFeature> classic = Clusters(6, 0.0);
+  for (const LabelledFeature& c : classic) {
+    std::vector<float> f(kDeepDims, 0.0f);
+    const int person = c.person_id.back() - '0';
+    f[person] = 1.0f;
+    f[10] = 0.05f * static_cast<float>(train.size() % 6);  // spread within a person
+    f.insert(f.end(), c.feature.begin(), c.feature.end());
+    train.push_back({c.person_id, f});
+  }
+  auto clf = TrainIdentityClassifier(IdentityPipeline::kFused, train);
+  ASSERT_TRUE(clf.ok()) << clf.status();
+  EXPECT_EQ((*clf)->pipeline(), IdentityPipeline::kFused);
+  EXPECT_EQ((*clf)->num_people(), 3);
+  const IdentityResult r = (*clf)->Classify(train[7].feature);
+  EXPECT_TRUE(r.known);
+  EXPECT_EQ(r.person_id, "p1");
+  std::vector<float> far(train[0].feature.size(), 0.0f);
+  far[20] = 5.0f;
+  for (size_t k = kDeepDims; k < far.size(); ++k) far[k] = 1.0f;
+  EXPECT_FALSE((*clf)->Classify(far).known);
+  // A fused feature must be longer than the descriptor.
+  EXPECT_FALSE(TrainIdentityClassifier(IdentityPipeline::kFused, OneD()).ok());
+  EXPECT_NEAR(FuseDistances(Eigen::VectorXd::Constant(1, 2.0), Eigen::VectorXd::Constant(1, 0.5),
+                            FusionScales{4.0f, 0.25f})[0],
+              (0.5 + 2.0) / 2, 1e-12);
+}
+
+TEST(DeepIdentity, CalibratedOpenSetDecisions) {
+  // The old rule (a = 0) gives round numbers to check the decisions against.
+  IdentityTrainOptions old_rule;
+  old_rule.calibration = OpenSetCalibration{};
+  old_rule.calibration->toward_impostors = 0;
+  auto clf = TrainIdentityClassifier(IdentityPipeline::kDeep, OneD(), old_rule);
   ASSERT_TRUE(clf.ok()) << clf.status();
   // 0.95 quantile of {0, 1.5, 1.5, 3, 3} = 3 (position 3.8 between two 3s).
   EXPECT_FLOAT_EQ((*clf)->threshold(), 3.0f);
