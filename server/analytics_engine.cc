@@ -32,6 +32,35 @@ v1::ExpressionChannel FromChannel(an::Channel c) {
 
 double ToThreshold(double t) { return t == 0.0 ? an::kDefaultThreshold : t; }
 
+// The request's counting and adults flag as a store filter.
+absl::StatusOr<SightingFilter> ToFilter(v1::Counting counting, bool include_adults,
+                                        absl::Duration bin) {
+  SightingFilter f;
+  f.include_adults = include_adults;
+  switch (counting) {
+    case v1::COUNTING_UNSPECIFIED:
+    case v1::COUNTING_PRESENCES:
+      f.presence_bin = bin;
+      break;
+    case v1::COUNTING_SIGHTINGS:
+      f.presence_bin = absl::ZeroDuration();
+      break;
+    default:
+      return absl::InvalidArgumentError(absl::StrCat(
+          "counting = ", counting, " is not COUNTING_PRESENCES (1) or COUNTING_SIGHTINGS (2)"));
+  }
+  return f;
+}
+
+// What a response says it counted.
+template <typename Response>
+void SetCounting(const SightingFilter& f, Response* resp) {
+  const bool presences = f.presence_bin > absl::ZeroDuration();
+  resp->set_counting(presences ? v1::COUNTING_PRESENCES : v1::COUNTING_SIGHTINGS);
+  resp->set_presence_bin_seconds(presences ? absl::ToDoubleSeconds(f.presence_bin) : 0.0);
+  resp->set_include_adults(f.include_adults);
+}
+
 void ToProto(const an::Correlation& c, v1::Correlation* o) {
   o->set_r(c.r);
   o->set_p_two_tailed(c.p_two_tailed);
@@ -59,7 +88,8 @@ absl::StatusOr<std::vector<an::Activity>> AnalyticsEngine::Trials(const std::str
 
 absl::StatusOr<std::vector<an::TrialCounts>> AnalyticsEngine::Counts(const std::string& classroom,
                                                                      const an::TimeRange& range,
-                                                                     double threshold) {
+                                                                     double threshold,
+                                                                     const SightingFilter& filter) {
   if (absl::Status s = an::ValidateThreshold(threshold); !s.ok()) return s;
   auto trials = Trials(classroom, range);
   if (!trials.ok()) return trials.status();
@@ -74,7 +104,7 @@ absl::StatusOr<std::vector<an::TrialCounts>> AnalyticsEngine::Counts(const std::
     index[a.id] = out.size();
     out.push_back(std::move(t));
   }
-  auto counts = store_->ExpressionCounts(classroom, range, threshold);
+  auto counts = store_->ExpressionCounts(classroom, range, threshold, filter);
   if (!counts.ok()) return counts.status();
   for (const ActivityExpressionCounts& c : *counts) {
     auto it = index.find(c.activity_id);
@@ -97,12 +127,14 @@ absl::Status AnalyticsEngine::GetRubiGram(const Caller& caller, const v1::GetRub
   }
   auto trials = Trials(req.classroom_id(), *range);
   if (!trials.ok()) return trials.status();
-  auto people = store_->ClassroomPeople(req.classroom_id());
+  auto people = store_->ListPeople(req.classroom_id());
   if (!people.ok()) return people.status();
   std::vector<std::string> ids;
   absl::flat_hash_map<int64_t, size_t> column;
   std::map<std::string, std::string> names;
-  for (const PersonName& p : *people) {
+  for (const PersonRecord& p : *people) {
+    // Adults and teachers are no RUBIGram nodes unless asked for.
+    if (!req.include_adults() && (p.role == "adult" || p.role == "teacher")) continue;
     std::string id = PersonIdString(p.id);
     names[id] = p.name;
     column[p.id] = ids.size();
@@ -139,6 +171,7 @@ absl::Status AnalyticsEngine::GetRubiGram(const Caller& caller, const v1::GetRub
   resp->set_weighting(options.weighting == an::Weighting::kSeconds
                           ? v1::RUBIGRAM_WEIGHTING_SECONDS
                           : v1::RUBIGRAM_WEIGHTING_INTERVALS);
+  resp->set_include_adults(req.include_adults());
   resp->set_total_intervals(g.total_intervals);
   resp->set_total_seconds(g.total_seconds);
   for (const auto& n : g.nodes) {
@@ -171,10 +204,13 @@ absl::Status AnalyticsEngine::GetActivityPreferences(const Caller& caller,
   auto channel = ToChannel(req.channel());
   if (!channel.ok()) return channel.status();
   const double threshold = ToThreshold(req.threshold());
-  auto counts = Counts(req.classroom_id(), *range, threshold);
+  auto filter = ToFilter(req.counting(), req.include_adults(), kPresenceBin);
+  if (!filter.ok()) return filter.status();
+  auto counts = Counts(req.classroom_id(), *range, threshold, *filter);
   if (!counts.ok()) return counts.status();
   resp->set_channel(FromChannel(*channel));
   resp->set_threshold(threshold);
+  SetCounting(*filter, resp);
   const auto preferences = an::ComputePreferences(*counts, *channel);
   if (absl::Status s = CheckListed(static_cast<int64_t>(preferences.size()), "activity names",
                                    kMaxPreferenceActivities, "narrow range and ask again");
@@ -228,8 +264,11 @@ absl::Status AnalyticsEngine::CompareWithRatings(const Caller& caller,
     judges.push_back(std::move(r));
   }
   const double threshold = ToThreshold(req.threshold());
-  auto counts = Counts(req.classroom_id(), *range, threshold);
+  auto filter = ToFilter(req.counting(), req.include_adults(), kPresenceBin);
+  if (!filter.ok()) return filter.status();
+  auto counts = Counts(req.classroom_id(), *range, threshold, *filter);
   if (!counts.ok()) return counts.status();
+  SetCounting(*filter, resp);
   auto cmp = an::CompareWithRatings(*counts, judges, score);
   if (!cmp.ok()) return cmp.status();
   resp->set_score(req.score() == v1::PREFERENCE_SCORE_UNSPECIFIED ? v1::PREFERENCE_SCORE_RAW_COUNT
@@ -270,6 +309,8 @@ absl::Status AnalyticsEngine::GetExpressionTimeline(const Caller& caller,
   auto channel = ToChannel(req.channel());
   if (!channel.ok()) return channel.status();
   if (req.activity_name().empty()) return absl::InvalidArgumentError("activity_name is empty");
+  auto filter = ToFilter(req.counting(), req.include_adults(), kPresenceBin);
+  if (!filter.ok()) return filter.status();
   auto acts = Trials(req.classroom_id(), *range, req.activity_name());
   if (!acts.ok()) return acts.status();
   if (acts->empty()) {
@@ -281,7 +322,7 @@ absl::Status AnalyticsEngine::GetExpressionTimeline(const Caller& caller,
     an::TimelineTrial t;
     t.activity_id = a.id;
     t.seconds = absl::ToDoubleSeconds(a.end - a.start);
-    auto samples = store_->ChannelSamples(req.classroom_id(), a.id, *channel, *range);
+    auto samples = store_->ChannelSamples(req.classroom_id(), a.id, *channel, *range, *filter);
     if (!samples.ok()) return samples.status();
     for (const ChannelSample& s : *samples) {
       t.samples.emplace_back(absl::ToDoubleSeconds(s.capture_time - a.start), s.value);
@@ -291,6 +332,7 @@ absl::Status AnalyticsEngine::GetExpressionTimeline(const Caller& caller,
   auto tl = an::ComputeTimeline(trials, req.bin_width_seconds());
   if (!tl.ok()) return tl.status();
   resp->set_activity_name(req.activity_name());
+  SetCounting(*filter, resp);
   resp->set_channel(FromChannel(*channel));
   resp->set_bin_width_seconds(tl->bin_width_seconds);
   resp->set_trials(tl->trials);

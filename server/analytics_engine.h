@@ -20,6 +20,15 @@
 // store reports them (UNAVAILABLE when the database is unreachable). Relabels
 // and deletions are followed because every read sees the store as it is now.
 // AnalyticsService calls it from a worker pool. Thread-safe.
+//
+// One child, one moment (docs/analytics.md): preferences, ratings and
+// timelines count presences by default - a person (enrolled person, else an
+// unknown face's track, else the sighting) at most once per (classroom,
+// kPresenceBin of capture time) across cameras and frames, with the mean of
+// its channel values - or every sighting with COUNTING_SIGHTINGS; the
+// responses say which. People enrolled as adult or teacher are left out of
+// RUBIGram nodes and of those counts unless the request's include_adults is
+// set, and so are unknown faces whose age estimate is >= kAdultAgeYears.
 #ifndef RUBI_SERVER_ANALYTICS_ENGINE_H_
 #define RUBI_SERVER_ANALYTICS_ENGINE_H_
 
@@ -33,6 +42,7 @@ namespace rubi::server {
 
 class AnalyticsEngine {
  public:
+  static constexpr absl::Duration kPresenceBin = absl::Seconds(1);
   // `store_thumbnails` is privacy.store_thumbnails: whether sightings carry
   // thumbnails the child's page may show.
   explicit AnalyticsEngine(Store* store, bool store_thumbnails = false)
@@ -72,7 +82,8 @@ class AnalyticsEngine {
                                                           const std::string& name = "");
   absl::StatusOr<std::vector<analytics::TrialCounts>> Counts(const std::string& classroom,
                                                              const analytics::TimeRange& range,
-                                                             double threshold);
+                                                             double threshold,
+                                                             const SightingFilter& filter);
 
   Store* store_;
   bool store_thumbnails_;

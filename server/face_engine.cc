@@ -132,8 +132,44 @@ void FaceEngine::UpdatePeopleGauge() {
   if (n.ok()) metrics_->SetPeopleEnrolled(*n);
 }
 
+faces::FaceTracker* StreamTracks::ForCamera(const std::string& camera_id,
+                                            absl::Time /*capture_time*/) {
+  auto it = cameras_.find(camera_id);
+  if (it == cameras_.end()) {
+    if (static_cast<int>(cameras_.size()) >= kMaxTrackedCameras) {
+      auto oldest = cameras_.begin();
+      for (auto c = cameras_.begin(); c != cameras_.end(); ++c) {
+        if (c->second.used < oldest->second.used) oldest = c;
+      }
+      cameras_.erase(oldest);
+    }
+    it = cameras_.emplace(camera_id, Camera{std::make_unique<faces::FaceTracker>(options_), 0})
+             .first;
+  }
+  it->second.used = ++uses_;
+  return it->second.tracker.get();
+}
+
+void FaceEngine::PinTrack(int64_t track_id, std::optional<int64_t> person) {
+  absl::MutexLock lock(&mu_);
+  if (pinned_tracks_.insert_or_assign(track_id, person).second) {
+    pinned_order_.push_back(track_id);
+    if (pinned_order_.size() > kMaxPinnedTracks) {
+      pinned_tracks_.erase(pinned_order_.front());
+      pinned_order_.pop_front();
+    }
+  }
+}
+
+std::optional<std::optional<int64_t>> FaceEngine::PinnedTrack(int64_t track_id) {
+  absl::MutexLock lock(&mu_);
+  auto it = pinned_tracks_.find(track_id);
+  if (it == pinned_tracks_.end()) return std::nullopt;
+  return it->second;
+}
+
 void FaceEngine::AnalyzeFrameAsync(const v1::Frame& frame, v1::FrameAnalysis* out, FrameDone done,
-                                   FrameCall call) {
+                                   FrameCall call, StreamTracks* tracks) {
   const auto start = std::chrono::steady_clock::now();
   out->set_sequence(frame.sequence());
   out->set_camera_id(frame.camera_id());
@@ -150,7 +186,7 @@ void FaceEngine::AnalyzeFrameAsync(const v1::Frame& frame, v1::FrameAnalysis* ou
     return;
   }
   std::vector<SightingRecord> sightings;
-  if (absl::Status s = DoAnalyze(frame, out, &sightings); !s.ok()) {
+  if (absl::Status s = DoAnalyze(frame, out, &sightings, tracks); !s.ok()) {
     std::move(done)(finish(std::move(s)));
     return;
   }
@@ -203,7 +239,8 @@ absl::Status CheckFrameScope(const Caller& caller, const v1::Frame& frame) {
 }
 
 absl::Status FaceEngine::DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* out,
-                                   std::vector<SightingRecord>* sightings_out) {
+                                   std::vector<SightingRecord>* sightings_out,
+                                   StreamTracks* tracks) {
   if (absl::Status s = CheckRequestLimits(frame); !s.ok()) return s;
   if (absl::Status s = Available(); !s.ok()) return s;
   if (absl::Status s = CheckId(frame.classroom_id(), "frame.classroom_id", true); !s.ok()) return s;
@@ -253,8 +290,31 @@ absl::Status FaceEngine::DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* ou
   out->set_height(static_cast<uint32_t>(bgr->rows));
 
   std::shared_ptr<const faces::IdentityClassifier> classifier = Classifier(frame.classroom_id());
-  auto result = pipeline_->Analyze(*bgr, classifier.get());
+  // Tracks: associate after the landmarks, skip the descriptor of confident tracks, then decide
+  // each face's identity from its track's evidence (models/faces/tracker.h).
+  faces::FaceTracker* tracker = tracks ? tracks->ForCamera(frame.camera_id(), capture) : nullptr;
+  std::vector<faces::FaceTracker::Assignment> assignments;
+  faces::AnalyzeOptions analyze;
+  if (tracker) {
+    analyze.skip_identity = [&](const std::vector<faces::AnalyzedFace>& found) {
+      assignments = tracker->Associate(capture, found);
+      std::vector<bool> skip;
+      skip.reserve(assignments.size());
+      for (const auto& a : assignments) {
+        if (a.track_id != 0 && !a.new_track) {
+          if (auto pin = PinnedTrack(static_cast<int64_t>(a.track_id)); pin) {
+            tracker->Pin(a.track_id, *pin ? PersonIdString(**pin) : std::string());
+          }
+        }
+        skip.push_back(a.skip_identity);
+      }
+      return skip;
+    };
+  }
+  auto result = pipeline_->Analyze(*bgr, classifier.get(), analyze);
   if (!result.ok()) return result.status();
+  std::vector<faces::FaceTracker::Decision> decisions;
+  if (tracker) decisions = tracker->Observe(assignments, result->faces);
 
   v1::StageTimings* timings = out->mutable_timings();
   timings->set_decode_ms(decode_ms);
@@ -271,7 +331,13 @@ absl::Status FaceEngine::DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* ou
   std::vector<SightingRecord> sightings;
   sightings.reserve(result->faces.size());
   const std::string pipeline = PipelineName();
-  for (const faces::AnalyzedFace& f : result->faces) {
+  std::vector<std::pair<int64_t, std::optional<int64_t>>> relabel_tracks;
+  for (size_t i = 0; i < result->faces.size(); ++i) {
+    const faces::AnalyzedFace& f = result->faces[i];
+    const faces::FaceTracker::Decision* decision =
+        i < decisions.size() && decisions[i].track_id != 0 ? &decisions[i] : nullptr;
+    const std::optional<faces::IdentityResult>& identity =
+        decision ? decision->identity : f.identity;
     v1::FaceAnalysis* fa = out->add_faces();
     const cv::Rect2f& b = f.detection.box;
     fa->mutable_box()->set_x(b.x);
@@ -286,14 +352,14 @@ absl::Status FaceEngine::DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* ou
     }
     SightingRecord rec;
     v1::Identity* id = fa->mutable_identity();
-    if (f.identity) {
-      id->set_known(f.identity->known);
-      id->set_person_id(f.identity->known ? f.identity->person_id : "");
-      id->set_confidence(f.identity->confidence);
-      id->set_distance(f.identity->distance);
-      id->set_threshold(f.identity->threshold);
-      if (f.identity->known) {
-        auto pid = ParsePersonId(f.identity->person_id, "classifier label");
+    if (identity) {
+      id->set_known(identity->known);
+      id->set_person_id(identity->known ? identity->person_id : "");
+      id->set_confidence(identity->confidence);
+      id->set_distance(identity->distance);
+      id->set_threshold(identity->threshold);
+      if (identity->known) {
+        auto pid = ParsePersonId(identity->person_id, "classifier label");
         if (pid.ok()) rec.person_id = *pid;
       }
     } else {
@@ -330,7 +396,29 @@ absl::Status FaceEngine::DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* ou
     rec.feature = f.feature;
     if (options_.store_thumbnails) rec.thumbnail = Thumbnail(*bgr, b);
     rec.keep_unknown_descriptor = options_.cluster_unknown;
+    if (decision) {
+      const auto track = static_cast<int64_t>(decision->track_id);
+      fa->set_track_id(TrackIdString(track));
+      fa->set_track_confident(decision->confident);
+      rec.track_id = track;
+      // The track's earlier frames are stored (a stream's frames are answered, so committed, one
+      // by one): they take the settled label now.
+      if (decision->relabel_track && decision->frames > 1) {
+        relabel_tracks.emplace_back(track, rec.person_id);
+      }
+    }
     sightings.push_back(std::move(rec));
+  }
+  for (const auto& [track, person] : relabel_tracks) {
+    auto changed = store_->RelabelTrack(track, person, nullptr);
+    if (!changed.ok() && !absl::IsNotFound(changed.status())) {
+      // The frame's own sightings still carry the decision; the next change retries.
+      spdlog::warn("cannot relabel the earlier sightings of track {}: {}", TrackIdString(track),
+                   std::string(changed.status().message()));
+    } else if (changed.ok() && *changed > 0) {
+      spdlog::debug("track {}: {} earlier sighting(s) relabelled to {}", TrackIdString(track),
+                    *changed, person ? PersonIdString(*person) : "unknown");
+    }
   }
   *sightings_out = std::move(sightings);
   return absl::OkStatus();
@@ -473,9 +561,51 @@ absl::Status FaceEngine::DeletePerson(const Caller& caller, const v1::DeletePers
   return absl::OkStatus();
 }
 
+absl::Status FaceEngine::RelabelTrack(const Caller& caller, const v1::RelabelRequest& req,
+                                      v1::RelabelResponse* out) {
+  auto track = ParseTrackId(req.track_id(), "track_id");
+  if (!track.ok()) return track.status();
+  std::optional<int64_t> person;
+  if (!req.person_id().empty()) {
+    auto id = ParsePersonId(req.person_id(), "person_id");
+    if (!id.ok()) return id.status();
+    person = *id;
+  }
+  auto before = store_->GetTrack(*track);
+  if (!before.ok()) return before.status();
+  if (absl::Status s = caller.CheckClassroom(before->classroom); !s.ok()) return s;
+  AuditEntry audit = MakeAudit(
+      *clock_, caller.name(), "RelabelTrack", TrackIdString(*track),
+      absl::StrCat("from=", before->majority ? PersonIdString(*before->majority) : "unknown",
+                   " to=", person ? PersonIdString(*person) : "unknown"));
+  auto changed = store_->RelabelTrack(*track, person, &audit);
+  if (!changed.ok()) return changed.status();
+  LogAudit(audit);
+  // A live track keeps the teacher's label for its later frames.
+  PinTrack(*track, person);
+  out->set_track_id(TrackIdString(*track));
+  out->set_sighting_id(SightingIdString(before->first_sighting));
+  out->set_previous_person_id(before->majority ? PersonIdString(*before->majority) : "");
+  out->set_person_id(person ? PersonIdString(*person) : "");
+  out->set_sightings_relabelled(static_cast<uint32_t>(*changed));
+  return absl::OkStatus();
+}
+
 absl::Status FaceEngine::Relabel(const Caller& caller, const v1::RelabelRequest& req,
                                  v1::RelabelResponse* out) {
   if (absl::Status s = CheckRequestLimits(req); !s.ok()) return s;
+  if (!req.track_id().empty()) {
+    if (!req.sighting_id().empty()) {
+      return absl::InvalidArgumentError(
+          "both sighting_id and track_id are set; set exactly one (a sighting, or every "
+          "sighting of a track)");
+    }
+    return RelabelTrack(caller, req, out);
+  }
+  if (req.sighting_id().empty()) {
+    return absl::InvalidArgumentError(
+        "sighting_id is empty: set sighting_id (\"s_<n>\") or track_id (\"t_<n>\")");
+  }
   auto sighting = ParseSightingId(req.sighting_id(), "sighting_id");
   if (!sighting.ok()) return sighting.status();
   std::optional<int64_t> person;
@@ -503,6 +633,7 @@ absl::Status FaceEngine::Relabel(const Caller& caller, const v1::RelabelRequest&
   auto outcome = store_->Relabel(*sighting, person, relabel);
   if (!outcome.ok()) return outcome.status();
   LogAudit(audit);
+  out->set_sightings_relabelled(outcome->previous != person ? 1 : 0);
   out->set_sighting_id(req.sighting_id());
   out->set_previous_person_id(outcome->previous ? PersonIdString(*outcome->previous) : "");
   out->set_person_id(person ? PersonIdString(*person) : "");

@@ -45,8 +45,10 @@
 #ifndef RUBI_SERVER_FACE_ENGINE_H_
 #define RUBI_SERVER_FACE_ENGINE_H_
 
+#include <deque>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -56,6 +58,7 @@
 #include "absl/status/status.h"
 #include "absl/synchronization/mutex.h"
 #include "models/faces/pipeline.h"
+#include "models/faces/tracker.h"
 #include "rubi/v1/people.pb.h"
 #include "rubi/v1/perception.pb.h"
 #include "server/caller.h"
@@ -82,6 +85,29 @@ absl::StatusOr<std::string> RoleName(v1::Role role);
 void ToProto(const PersonRecord& p, v1::Person* out);
 }  // namespace engine_internal
 
+// The face tracks of one StreamFrames call (models/faces/tracker.h; docs/faces.md "Tracks"): one
+// FaceTracker per camera id. A stream that switches camera ids mid-way keeps each camera's tracks
+// apart (a new camera id starts new tracks; the old camera's tracks end after the lost timeout or
+// when it comes back after that). At most kMaxTrackedCameras cameras per stream: naming another
+// ends the tracks of the camera seen least recently. Used by one frame at a time (a stream
+// analyses its frames one by one).
+class StreamTracks {
+ public:
+  static constexpr int kMaxTrackedCameras = 8;
+  explicit StreamTracks(faces::TrackerOptions options = {}) : options_(options) {}
+  faces::FaceTracker* ForCamera(const std::string& camera_id, absl::Time capture_time);
+  int cameras() const { return static_cast<int>(cameras_.size()); }
+
+ private:
+  struct Camera {
+    std::unique_ptr<faces::FaceTracker> tracker;
+    int64_t used = 0;  // order of last use
+  };
+  faces::TrackerOptions options_;
+  std::map<std::string, Camera> cameras_;
+  int64_t uses_ = 0;
+};
+
 // A frame may be written only by a robot in the caller's scope, into one of
 // its classrooms (server/caller.h).
 absl::Status CheckFrameScope(const Caller& caller, const v1::Frame& frame);
@@ -105,8 +131,12 @@ class FaceEngine {
   // the transaction (server/frame_call.h); a frame no longer wanted ends
   // CANCELLED or DEADLINE_EXCEEDED and stores nothing.
   using FrameDone = absl::AnyInvocable<void(absl::Status) &&>;
+  // `tracks` (StreamFrames; null for AnalyzeFrame) links the frame's faces to
+  // the stream's tracks: FaceAnalysis.track_id, the identity decided per
+  // track, the descriptor skipped for confident tracks, and the stored
+  // sightings of a track relabelled when its decision settles or changes.
   void AnalyzeFrameAsync(const v1::Frame& frame, v1::FrameAnalysis* out, FrameDone done,
-                         FrameCall call = {});
+                         FrameCall call = {}, StreamTracks* tracks = nullptr);
   // The same, waiting for the commit (tests, tools).
   absl::Status AnalyzeFrame(const v1::Frame& frame, v1::FrameAnalysis* out);
 
@@ -139,7 +169,13 @@ class FaceEngine {
  private:
   // Everything up to the store: fills `out` and the sightings to write.
   absl::Status DoAnalyze(const v1::Frame& frame, v1::FrameAnalysis* out,
-                         std::vector<SightingRecord>* sightings);
+                         std::vector<SightingRecord>* sightings, StreamTracks* tracks);
+  // People.Relabel with a track_id.
+  absl::Status RelabelTrack(const Caller& caller, const v1::RelabelRequest& request,
+                            v1::RelabelResponse* out);
+  // A teacher's track relabel, applied to the live track by the stream that has it.
+  void PinTrack(int64_t track_id, std::optional<int64_t> person) ABSL_LOCKS_EXCLUDED(mu_);
+  std::optional<std::optional<int64_t>> PinnedTrack(int64_t track_id) ABSL_LOCKS_EXCLUDED(mu_);
   // `orientations`: the EXIF orientation applied to each image, in order.
   absl::StatusOr<std::vector<std::vector<float>>> EnrollmentFeatures(
       const google::protobuf::RepeatedPtrField<v1::EnrollmentImage>& images,
@@ -168,6 +204,10 @@ class FaceEngine {
   absl::flat_hash_map<std::string, std::shared_ptr<const faces::IdentityClassifier>> classifiers_
       ABSL_GUARDED_BY(mu_);
   std::map<std::string, int64_t> enrolment_versions_ ABSL_GUARDED_BY(mu_);
+  // Tracks relabelled through People.Relabel (at most kMaxPinnedTracks, the oldest forgotten).
+  static constexpr size_t kMaxPinnedTracks = 4096;
+  absl::flat_hash_map<int64_t, std::optional<int64_t>> pinned_tracks_ ABSL_GUARDED_BY(mu_);
+  std::deque<int64_t> pinned_order_ ABSL_GUARDED_BY(mu_);
 };
 
 }  // namespace rubi::server

@@ -162,7 +162,7 @@ void FrameStreamReactor::Analyze(std::unique_ptr<v1::Frame> frame, uint32_t drop
   // sightings are committed; the reactor stays busy_ (so alive) until then.
   engine_->AnalyzeFrameAsync(
       f, &outgoing_, [reply, frame = std::move(frame)](absl::Status s) { reply(*frame, s); },
-      FrameCallOf(context_));
+      FrameCallOf(context_), &tracks_);
 }
 
 void FrameStreamReactor::OnWriteDone(bool ok) {

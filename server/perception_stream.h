@@ -13,6 +13,10 @@
 // on. After the client half-closes, the analysing and waiting frames are
 // still answered, then the stream finishes OK.
 //
+// Tracks: the stream keeps one face tracker per camera id (StreamTracks,
+// server/face_engine.h), so FaceAnalysis.track_id is stable per camera and
+// stream while the face stays in view.
+//
 // Sightings: the answer is written once the frame's sightings are committed
 // (FaceEngine::AnalyzeFrameAsync; the store group-commits frames of all
 // streams and AnalyzeFrame calls). One stream keeps one frame in analysis at
@@ -93,6 +97,9 @@ class FrameStreamReactor final : public grpc::ServerBidiReactor<v1::Frame, v1::F
   v1::DropPolicy policy_ = v1::DROP_POLICY_DROP_OLDEST;
   // Touched only by the write path (one write outstanding at a time).
   v1::FrameAnalysis outgoing_;
+  // The stream's face tracks (FaceEngine::AnalyzeFrameAsync); only the one analysing frame uses
+  // them.
+  StreamTracks tracks_;
 
   absl::Mutex mu_;
   std::unique_ptr<v1::Frame> waiting_ ABSL_GUARDED_BY(mu_);

@@ -87,7 +87,7 @@ const std::map<std::string, std::string>& Statements() {
       {"get_sighting",
        "SELECT person_id, classroom, robot, camera, capture_time, activity_id, box_x, box_y, "
        "box_w, box_h, identity_confidence, anger, disgust, fear, joy, sadness, surprise, "
-       "neutral, pipeline, feature, thumbnail, age_years FROM sightings WHERE id = $1"},
+       "neutral, pipeline, feature, thumbnail, age_years, track_id FROM sightings WHERE id = $1"},
       {"lock_sighting", "SELECT person_id, classroom FROM sightings WHERE id = $1 FOR UPDATE"},
       {"count_sightings", "SELECT COUNT(*) FROM sightings"},
       {"relabel", "UPDATE sightings SET person_id = $2 WHERE id = $1"},
@@ -598,6 +598,13 @@ UPDATE sightings SET feature = NULL WHERE person_id IS NULL AND feature IS NOT N
     // and rows written before), so analytics can leave out unknown adults.
     R"sql(
 ALTER TABLE sightings ADD COLUMN age_years REAL;
+)sql",
+    // v8: the face's track (FaceAnalysis.track_id; NULL when untracked and
+    // for rows written before), so a track's sightings are relabelled
+    // together and analytics count an unknown face's track once per moment.
+    R"sql(
+ALTER TABLE sightings ADD COLUMN track_id BIGINT;
+CREATE INDEX sightings_by_track ON sightings(track_id) WHERE track_id IS NOT NULL;
 )sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));

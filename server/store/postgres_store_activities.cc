@@ -1,5 +1,7 @@
 // PostgresStore's classrooms, activities and the analytics reads (presence,
 // expression counts, timelines). docs/analytics.md has the definitions.
+#include <algorithm>
+
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "server/store/postgres_store.h"
@@ -223,27 +225,59 @@ absl::StatusOr<std::vector<PresenceRow>> PostgresStore::PresenceAggregate(
               });
 }
 
+namespace {
+
+// The rows a SightingFilter keeps and the key a presence groups by
+// (records.h), over `sightings s LEFT JOIN people p ON p.id = s.person_id`;
+// the SQLite backend has the same expressions. $5: include adults; $6: the
+// presence bin in microseconds (0: every sighting is its own presence); $7:
+// the adult age.
+constexpr char kFilterWhere[] =
+    "($5::bool OR CASE WHEN s.person_id IS NOT NULL THEN p.role NOT IN ('adult', 'teacher') "
+    "ELSE s.age_years IS NULL OR s.age_years < $7::float8 END)";
+constexpr char kPresenceKey[] =
+    "s.person_id, CASE WHEN s.person_id IS NULL THEN s.track_id END, "
+    "CASE WHEN $6::int8 = 0 OR (s.person_id IS NULL AND s.track_id IS NULL) THEN s.id END, "
+    "s.capture_time / GREATEST($6::int8, 1)";
+
+int64_t BinMicros(const SightingFilter& f) {
+  return std::max<int64_t>(0, absl::ToInt64Microseconds(f.presence_bin));
+}
+
+}  // namespace
+
 absl::StatusOr<std::vector<ActivityExpressionCounts>> PostgresStore::ExpressionCounts(
-    const std::string& classroom, const analytics::TimeRange& range, double threshold) {
+    const std::string& classroom, const analytics::TimeRange& range, double threshold,
+    const SightingFilter& filter) {
   return Call(
       Mode::kStatement, "counting sightings per activity",
       [&](pqxx::transaction_base& txn) -> absl::StatusOr<std::vector<ActivityExpressionCounts>> {
-        // REAL channels compared with a DOUBLE PRECISION threshold (as
-        // SQLite compares its doubles): the float is widened, never the
-        // threshold rounded.
+        // REAL channels averaged per presence (AVG of REAL is DOUBLE
+        // PRECISION, as SQLite's doubles) and compared with a DOUBLE
+        // PRECISION threshold: the float is widened, never the threshold
+        // rounded.
+        std::string inner = "SELECT s.activity_id AS activity_id";
+        for (analytics::Channel c : analytics::kAllChannels) {
+          absl::StrAppend(&inner, ", AVG(s.", analytics::ChannelName(c), "::float8) AS ",
+                          analytics::ChannelName(c));
+        }
+        absl::StrAppend(&inner,
+                        " FROM sightings s LEFT JOIN people p ON p.id = s.person_id WHERE "
+                        "s.classroom = $1 AND s.activity_id <> '' AND s.capture_time >= $2 AND "
+                        "s.capture_time < $3 AND ",
+                        kFilterWhere, " GROUP BY s.activity_id, ", kPresenceKey);
         std::string sql = "SELECT activity_id, COUNT(*)";
         for (analytics::Channel c : analytics::kAllChannels) {
           absl::StrAppend(&sql, ", COUNT(*) FILTER (WHERE ", analytics::ChannelName(c),
                           " > $4::float8)");
         }
-        absl::StrAppend(&sql,
-                        " FROM sightings WHERE classroom = $1 AND activity_id <> '' AND "
-                        "capture_time >= $2 AND capture_time < $3 GROUP BY activity_id "
-                        "ORDER BY activity_id");
+        absl::StrAppend(&sql, " FROM (", inner,
+                        ") AS presences GROUP BY activity_id ORDER BY activity_id");
         std::vector<ActivityExpressionCounts> out;
-        for (const pqxx::row& q :
-             txn.exec_params(sql, pg::Str(classroom), StoreMicros(range.from),
-                             StoreMicros(range.to), absl::StrFormat("%.17g", threshold))) {
+        for (const pqxx::row& q : txn.exec_params(
+                 sql, pg::Str(classroom), StoreMicros(range.from), StoreMicros(range.to),
+                 absl::StrFormat("%.17g", threshold), filter.include_adults, BinMicros(filter),
+                 static_cast<double>(kAdultAgeYears))) {
           ActivityExpressionCounts c;
           c.activity_id = Text(q[0]);
           c.faces = static_cast<uint64_t>(Int(q[1]));
@@ -258,20 +292,24 @@ absl::StatusOr<std::vector<ActivityExpressionCounts>> PostgresStore::ExpressionC
 
 absl::StatusOr<std::vector<ChannelSample>> PostgresStore::ChannelSamples(
     const std::string& classroom, const std::string& activity_id, analytics::Channel channel,
-    const analytics::TimeRange& range) {
+    const analytics::TimeRange& range, const SightingFilter& filter) {
   return Call(
       Mode::kStatement, "reading the timeline",
       [&](pqxx::transaction_base& txn) -> absl::StatusOr<std::vector<ChannelSample>> {
         // The channel name is one of seven fixed column names, never
         // user text.
-        const std::string sql =
-            absl::StrCat("SELECT capture_time, ", analytics::ChannelName(channel),
-                         " FROM sightings WHERE classroom = $1 AND activity_id = $2 AND "
-                         "capture_time >= $3 AND capture_time < $4 ORDER BY capture_time, id");
+        const std::string sql = absl::StrCat(
+            "SELECT MIN(s.capture_time) AS t, AVG(s.", analytics::ChannelName(channel),
+            "::float8) FROM sightings s LEFT JOIN people p ON p.id = s.person_id WHERE "
+            "s.classroom = $1 AND s.activity_id = $2 AND s.capture_time >= $3 AND "
+            "s.capture_time < $4 AND ",
+            kFilterWhere, " GROUP BY ", kPresenceKey, " ORDER BY t, MIN(s.id)");
         std::vector<ChannelSample> out;
-        for (const pqxx::row& q : txn.exec_params(sql, pg::Str(classroom), pg::Str(activity_id),
-                                                  StoreMicros(range.from), StoreMicros(range.to))) {
-          out.push_back({absl::FromUnixMicros(Int(q[0])), pg::Float(q[1])});
+        for (const pqxx::row& q :
+             txn.exec_params(sql, pg::Str(classroom), pg::Str(activity_id), StoreMicros(range.from),
+                             StoreMicros(range.to), filter.include_adults, BinMicros(filter),
+                             static_cast<double>(kAdultAgeYears))) {
+          out.push_back({absl::FromUnixMicros(Int(q[0])), static_cast<float>(q[1].as<double>())});
         }
         return out;
       });

@@ -28,7 +28,7 @@ constexpr int kMaxBatchAttempts = 4;
 constexpr char kInsertSightings[] =
     "INSERT INTO sightings (person_id, classroom, robot, camera, capture_time, activity_id, "
     "box_x, box_y, box_w, box_h, identity_confidence, anger, disgust, fear, joy, sadness, "
-    "surprise, neutral, pipeline, feature, thumbnail, age_years) "
+    "surprise, neutral, pipeline, feature, thumbnail, age_years, track_id) "
     "SELECT t.person_id, t.classroom, t.robot, t.camera, t.capture_time, "
     "CASE WHEN t.activity_id <> '' THEN t.activity_id ELSE COALESCE((SELECT 'a_' || a.id "
     "FROM activities a WHERE a.robot = t.robot AND a.classroom = t.classroom AND "
@@ -36,14 +36,15 @@ constexpr char kInsertSightings[] =
     "ORDER BY a.start_time DESC LIMIT 1), '') END, "
     "t.box_x, t.box_y, t.box_w, t.box_h, t.identity_confidence, t.anger, t.disgust, t.fear, "
     "t.joy, t.sadness, t.surprise, t.neutral, t.pipeline, NULLIF(t.feature, ''::bytea), "
-    "NULLIF(t.thumbnail, ''::bytea), t.age_years "
+    "NULLIF(t.thumbnail, ''::bytea), t.age_years, t.track_id "
     "FROM unnest($1::int8[], $2::text[], $3::text[], $4::text[], $5::int8[], $6::text[], "
     "$7::float4[], $8::float4[], $9::float4[], $10::float4[], $11::float4[], $12::float4[], "
     "$13::float4[], $14::float4[], $15::float4[], $16::float4[], $17::float4[], $18::float4[], "
-    "$19::text[], $20::bytea[], $21::bytea[], $22::float4[]) WITH ORDINALITY AS t(person_id, "
+    "$19::text[], $20::bytea[], $21::bytea[], $22::float4[], $23::int8[]) WITH ORDINALITY AS "
+    "t(person_id, "
     "classroom, robot, camera, capture_time, activity_id, box_x, box_y, box_w, box_h, "
     "identity_confidence, anger, disgust, fear, joy, sadness, surprise, neutral, pipeline, "
-    "feature, thumbnail, age_years, ord) "
+    "feature, thumbnail, age_years, track_id, ord) "
     "ORDER BY t.ord RETURNING id";
 
 constexpr char kInsertUnknownFaces[] =
@@ -73,14 +74,14 @@ std::vector<std::vector<int64_t>> InsertFrames(
     std::span<const std::vector<SightingRecord>* const> batch, const std::vector<size_t>& frames) {
   using pg::ArrayParam;
   std::vector<ArrayParam> cols;
-  cols.reserve(22);
+  cols.reserve(23);
   for (uint32_t oid : {ArrayParam::kInt8, ArrayParam::kText, ArrayParam::kText, ArrayParam::kText,
                        ArrayParam::kInt8, ArrayParam::kText}) {
     cols.emplace_back(oid);
   }
   for (int i = 0; i < 12; ++i) cols.emplace_back(ArrayParam::kFloat4);
-  for (uint32_t oid :
-       {ArrayParam::kText, ArrayParam::kBytea, ArrayParam::kBytea, ArrayParam::kFloat4}) {
+  for (uint32_t oid : {ArrayParam::kText, ArrayParam::kBytea, ArrayParam::kBytea,
+                       ArrayParam::kFloat4, ArrayParam::kInt8}) {
     cols.emplace_back(oid);
   }
   size_t rows = 0;
@@ -115,6 +116,11 @@ std::vector<std::vector<int64_t>> InsertFrames(
         cols[21].Float4(*r.age_years);
       } else {
         cols[21].Null();
+      }
+      if (r.track_id) {
+        cols[22].Int8(*r.track_id);
+      } else {
+        cols[22].Null();
       }
       any_unknown |= r.keep_unknown_descriptor && !r.person_id && !r.feature.empty();
     }
@@ -327,8 +333,66 @@ absl::StatusOr<SightingRecord> PostgresStore::GetSighting(int64_t sighting_id) {
                 if (res.empty()) return SightingNotFoundError(sighting_id);
                 SightingRecord r = pg::ReadSighting(res[0], 0);
                 if (!res[0][21].is_null()) r.age_years = res[0][21].as<float>();
+                if (!res[0][22].is_null()) r.track_id = Int(res[0][22]);
                 return r;
               });
+}
+
+namespace {
+
+absl::StatusOr<TrackRecord> GetTrackIn(pqxx::transaction_base& txn, int64_t track_id) {
+  TrackRecord out;
+  out.track_id = track_id;
+  const pqxx::row n = txn.exec_params1(
+      "SELECT MIN(classroom), COUNT(*), MIN(id) FROM sightings WHERE track_id = $1", track_id);
+  if (Int(n[1]) == 0) return TrackNotFoundError(track_id);
+  out.classroom = Text(n[0]);
+  out.sightings = Int(n[1]);
+  out.first_sighting = Int(n[2]);
+  const pqxx::row m = txn.exec_params1(
+      "SELECT person_id FROM sightings WHERE track_id = $1 GROUP BY person_id "
+      "ORDER BY COUNT(*) DESC, MIN(id) LIMIT 1",
+      track_id);
+  if (!m[0].is_null()) out.majority = Int(m[0]);
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<TrackRecord> PostgresStore::GetTrack(int64_t track_id) {
+  return Call(Mode::kStatement, "reading a track",
+              [&](pqxx::transaction_base& txn) { return GetTrackIn(txn, track_id); });
+}
+
+absl::StatusOr<int64_t> PostgresStore::RelabelTrack(int64_t track_id,
+                                                    std::optional<int64_t> person_id,
+                                                    const AuditEntry* audit) {
+  return Call(
+      Mode::kWrite, "relabelling a track",
+      [&](pqxx::transaction_base& txn) -> absl::StatusOr<int64_t> {
+        auto track = GetTrackIn(txn, track_id);
+        if (!track.ok()) return track.status();
+        if (person_id) {
+          auto person = pg::GetPersonIn(txn, *person_id, true);
+          if (!person.ok()) return person.status();
+          if (person->classroom != track->classroom) {
+            return absl::InvalidArgumentError(absl::StrFormat(
+                "person %s is enrolled in classroom \"%s\" but track %s is from classroom \"%s\"",
+                PersonIdString(*person_id), person->classroom, TrackIdString(track_id),
+                track->classroom));
+          }
+        }
+        // Marked unknown, a sighting keeps no descriptor (as Relabel).
+        const std::optional<int64_t> to = person_id;
+        const int64_t changed = static_cast<int64_t>(
+            txn.exec_params("UPDATE sightings SET person_id = $2, feature = CASE WHEN $2::int8 IS "
+                            "NULL THEN NULL ELSE feature END WHERE track_id = $1 AND person_id IS "
+                            "DISTINCT FROM $2::int8",
+                            track_id, to)
+                .affected_rows());
+        pg::InsertAuditIn(txn, audit);
+        return changed;
+      });
 }
 
 absl::StatusOr<int64_t> PostgresStore::CountSightings() {

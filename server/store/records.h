@@ -23,6 +23,10 @@ namespace rubi::server {
 std::string PersonIdString(int64_t id);
 std::string SightingIdString(int64_t id);
 std::string ActivityIdString(int64_t id);
+// Tracks (FaceAnalysis.track_id): "t_<n>", n in [1, 2^62) chosen at random by
+// the tracker (models/faces/tracker.h), not by the store.
+std::string TrackIdString(int64_t id);
+absl::StatusOr<int64_t> ParseTrackId(std::string_view s, std::string_view field);
 // INVALID_ARGUMENT naming `field` when `s` is not "p_<n>" / "s_<n>" / "a_<n>".
 absl::StatusOr<int64_t> ParsePersonId(std::string_view s, std::string_view field);
 absl::StatusOr<int64_t> ParseSightingId(std::string_view s, std::string_view field);
@@ -35,6 +39,8 @@ absl::StatusOr<int64_t> ParseActivityId(std::string_view s, std::string_view fie
 absl::Status UnknownClassroomError(std::string_view classroom);
 absl::Status SightingNotFoundError(int64_t sighting_id);
 absl::Status PersonDeletedMeanwhileError(int64_t person_id);
+// NOT_FOUND: no stored sighting has the track.
+absl::Status TrackNotFoundError(int64_t track_id);
 
 struct PersonRecord {
   int64_t id = 0;
@@ -63,6 +69,35 @@ struct SightingRecord {
   // for unknown faces only (column sightings.age_years, NULL otherwise) so
   // analytics can leave out unknown adults; a known face's age is not kept.
   std::optional<float> age_years;
+  // The face's track on its stream and camera (StreamFrames); nullopt when
+  // untracked (AnalyzeFrame, a frame out of time order).
+  std::optional<int64_t> track_id;
+};
+
+// Which sightings the analytics reads count, and how (docs/analytics.md "One
+// child, one moment").
+struct SightingFilter {
+  // Also people enrolled as "adult" / "teacher" and unknown faces whose age
+  // estimate is >= kAdultAgeYears (unknown faces without an estimate count as
+  // children).
+  bool include_adults = false;
+  // > 0: presences - one per key and bin of capture time, with the mean of
+  // its sightings' channel values; the key is the known person, else the
+  // unknown face's track, else the sighting itself. 0: every sighting.
+  absl::Duration presence_bin = absl::Seconds(1);
+  // The counting rubid had before presences: every sighting, adults too.
+  static SightingFilter AllSightings() { return {true, absl::ZeroDuration()}; }
+};
+inline constexpr float kAdultAgeYears = 18.0f;
+
+// A track's stored sightings (Store::GetTrack).
+struct TrackRecord {
+  int64_t track_id = 0;
+  std::string classroom;
+  int64_t sightings = 0;
+  int64_t first_sighting = 0;
+  // The person most of its sightings have (nullopt: unknown).
+  std::optional<int64_t> majority;
 };
 
 struct UnknownFaceRecord {

@@ -178,6 +178,13 @@ UPDATE sightings SET feature = NULL WHERE person_id IS NULL AND feature IS NOT N
     R"sql(
 ALTER TABLE sightings ADD COLUMN age_years REAL;
 )sql",
+    // v8: the face's track (FaceAnalysis.track_id; NULL when untracked and
+    // for rows written before), so a track's sightings are relabelled
+    // together and analytics count an unknown face's track once per moment.
+    R"sql(
+ALTER TABLE sightings ADD COLUMN track_id INTEGER;
+CREATE INDEX sightings_by_track ON sightings(track_id) WHERE track_id IS NOT NULL;
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
@@ -211,12 +218,13 @@ const std::map<std::string, const char*>& Statements() {
       {"insert_sighting",
        "INSERT INTO sightings (person_id, classroom, robot, camera, capture_time, activity_id, "
        "box_x, box_y, box_w, box_h, identity_confidence, anger, disgust, fear, joy, sadness, "
-       "surprise, neutral, pipeline, feature, thumbnail, age_years) VALUES (?1, ?2, ?3, ?4, ?5, "
-       "?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, ?20, ?21, ?22)"},
+       "surprise, neutral, pipeline, feature, thumbnail, age_years, track_id) VALUES (?1, ?2, ?3, "
+       "?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, ?20, ?21, ?22, "
+       "?23)"},
       {"get_sighting",
        "SELECT person_id, classroom, robot, camera, capture_time, activity_id, box_x, box_y, "
        "box_w, box_h, identity_confidence, anger, disgust, fear, joy, sadness, surprise, "
-       "neutral, pipeline, feature, thumbnail, age_years FROM sightings WHERE id = ?1"},
+       "neutral, pipeline, feature, thumbnail, age_years, track_id FROM sightings WHERE id = ?1"},
       {"count_sightings", "SELECT COUNT(*) FROM sightings"},
       {"relabel", "UPDATE sightings SET person_id = ?2 WHERE id = ?1"},
       {"insert_unknown_face",

@@ -76,6 +76,9 @@ class SqliteStore final : public Store {
   absl::StatusOr<int64_t> CountSightings() override;
   absl::StatusOr<RelabelOutcome> Relabel(int64_t sighting_id, std::optional<int64_t> person_id,
                                          const RelabelOptions& options) override;
+  absl::StatusOr<TrackRecord> GetTrack(int64_t track_id) override;
+  absl::StatusOr<int64_t> RelabelTrack(int64_t track_id, std::optional<int64_t> person_id,
+                                       const AuditEntry* audit) override;
 
   void SetUnknownFaceRetention(absl::Duration retention) override ABSL_LOCKS_EXCLUDED(mu_);
   absl::StatusOr<int64_t> PurgeUnknownFaces(absl::Time before) override;
@@ -104,11 +107,16 @@ class SqliteStore final : public Store {
       const std::string& classroom, const analytics::TimeRange& range,
       PresenceSource source) override;
   absl::StatusOr<std::vector<PresenceRow>> PresenceAggregate(const std::string& classroom) override;
+  using Store::ChannelSamples;
+  using Store::ExpressionCounts;
   absl::StatusOr<std::vector<ActivityExpressionCounts>> ExpressionCounts(
-      const std::string& classroom, const analytics::TimeRange& range, double threshold) override;
-  absl::StatusOr<std::vector<ChannelSample>> ChannelSamples(
-      const std::string& classroom, const std::string& activity_id, analytics::Channel channel,
-      const analytics::TimeRange& range) override;
+      const std::string& classroom, const analytics::TimeRange& range, double threshold,
+      const SightingFilter& filter) override;
+  absl::StatusOr<std::vector<ChannelSample>> ChannelSamples(const std::string& classroom,
+                                                            const std::string& activity_id,
+                                                            analytics::Channel channel,
+                                                            const analytics::TimeRange& range,
+                                                            const SightingFilter& filter) override;
 
   absl::StatusOr<PurgeCounts> PurgeExpired(const RetentionCutoffs& cutoffs,
                                            const AuditEntry* audit) override;
@@ -127,6 +135,7 @@ class SqliteStore final : public Store {
   absl::Status Error(absl::string_view what) const;
   sqlite3_stmt* Prepared(const char* name) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
+  absl::StatusOr<TrackRecord> GetTrackLocked(int64_t track_id) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::StatusOr<PersonRecord> GetPersonLocked(int64_t person_id)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::Status InsertFeaturesLocked(int64_t person_id, const std::string& pipeline,

@@ -2,6 +2,8 @@
 // expression counts, timelines). docs/analytics.md has the definitions.
 #include <sqlite3.h>
 
+#include <algorithm>
+
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "server/store/sqlite_rows.h"
@@ -253,19 +255,52 @@ absl::StatusOr<std::vector<PresenceRow>> SqliteStore::PresenceAggregate(
   return out;
 }
 
+namespace {
+
+// The rows a SightingFilter keeps and the key a presence groups by
+// (records.h), over `sightings s LEFT JOIN people p ON p.id = s.person_id`.
+// ?5: include adults (0/1); ?6: the presence bin in microseconds (0: every
+// sighting is its own presence).
+constexpr char kFilterWhere[] =
+    "(?5 OR CASE WHEN s.person_id IS NOT NULL THEN p.role NOT IN ('adult', 'teacher') "
+    "ELSE s.age_years IS NULL OR s.age_years < ?7 END)";
+constexpr char kPresenceKey[] =
+    "s.person_id, CASE WHEN s.person_id IS NULL THEN s.track_id END, "
+    "CASE WHEN ?6 = 0 OR (s.person_id IS NULL AND s.track_id IS NULL) THEN s.id END, "
+    "s.capture_time / MAX(?6, 1)";
+
+void BindFilter(sqlite::Stmt& q, const SightingFilter& f) {
+  q.Int(5, f.include_adults ? 1 : 0);
+  q.Int(6, std::max<int64_t>(0, absl::ToInt64Microseconds(f.presence_bin)));
+  q.Real(7, kAdultAgeYears);
+}
+
+}  // namespace
+
 absl::StatusOr<std::vector<ActivityExpressionCounts>> SqliteStore::ExpressionCounts(
-    const std::string& classroom, const analytics::TimeRange& range, double threshold) {
+    const std::string& classroom, const analytics::TimeRange& range, double threshold,
+    const SightingFilter& filter) {
   absl::MutexLock lock(&mu_);
-  Stmt q(db_,
-         "SELECT activity_id, COUNT(*), SUM(anger > ?4), SUM(disgust > ?4), SUM(fear > ?4), "
-         "SUM(joy > ?4), SUM(sadness > ?4), SUM(surprise > ?4), SUM(neutral > ?4) "
-         "FROM sightings WHERE classroom = ?1 AND activity_id != '' AND capture_time >= ?2 "
-         "AND capture_time < ?3 GROUP BY activity_id");
+  std::string inner = "SELECT s.activity_id AS activity_id";
+  for (analytics::Channel c : analytics::kAllChannels) {
+    absl::StrAppend(&inner, ", AVG(s.", analytics::ChannelName(c), ") AS ",
+                    analytics::ChannelName(c));
+  }
+  absl::StrAppend(&inner,
+                  " FROM sightings s LEFT JOIN people p ON p.id = s.person_id WHERE s.classroom = "
+                  "?1 AND s.activity_id != '' AND s.capture_time >= ?2 AND s.capture_time < ?3 "
+                  "AND ",
+                  kFilterWhere, " GROUP BY s.activity_id, ", kPresenceKey);
+  Stmt q(db_, absl::StrCat("SELECT activity_id, COUNT(*), SUM(anger > ?4), SUM(disgust > ?4), "
+                           "SUM(fear > ?4), SUM(joy > ?4), SUM(sadness > ?4), SUM(surprise > ?4), "
+                           "SUM(neutral > ?4) FROM (",
+                           inner, ") GROUP BY activity_id"));
   if (!q.ok()) return q.Error("counting sightings per activity");
   q.Text(1, classroom);
   q.Int(2, StoreMicros(range.from));
   q.Int(3, StoreMicros(range.to));
   q.Real(4, threshold);
+  BindFilter(q, filter);
   std::vector<ActivityExpressionCounts> out;
   int rc;
   while ((rc = q.Step()) == SQLITE_ROW) {
@@ -283,17 +318,21 @@ absl::StatusOr<std::vector<ActivityExpressionCounts>> SqliteStore::ExpressionCou
 
 absl::StatusOr<std::vector<ChannelSample>> SqliteStore::ChannelSamples(
     const std::string& classroom, const std::string& activity_id, analytics::Channel channel,
-    const analytics::TimeRange& range) {
+    const analytics::TimeRange& range, const SightingFilter& filter) {
   absl::MutexLock lock(&mu_);
   // The channel name is one of seven fixed column names, never user text.
-  Stmt q(db_, absl::StrCat("SELECT capture_time, ", analytics::ChannelName(channel),
-                           " FROM sightings WHERE classroom = ?1 AND activity_id = ?2 AND "
-                           "capture_time >= ?3 AND capture_time < ?4 ORDER BY capture_time"));
+  Stmt q(db_,
+         absl::StrCat("SELECT MIN(s.capture_time) AS t, AVG(s.", analytics::ChannelName(channel),
+                      ") FROM sightings s LEFT JOIN people p ON p.id = s.person_id WHERE "
+                      "s.classroom = ?1 AND s.activity_id = ?2 AND s.capture_time >= ?3 AND "
+                      "s.capture_time < ?4 AND ",
+                      kFilterWhere, " GROUP BY ", kPresenceKey, " ORDER BY t, MIN(s.id)"));
   if (!q.ok()) return q.Error("reading the timeline");
   q.Text(1, classroom);
   q.Text(2, activity_id);
   q.Int(3, StoreMicros(range.from));
   q.Int(4, StoreMicros(range.to));
+  BindFilter(q, filter);
   std::vector<ChannelSample> out;
   int rc;
   while ((rc = q.Step()) == SQLITE_ROW) {

@@ -52,6 +52,7 @@ absl::StatusOr<std::vector<int64_t>> SqliteStore::InsertSightingsLocked(
     q.Floats(20, r.person_id ? r.feature : std::vector<float>{});
     q.Blob(21, r.thumbnail);
     if (!r.person_id && r.age_years) q.Real(22, *r.age_years);
+    if (r.track_id) q.Int(23, *r.track_id);
     const int rc = q.Step();
     if (rc == SQLITE_CONSTRAINT && r.person_id) {
       // The only constraint a sighting can break: its person was deleted
@@ -133,7 +134,68 @@ absl::StatusOr<SightingRecord> SqliteStore::GetSighting(int64_t sighting_id) {
   if (rc != SQLITE_ROW) return Error("reading a sighting");
   SightingRecord r = sqlite::ReadSighting(q, 0);
   if (!q.ColNull(21)) r.age_years = static_cast<float>(q.ColReal(21));
+  if (!q.ColNull(22)) r.track_id = q.ColInt(22);
   return r;
+}
+
+absl::StatusOr<TrackRecord> SqliteStore::GetTrack(int64_t track_id) {
+  absl::MutexLock lock(&mu_);
+  return GetTrackLocked(track_id);
+}
+
+absl::StatusOr<TrackRecord> SqliteStore::GetTrackLocked(int64_t track_id) {
+  TrackRecord out;
+  out.track_id = track_id;
+  {
+    Stmt q(db_, "SELECT classroom, COUNT(*), MIN(id) FROM sightings WHERE track_id = ?1");
+    if (!q.ok()) return q.Error("reading a track");
+    q.Int(1, track_id);
+    if (q.Step() != SQLITE_ROW) return Error("reading a track");
+    if (q.ColInt(1) == 0) return TrackNotFoundError(track_id);
+    out.classroom = q.ColText(0);
+    out.sightings = q.ColInt(1);
+    out.first_sighting = q.ColInt(2);
+  }
+  Stmt q(db_,
+         "SELECT person_id FROM sightings WHERE track_id = ?1 GROUP BY person_id "
+         "ORDER BY COUNT(*) DESC, MIN(id) LIMIT 1");
+  if (!q.ok()) return q.Error("reading a track");
+  q.Int(1, track_id);
+  if (q.Step() != SQLITE_ROW) return Error("reading a track");
+  if (!q.ColNull(0)) out.majority = q.ColInt(0);
+  return out;
+}
+
+absl::StatusOr<int64_t> SqliteStore::RelabelTrack(int64_t track_id,
+                                                  std::optional<int64_t> person_id,
+                                                  const AuditEntry* audit) {
+  absl::MutexLock lock(&mu_);
+  Txn txn(db_);
+  if (!txn.begun()) return Error("beginning a transaction");
+  auto track = GetTrackLocked(track_id);
+  if (!track.ok()) return track.status();
+  if (person_id) {
+    auto person = GetPersonLocked(*person_id);
+    if (!person.ok()) return person.status();
+    if (person->classroom != track->classroom) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "person %s is enrolled in classroom \"%s\" but track %s is from classroom \"%s\"",
+          PersonIdString(*person_id), person->classroom, TrackIdString(track_id),
+          track->classroom));
+    }
+  }
+  // Marked unknown, a sighting keeps no descriptor (as Relabel).
+  Stmt q(db_,
+         "UPDATE sightings SET person_id = ?2, feature = CASE WHEN ?2 IS NULL THEN NULL ELSE "
+         "feature END WHERE track_id = ?1 AND person_id IS NOT ?2");
+  if (!q.ok()) return q.Error("relabelling a track");
+  q.Int(1, track_id);
+  if (person_id) q.Int(2, *person_id);
+  if (q.Step() != SQLITE_DONE) return Error("relabelling a track");
+  const int64_t changed = sqlite3_changes(db_);
+  if (absl::Status s = InsertAuditLocked(audit); !s.ok()) return s;
+  if (absl::Status s = txn.Commit("a track relabel"); !s.ok()) return s;
+  return changed;
 }
 
 absl::StatusOr<int64_t> SqliteStore::CountSightings() {

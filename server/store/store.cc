@@ -41,6 +41,16 @@ absl::StatusOr<int64_t> ParseSightingId(std::string_view s, std::string_view fie
 absl::StatusOr<int64_t> ParseActivityId(std::string_view s, std::string_view field) {
   return ParseId(s, "a_", field, "an activity");
 }
+std::string TrackIdString(int64_t id) { return absl::StrCat("t_", id); }
+absl::StatusOr<int64_t> ParseTrackId(std::string_view s, std::string_view field) {
+  auto id = ParseId(s, "t_", field, "a track");
+  if (id.ok() && *id >= (int64_t{1} << 62)) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "%s \"%s\" is not a track id (t_<number below 2^62>)", field,
+        absl::CHexEscape(absl::string_view(s.data(), std::min<size_t>(s.size(), 64)))));
+  }
+  return id;
+}
 
 absl::Status UnknownClassroomError(std::string_view classroom) {
   return absl::NotFoundError(absl::StrCat(
@@ -52,6 +62,13 @@ absl::Status SightingNotFoundError(int64_t sighting_id) {
   return absl::NotFoundError(
       absl::StrFormat("sighting %s does not exist (or was deleted with its person)",
                       SightingIdString(sighting_id)));
+}
+
+absl::Status TrackNotFoundError(int64_t track_id) {
+  return absl::NotFoundError(absl::StrFormat(
+      "track %s has no stored sighting (unknown track, or its sightings were deleted or "
+      "purged)",
+      TrackIdString(track_id)));
 }
 
 absl::Status PersonDeletedMeanwhileError(int64_t person_id) {

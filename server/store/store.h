@@ -158,6 +158,15 @@ class Store {
   absl::StatusOr<RelabelOutcome> Relabel(int64_t sighting_id, std::optional<int64_t> person_id) {
     return Relabel(sighting_id, person_id, RelabelOptions{});
   }
+  // The stored sightings of a track: NOT_FOUND when none has it.
+  virtual absl::StatusOr<TrackRecord> GetTrack(int64_t track_id) = 0;
+  // One transaction: every sighting of the track whose person differs gets
+  // `person_id` (nullopt: unknown; those lose their stored descriptor). The
+  // person must be in the track's classroom (INVALID_ARGUMENT); NOT_FOUND
+  // when no sighting has the track. `audit` (when not null) in the same
+  // transaction. Returns how many sightings changed.
+  virtual absl::StatusOr<int64_t> RelabelTrack(int64_t track_id, std::optional<int64_t> person_id,
+                                               const AuditEntry* audit) = 0;
 
   // ---- unknown faces (docs/faces.md "Naming unknown faces") ----
   // Rows older than `retention` are purged by the sighting writer (at most
@@ -223,13 +232,28 @@ class Store {
   virtual absl::StatusOr<std::vector<PresenceRow>> PresenceAggregate(
       const std::string& classroom) = 0;
   // Per activity (non-empty id) with sightings in `range`: faces, and faces
-  // with each channel > threshold.
+  // with each channel > threshold, counted as `filter` says (records.h:
+  // presences or sightings, adults or not).
   virtual absl::StatusOr<std::vector<ActivityExpressionCounts>> ExpressionCounts(
-      const std::string& classroom, const analytics::TimeRange& range, double threshold) = 0;
-  // One channel of the activity's sightings captured in `range`, by time.
+      const std::string& classroom, const analytics::TimeRange& range, double threshold,
+      const SightingFilter& filter) = 0;
+  // Every sighting, adults too.
+  absl::StatusOr<std::vector<ActivityExpressionCounts>> ExpressionCounts(
+      const std::string& classroom, const analytics::TimeRange& range, double threshold) {
+    return ExpressionCounts(classroom, range, threshold, SightingFilter::AllSightings());
+  }
+  // One channel of the activity's sightings captured in `range`, by time
+  // (presences: one sample per presence at its first capture time, with its
+  // mean value).
   virtual absl::StatusOr<std::vector<ChannelSample>> ChannelSamples(
       const std::string& classroom, const std::string& activity_id, analytics::Channel channel,
-      const analytics::TimeRange& range) = 0;
+      const analytics::TimeRange& range, const SightingFilter& filter) = 0;
+  absl::StatusOr<std::vector<ChannelSample>> ChannelSamples(const std::string& classroom,
+                                                            const std::string& activity_id,
+                                                            analytics::Channel channel,
+                                                            const analytics::TimeRange& range) {
+    return ChannelSamples(classroom, activity_id, channel, range, SightingFilter::AllSightings());
+  }
 
   // ---- data lifecycle (docs/data-lifecycle.md) ----
   // One transaction: the retention purge of `cutoffs` (records.h), with

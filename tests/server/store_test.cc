@@ -590,12 +590,13 @@ TEST(SqliteStoreMigrationTest, VersionThreeBackfillsThePresenceOfExistingSightin
     ann = p->id;
   }
   // Make the file a version-2 store holding sightings the triggers never saw
-  // (and without v4's unknown_faces, v5, v6 and v7, which the reopen adds again).
+  // (and without v4's unknown_faces, v5, v6, v7 and v8, which the reopen adds again).
   ASSERT_TRUE(testing::ExecRawSql(
                   *options,
                   "DROP TRIGGER unknown_faces_named; DROP TABLE unknown_faces; "
                   "DROP TABLE enrolment_versions; DROP TABLE audit_log; "
                   "ALTER TABLE sightings DROP COLUMN age_years; "
+                  "DROP INDEX sightings_by_track; ALTER TABLE sightings DROP COLUMN track_id; "
                   "DROP TRIGGER sighting_presence_insert; DROP TRIGGER sighting_presence_delete; "
                   "DROP TRIGGER sighting_presence_update; DROP TABLE sighting_presence; "
                   "DELETE FROM schema_migrations WHERE version >= 3;")
@@ -616,7 +617,7 @@ TEST(SqliteStoreMigrationTest, VersionThreeBackfillsThePresenceOfExistingSightin
   auto store = OpenStore(*options);
   ASSERT_TRUE(store.ok()) << store.status();
   EXPECT_EQ((*store)->schema_version(), SqliteStore::latest_schema_version());
-  EXPECT_EQ(SqliteStore::latest_schema_version(), 7);
+  EXPECT_EQ(SqliteStore::latest_schema_version(), 8);
   auto rows = (*store)->PresenceAggregate("room");
   ASSERT_TRUE(rows.ok());
   ASSERT_THAT(*rows, SizeIs(1));

@@ -15,7 +15,7 @@ from google.protobuf import timestamp_pb2 as google_dot_protobuf_dot_timestamp__
 from rubi_client.v1 import perception_pb2 as rubi_dot_v1_dot_perception__pb2
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x14rubi/v1/people.proto\x12\x07rubi.v1\x1a\x1fgoogle/protobuf/timestamp.proto\x1a\x18rubi/v1/perception.proto\"F\n\x0f\x45nrollmentImage\x12\x1d\n\x05image\x18\x01 \x01(\x0b\x32\x0e.rubi.v1.Image\x12\x14\n\x0cis_face_crop\x18\x02 \x01(\x08\"\x80\x01\n\x13\x45nrollPersonRequest\x12\x14\n\x0c\x63lassroom_id\x18\x01 \x01(\t\x12\x0c\n\x04name\x18\x02 \x01(\t\x12\x1b\n\x04role\x18\x03 \x01(\x0e\x32\r.rubi.v1.Role\x12(\n\x06images\x18\x04 \x03(\x0b\x32\x18.rubi.v1.EnrollmentImage\"O\n\x10\x41\x64\x64ImagesRequest\x12\x11\n\tperson_id\x18\x01 \x01(\t\x12(\n\x06images\x18\x02 \x03(\x0b\x32\x18.rubi.v1.EnrollmentImage\"\xbc\x01\n\x06Person\x12\x11\n\tperson_id\x18\x01 \x01(\t\x12\x14\n\x0c\x63lassroom_id\x18\x02 \x01(\t\x12\x0c\n\x04name\x18\x03 \x01(\t\x12\x1b\n\x04role\x18\x04 \x01(\x0e\x32\r.rubi.v1.Role\x12\x12\n\nnum_images\x18\x05 \x01(\r\x12/\n\x0b\x65nrolled_at\x18\x06 \x01(\x0b\x32\x1a.google.protobuf.Timestamp\x12\x19\n\x11\x65xif_orientations\x18\x07 \x03(\r\")\n\x11ListPeopleRequest\x12\x14\n\x0c\x63lassroom_id\x18\x01 \x01(\t\"5\n\x12ListPeopleResponse\x12\x1f\n\x06people\x18\x01 \x03(\x0b\x32\x0f.rubi.v1.Person\"(\n\x13\x44\x65letePersonRequest\x12\x11\n\tperson_id\x18\x01 \x01(\t\"K\n\x14\x44\x65letePersonResponse\x12\x19\n\x11sightings_deleted\x18\x01 \x01(\r\x12\x18\n\x10\x66\x65\x61tures_deleted\x18\x02 \x01(\r\"8\n\x0eRelabelRequest\x12\x13\n\x0bsighting_id\x18\x01 \x01(\t\x12\x11\n\tperson_id\x18\x02 \x01(\t\"U\n\x0fRelabelResponse\x12\x13\n\x0bsighting_id\x18\x01 \x01(\t\x12\x1a\n\x12previous_person_id\x18\x02 \x01(\t\x12\x11\n\tperson_id\x18\x03 \x01(\t\"s\n\x1aListUnknownClustersRequest\x12\x14\n\x0c\x63lassroom_id\x18\x01 \x01(\t\x12\x10\n\x08min_size\x18\x02 \x01(\r\x12\x11\n\tmax_faces\x18\x03 \x01(\r\x12\x1a\n\x12\x64istance_threshold\x18\x04 \x01(\x02\"\xbd\x01\n\x0eUnknownCluster\x12\x12\n\ncluster_id\x18\x01 \x01(\t\x12\x0c\n\x04size\x18\x02 \x01(\r\x12\x14\n\x0csighting_ids\x18\x03 \x03(\t\x12.\n\nfirst_seen\x18\x04 \x01(\x0b\x32\x1a.google.protobuf.Timestamp\x12-\n\tlast_seen\x18\x05 \x01(\x0b\x32\x1a.google.protobuf.Timestamp\x12\x14\n\x0c\x61\x63tivity_ids\x18\x06 \x03(\t\"~\n\x1bListUnknownClustersResponse\x12)\n\x08\x63lusters\x18\x01 \x03(\x0b\x32\x17.rubi.v1.UnknownCluster\x12\x18\n\x10\x66\x61\x63\x65s_considered\x18\x02 \x01(\r\x12\x1a\n\x12\x64istance_threshold\x18\x03 \x01(\x02\"6\n\tNewPerson\x12\x0c\n\x04name\x18\x01 \x01(\t\x12\x1b\n\x04role\x18\x02 \x01(\x0e\x32\r.rubi.v1.Role\"|\n\x13LabelClusterRequest\x12\x14\n\x0c\x63lassroom_id\x18\x01 \x01(\t\x12\x14\n\x0csighting_ids\x18\x02 \x03(\t\x12\x11\n\tperson_id\x18\x03 \x01(\t\x12&\n\nnew_person\x18\x04 \x01(\x0b\x32\x12.rubi.v1.NewPerson\"\xa2\x01\n\x14LabelClusterResponse\x12\x1f\n\x06person\x18\x01 \x01(\x0b\x32\x0f.rubi.v1.Person\x12\x16\n\x0eperson_created\x18\x02 \x01(\x08\x12\x1c\n\x14sightings_relabelled\x18\x03 \x01(\r\x12\x16\n\x0e\x66\x65\x61tures_added\x18\x04 \x01(\r\x12\x1b\n\x13\x64\x65scriptors_deleted\x18\x05 \x01(\r*P\n\x04Role\x12\x14\n\x10ROLE_UNSPECIFIED\x10\x00\x12\x10\n\x0cROLE_TODDLER\x10\x01\x12\x0e\n\nROLE_ADULT\x10\x02\x12\x10\n\x0cROLE_TEACHER\x10\x03\x32\x81\x04\n\x06People\x12=\n\x0c\x45nrollPerson\x12\x1c.rubi.v1.EnrollPersonRequest\x1a\x0f.rubi.v1.Person\x12\x37\n\tAddImages\x12\x19.rubi.v1.AddImagesRequest\x1a\x0f.rubi.v1.Person\x12\x45\n\nListPeople\x12\x1a.rubi.v1.ListPeopleRequest\x1a\x1b.rubi.v1.ListPeopleResponse\x12K\n\x0c\x44\x65letePerson\x12\x1c.rubi.v1.DeletePersonRequest\x1a\x1d.rubi.v1.DeletePersonResponse\x12<\n\x07Relabel\x12\x17.rubi.v1.RelabelRequest\x1a\x18.rubi.v1.RelabelResponse\x12`\n\x13ListUnknownClusters\x12#.rubi.v1.ListUnknownClustersRequest\x1a$.rubi.v1.ListUnknownClustersResponse\x12K\n\x0cLabelCluster\x12\x1c.rubi.v1.LabelClusterRequest\x1a\x1d.rubi.v1.LabelClusterResponseB\x03\xf8\x01\x01\x62\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x14rubi/v1/people.proto\x12\x07rubi.v1\x1a\x1fgoogle/protobuf/timestamp.proto\x1a\x18rubi/v1/perception.proto\"F\n\x0f\x45nrollmentImage\x12\x1d\n\x05image\x18\x01 \x01(\x0b\x32\x0e.rubi.v1.Image\x12\x14\n\x0cis_face_crop\x18\x02 \x01(\x08\"\x80\x01\n\x13\x45nrollPersonRequest\x12\x14\n\x0c\x63lassroom_id\x18\x01 \x01(\t\x12\x0c\n\x04name\x18\x02 \x01(\t\x12\x1b\n\x04role\x18\x03 \x01(\x0e\x32\r.rubi.v1.Role\x12(\n\x06images\x18\x04 \x03(\x0b\x32\x18.rubi.v1.EnrollmentImage\"O\n\x10\x41\x64\x64ImagesRequest\x12\x11\n\tperson_id\x18\x01 \x01(\t\x12(\n\x06images\x18\x02 \x03(\x0b\x32\x18.rubi.v1.EnrollmentImage\"\xbc\x01\n\x06Person\x12\x11\n\tperson_id\x18\x01 \x01(\t\x12\x14\n\x0c\x63lassroom_id\x18\x02 \x01(\t\x12\x0c\n\x04name\x18\x03 \x01(\t\x12\x1b\n\x04role\x18\x04 \x01(\x0e\x32\r.rubi.v1.Role\x12\x12\n\nnum_images\x18\x05 \x01(\r\x12/\n\x0b\x65nrolled_at\x18\x06 \x01(\x0b\x32\x1a.google.protobuf.Timestamp\x12\x19\n\x11\x65xif_orientations\x18\x07 \x03(\r\")\n\x11ListPeopleRequest\x12\x14\n\x0c\x63lassroom_id\x18\x01 \x01(\t\"5\n\x12ListPeopleResponse\x12\x1f\n\x06people\x18\x01 \x03(\x0b\x32\x0f.rubi.v1.Person\"(\n\x13\x44\x65letePersonRequest\x12\x11\n\tperson_id\x18\x01 \x01(\t\"K\n\x14\x44\x65letePersonResponse\x12\x19\n\x11sightings_deleted\x18\x01 \x01(\r\x12\x18\n\x10\x66\x65\x61tures_deleted\x18\x02 \x01(\r\"J\n\x0eRelabelRequest\x12\x13\n\x0bsighting_id\x18\x01 \x01(\t\x12\x11\n\tperson_id\x18\x02 \x01(\t\x12\x10\n\x08track_id\x18\x03 \x01(\t\"\x85\x01\n\x0fRelabelResponse\x12\x13\n\x0bsighting_id\x18\x01 \x01(\t\x12\x1a\n\x12previous_person_id\x18\x02 \x01(\t\x12\x11\n\tperson_id\x18\x03 \x01(\t\x12\x10\n\x08track_id\x18\x04 \x01(\t\x12\x1c\n\x14sightings_relabelled\x18\x05 \x01(\r\"s\n\x1aListUnknownClustersRequest\x12\x14\n\x0c\x63lassroom_id\x18\x01 \x01(\t\x12\x10\n\x08min_size\x18\x02 \x01(\r\x12\x11\n\tmax_faces\x18\x03 \x01(\r\x12\x1a\n\x12\x64istance_threshold\x18\x04 \x01(\x02\"\xbd\x01\n\x0eUnknownCluster\x12\x12\n\ncluster_id\x18\x01 \x01(\t\x12\x0c\n\x04size\x18\x02 \x01(\r\x12\x14\n\x0csighting_ids\x18\x03 \x03(\t\x12.\n\nfirst_seen\x18\x04 \x01(\x0b\x32\x1a.google.protobuf.Timestamp\x12-\n\tlast_seen\x18\x05 \x01(\x0b\x32\x1a.google.protobuf.Timestamp\x12\x14\n\x0c\x61\x63tivity_ids\x18\x06 \x03(\t\"~\n\x1bListUnknownClustersResponse\x12)\n\x08\x63lusters\x18\x01 \x03(\x0b\x32\x17.rubi.v1.UnknownCluster\x12\x18\n\x10\x66\x61\x63\x65s_considered\x18\x02 \x01(\r\x12\x1a\n\x12\x64istance_threshold\x18\x03 \x01(\x02\"6\n\tNewPerson\x12\x0c\n\x04name\x18\x01 \x01(\t\x12\x1b\n\x04role\x18\x02 \x01(\x0e\x32\r.rubi.v1.Role\"|\n\x13LabelClusterRequest\x12\x14\n\x0c\x63lassroom_id\x18\x01 \x01(\t\x12\x14\n\x0csighting_ids\x18\x02 \x03(\t\x12\x11\n\tperson_id\x18\x03 \x01(\t\x12&\n\nnew_person\x18\x04 \x01(\x0b\x32\x12.rubi.v1.NewPerson\"\xa2\x01\n\x14LabelClusterResponse\x12\x1f\n\x06person\x18\x01 \x01(\x0b\x32\x0f.rubi.v1.Person\x12\x16\n\x0eperson_created\x18\x02 \x01(\x08\x12\x1c\n\x14sightings_relabelled\x18\x03 \x01(\r\x12\x16\n\x0e\x66\x65\x61tures_added\x18\x04 \x01(\r\x12\x1b\n\x13\x64\x65scriptors_deleted\x18\x05 \x01(\r*P\n\x04Role\x12\x14\n\x10ROLE_UNSPECIFIED\x10\x00\x12\x10\n\x0cROLE_TODDLER\x10\x01\x12\x0e\n\nROLE_ADULT\x10\x02\x12\x10\n\x0cROLE_TEACHER\x10\x03\x32\x81\x04\n\x06People\x12=\n\x0c\x45nrollPerson\x12\x1c.rubi.v1.EnrollPersonRequest\x1a\x0f.rubi.v1.Person\x12\x37\n\tAddImages\x12\x19.rubi.v1.AddImagesRequest\x1a\x0f.rubi.v1.Person\x12\x45\n\nListPeople\x12\x1a.rubi.v1.ListPeopleRequest\x1a\x1b.rubi.v1.ListPeopleResponse\x12K\n\x0c\x44\x65letePerson\x12\x1c.rubi.v1.DeletePersonRequest\x1a\x1d.rubi.v1.DeletePersonResponse\x12<\n\x07Relabel\x12\x17.rubi.v1.RelabelRequest\x1a\x18.rubi.v1.RelabelResponse\x12`\n\x13ListUnknownClusters\x12#.rubi.v1.ListUnknownClustersRequest\x1a$.rubi.v1.ListUnknownClustersResponse\x12K\n\x0cLabelCluster\x12\x1c.rubi.v1.LabelClusterRequest\x1a\x1d.rubi.v1.LabelClusterResponseB\x03\xf8\x01\x01\x62\x06proto3')
 
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, globals())
 _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'rubi.v1.people_pb2', globals())
@@ -23,8 +23,8 @@ if _descriptor._USE_C_DESCRIPTORS == False:
 
   DESCRIPTOR._options = None
   DESCRIPTOR._serialized_options = b'\370\001\001'
-  _ROLE._serialized_start=1713
-  _ROLE._serialized_end=1793
+  _ROLE._serialized_start=1780
+  _ROLE._serialized_end=1860
   _ENROLLMENTIMAGE._serialized_start=92
   _ENROLLMENTIMAGE._serialized_end=162
   _ENROLLPERSONREQUEST._serialized_start=165
@@ -42,21 +42,21 @@ if _descriptor._USE_C_DESCRIPTORS == False:
   _DELETEPERSONRESPONSE._serialized_start=707
   _DELETEPERSONRESPONSE._serialized_end=782
   _RELABELREQUEST._serialized_start=784
-  _RELABELREQUEST._serialized_end=840
-  _RELABELRESPONSE._serialized_start=842
-  _RELABELRESPONSE._serialized_end=927
-  _LISTUNKNOWNCLUSTERSREQUEST._serialized_start=929
-  _LISTUNKNOWNCLUSTERSREQUEST._serialized_end=1044
-  _UNKNOWNCLUSTER._serialized_start=1047
-  _UNKNOWNCLUSTER._serialized_end=1236
-  _LISTUNKNOWNCLUSTERSRESPONSE._serialized_start=1238
-  _LISTUNKNOWNCLUSTERSRESPONSE._serialized_end=1364
-  _NEWPERSON._serialized_start=1366
-  _NEWPERSON._serialized_end=1420
-  _LABELCLUSTERREQUEST._serialized_start=1422
-  _LABELCLUSTERREQUEST._serialized_end=1546
-  _LABELCLUSTERRESPONSE._serialized_start=1549
-  _LABELCLUSTERRESPONSE._serialized_end=1711
-  _PEOPLE._serialized_start=1796
-  _PEOPLE._serialized_end=2309
+  _RELABELREQUEST._serialized_end=858
+  _RELABELRESPONSE._serialized_start=861
+  _RELABELRESPONSE._serialized_end=994
+  _LISTUNKNOWNCLUSTERSREQUEST._serialized_start=996
+  _LISTUNKNOWNCLUSTERSREQUEST._serialized_end=1111
+  _UNKNOWNCLUSTER._serialized_start=1114
+  _UNKNOWNCLUSTER._serialized_end=1303
+  _LISTUNKNOWNCLUSTERSRESPONSE._serialized_start=1305
+  _LISTUNKNOWNCLUSTERSRESPONSE._serialized_end=1431
+  _NEWPERSON._serialized_start=1433
+  _NEWPERSON._serialized_end=1487
+  _LABELCLUSTERREQUEST._serialized_start=1489
+  _LABELCLUSTERREQUEST._serialized_end=1613
+  _LABELCLUSTERRESPONSE._serialized_start=1616
+  _LABELCLUSTERRESPONSE._serialized_end=1778
+  _PEOPLE._serialized_start=1863
+  _PEOPLE._serialized_end=2376
 # @@protoc_insertion_point(module_scope)

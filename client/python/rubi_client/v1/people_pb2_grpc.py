@@ -87,8 +87,9 @@ class PeopleServicer(object):
         raise NotImplementedError('Method not implemented!')
 
     def Relabel(self, request, context):
-        """Fixes the identity of a past sighting (to an enrolled person, or back to
-        unknown). Analytics follow the relabel.
+        """Fixes the identity of a past sighting, or of every sighting of a track
+        (track_id), to an enrolled person or back to unknown. Analytics follow
+        the relabel.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
