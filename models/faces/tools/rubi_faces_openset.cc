@@ -300,6 +300,17 @@ void PlotRoc(const std::string& title,
 
 std::string Pct(double v) { return absl::StrFormat("%.1f%%", 100.0 * v); }
 
+// The 1-minute load average (/proc/loadavg), for the record of what the run shared the CPU with.
+double LoadAverage() {
+  std::FILE* f = std::fopen("/proc/loadavg", "r");
+  double v = -1;
+  if (f) {
+    if (std::fscanf(f, "%lf", &v) != 1) v = -1;
+    std::fclose(f);
+  }
+  return v;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -313,6 +324,7 @@ int main(int argc, char** argv) {
   const std::string command =
       absl::StrFormat("rubi-faces-openset --shared %s --faceapi %s --out %s", shared, faceapi, out);
   const auto t0 = std::chrono::steady_clock::now();
+  const double load_start = LoadAverage();
   std::vector<Image> orl = LoadOrl(fs::path(shared) / "data/faces/orl");
   std::vector<Image> yale = LoadYale(fs::path(shared) / "data/faces/yale/png");
   if (orl.empty() || yale.empty()) {
@@ -446,8 +458,10 @@ int main(int argc, char** argv) {
         "= a 0, square = tuned a):\n\n![ORL open-set ROC](img/faces-openset-orl-roc.png)\n"
         "![Yale open-set ROC](img/faces-openset-yale-roc.png)\n";
   md << absl::StrFormat(
-      "\nTotal time %.0f s (one thread).\n",
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+      "\nTotal time %.0f s (one thread; load average %.1f at the start, %.1f at the end, on 2 "
+      "cores).\n",
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), load_start,
+      LoadAverage());
 
   // ---- age -----------------------------------------------------------------------------
   std::ostringstream age;
@@ -478,7 +492,8 @@ int main(int argc, char** argv) {
   if (!age_ms.empty()) {
     age << absl::StrFormat(
         "\nCost per face (median over the %zu one-face test frames above, one thread, "
-        "xnnpack, the machine shared with other builds): age/gender net %.2f ms, landmark net "
+        "xnnpack, the machine shared with other builds at the load stated in the open-set "
+        "section): age/gender net %.2f ms, landmark net "
         "%.2f ms (the expression net has the landmark net's architecture and input size).\n",
         age_ms.size(), age_ms[age_ms.size() / 2], landmark_ms[landmark_ms.size() / 2]);
   }
