@@ -216,6 +216,7 @@ class Dashboard {
     server->Post("/api/compare", [this](const httplib::Request& req, httplib::Response& res) {
       std::optional<SessionView> s = RequireSession(req, res);
       if (!s || !RequireCsrf(req, res, *s)) return;
+      if (BodyTooLarge(req, res)) return;
       Send(res, api_->Compare(ToQuery(req), req.body, s->token));
     });
     Read(server, "/api/people", &DashboardApi::People);
@@ -249,6 +250,17 @@ class Dashboard {
   }
 
  private:
+  // A body without Content-Length (chunked) is only capped by httplib at
+  // kMaxPhotoBody; every endpoint but the photo uploads holds it to kMaxBody.
+  static bool BodyTooLarge(const httplib::Request& req, httplib::Response& res) {
+    if (IsPhotoUpload(req.path) || req.body.size() <= kMaxBody) return false;
+    Send(res, DashboardApi::Error(413, "PAYLOAD_TOO_LARGE",
+                                  absl::StrCat("the request body is larger than the dashboard's "
+                                               "limit of ",
+                                               kMaxBody / 1024, " KiB")));
+    return true;
+  }
+
   using ReadFn = HttpReply (DashboardApi::*)(const Query&, const std::string&) const;
   using WriteFn = HttpReply (DashboardApi::*)(const std::string&, const std::string&) const;
 
@@ -257,13 +269,7 @@ class Dashboard {
     server->Post(path, [this, fn](const httplib::Request& req, httplib::Response& res) {
       std::optional<SessionView> s = RequireSession(req, res);
       if (!s || !RequireCsrf(req, res, *s)) return;
-      if (!IsPhotoUpload(req.path) && req.body.size() > kMaxBody) {
-        Send(res, DashboardApi::Error(413, "PAYLOAD_TOO_LARGE",
-                                      absl::StrCat("the request body is larger than the "
-                                                   "dashboard's limit of ",
-                                                   kMaxBody / 1024, " KiB")));
-        return;
-      }
+      if (BodyTooLarge(req, res)) return;
       Send(res, (api_->*fn)(req.body, s->token));
     });
   }
@@ -322,6 +328,7 @@ class Dashboard {
   }
 
   void Login(const httplib::Request& req, httplib::Response& res) {
+    if (BodyTooLarge(req, res)) return;
     json doc = json::parse(req.body, nullptr, /*allow_exceptions=*/false);
     const bool by_token = doc.is_object() && doc.size() == 1 && IsString(doc, "token");
     const bool by_password = users_ != nullptr && doc.is_object() && doc.size() == 2 &&
