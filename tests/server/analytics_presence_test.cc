@@ -253,7 +253,9 @@ TEST(TrackIdTest, ParseAndFormat) {
                           "t_99999999999999999999"}) {
     auto id = ParseTrackId(bad, "track_id");
     EXPECT_EQ(id.status().code(), absl::StatusCode::kInvalidArgument) << bad;
-    if (!id.ok()) EXPECT_NE(id.status().message().find("track_id"), std::string::npos) << bad;
+    if (!id.ok()) {
+      EXPECT_NE(id.status().message().find("track_id"), std::string::npos) << bad;
+    }
   }
   EXPECT_TRUE(ParseTrackId("t_4611686018427387903", "track_id").ok());
 }
