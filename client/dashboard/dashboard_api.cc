@@ -556,10 +556,16 @@ HttpReply DashboardApi::DeletePerson(const std::string& body, const std::string&
 
 HttpReply DashboardApi::Relabel(const std::string& body, const std::string& token) const {
   json doc;
-  if (auto b = ParseBody(body, {"sighting_id", "person_id"}, &doc)) return BadRequest(*b);
-  v1::RelabelRequest req;
-  if (auto b = GetString(doc, "sighting_id", true, req.mutable_sighting_id())) {
+  if (auto b = ParseBody(body, {"sighting_id", "track_id", "person_id"}, &doc)) {
     return BadRequest(*b);
+  }
+  v1::RelabelRequest req;
+  if (auto b = GetString(doc, "sighting_id", false, req.mutable_sighting_id())) {
+    return BadRequest(*b);
+  }
+  if (auto b = GetString(doc, "track_id", false, req.mutable_track_id())) return BadRequest(*b);
+  if (req.sighting_id().empty() == req.track_id().empty()) {
+    return BadRequest({"give exactly one of 'sighting_id' (s_<n>) and 'track_id' (t_<n>)"});
   }
   if (auto b = GetString(doc, "person_id", false, req.mutable_person_id())) return BadRequest(*b);
   grpc::ClientContext ctx;

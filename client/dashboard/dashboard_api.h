@@ -86,7 +86,8 @@ class DashboardApi {
   HttpReply AddPhotos(const std::string& body, const std::string& token) const;
   // POST {"person_id"} -> DeletePerson.
   HttpReply DeletePerson(const std::string& body, const std::string& token) const;
-  // POST {"sighting_id", "person_id" (empty: unknown)} -> Relabel.
+  // POST {"sighting_id" or "track_id", "person_id" (empty: unknown)} ->
+  // Relabel (a track: every stored sighting of it).
   HttpReply Relabel(const std::string& body, const std::string& token) const;
   // GET ?classroom=&min_size= -> ListUnknownClusters.
   HttpReply Clusters(const Query& q, const std::string& token) const;

@@ -148,6 +148,16 @@ def main():
         check(refused.status == 400 and refused.json().get("photos", [{}])[0].get("ok") is False,
               f"no usable photo: HTTP 400 listing each photo ({refused})")
 
+        post = {**auth, "Content-Type": "application/json", "X-CSRF-Token": csrf}
+        both = h.request(port, "POST", "/api/people/relabel", json.dumps(
+            {"sighting_id": "s_1", "track_id": "t_1", "person_id": ""}), post)
+        check(both.status == 400 and "exactly one" in both.body,
+              f"relabel with a sighting and a track: 400 ({both})")
+        track = h.request(port, "POST", "/api/people/relabel", json.dumps(
+            {"track_id": "t_999999", "person_id": ""}), post)
+        check(track.status == 404 and track.json().get("code") == "NOT_FOUND",
+              f"relabel of a track rubid never saw reaches rubid: 404 ({track})")
+
         # 2. Unknown faces.
         clusters = browser.evaluate("document.querySelectorAll('#clusters .cluster').length")
         check(clusters >= 1, f"unknown-face clusters listed ({clusters})")

@@ -392,10 +392,14 @@ async function relabel(ev) {
   ev.preventDefault();
   $('relabel-error').textContent = ''; $('relabel-result').textContent = '';
   try {
-    const r = await post('/api/people/relabel', {sighting_id: $('relabel-sighting').value.trim(),
-                                                 person_id: $('relabel-person').value});
-    $('relabel-result').textContent = r.sighting_id + ': ' + (r.previous_person_id ? personName(r.previous_person_id) : 'unknown') +
-        ' -> ' + (r.person_id ? personName(r.person_id) : 'unknown');
+    // "s_<n>" is one sighting, "t_<n>" a whole track (every sighting of it).
+    const id = $('relabel-sighting').value.trim();
+    const body = id.startsWith('t_') ? {track_id: id} : {sighting_id: id};
+    body.person_id = $('relabel-person').value;
+    const r = await post('/api/people/relabel', body);
+    $('relabel-result').textContent = (r.track_id ? 'track ' + r.track_id : r.sighting_id) + ': ' +
+        (r.previous_person_id ? personName(r.previous_person_id) : 'unknown') + ' -> ' +
+        (r.person_id ? personName(r.person_id) : 'unknown') + ' (' + (r.sightings_relabelled || 0) + ' sighting(s) changed)';
   } catch (e) { $('relabel-error').textContent = e.message; }
 }
 
