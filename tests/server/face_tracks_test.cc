@@ -170,7 +170,7 @@ TEST_F(FaceTracksTest, CameraSwitchMidStreamKeepsEachCamerasTracks) {
 }
 
 TEST_F(FaceTracksTest, FrameOutOfTimeOrderIsAnalysedUntracked) {
-  const std::string person = Enrol(3, "tracks-room");
+  Enrol(3, "tracks-room");
   std::vector<v1::Frame> frames;
   for (int i = 0; i < 3; ++i) {
     frames.push_back(At(Canvas({{3, 4 + i, cv::Point(150 + 10 * i, 100)}}), 1.0 + 0.2 * i, "cam-a",
@@ -183,8 +183,15 @@ TEST_F(FaceTracksTest, FrameOutOfTimeOrderIsAnalysedUntracked) {
   for (const auto& a : got) ASSERT_EQ(a.faces_size(), 1);
   EXPECT_TRUE(got[3].faces(0).track_id().empty());
   EXPECT_FALSE(got[3].faces(0).track_confident());
-  EXPECT_FALSE(got[3].faces(0).sighting_id().empty());        // stored all the same
-  EXPECT_EQ(got[3].faces(0).identity().person_id(), person);  // its own frame's identity
+  EXPECT_FALSE(got[3].faces(0).sighting_id().empty());  // stored all the same
+  // Its own frame's identity, not the track's: what the frame alone gets.
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+  v1::FrameAnalysis alone;
+  ASSERT_TRUE(perception_->AnalyzeFrame(&ctx, frames[3], &alone).ok());
+  ASSERT_EQ(alone.faces_size(), 1);
+  EXPECT_EQ(got[3].faces(0).identity().person_id(), alone.faces(0).identity().person_id());
+  EXPECT_EQ(got[3].faces(0).identity().known(), alone.faces(0).identity().known());
   EXPECT_EQ(got[4].faces(0).track_id(), got[0].faces(0).track_id());
 }
 

@@ -758,8 +758,11 @@ TEST_F(AdminServiceTest, TheScheduledPurgeRunsAsRetention) {
   ASSERT_EQ(audit->size(), 1u);
   EXPECT_EQ((*audit)[0].actor, "retention");
   EXPECT_THAT((*audit)[0].details, HasSubstr("sightings=1"));
-  EXPECT_THAT(server_->metrics().Scrape(),
-              HasSubstr("rubi_purged_rows_total{what=\"sightings\"} 1"));
+  // The counter moves right after the purge's transaction commits.
+  const std::string purged = "rubi_purged_rows_total{what=\"sightings\"} 1";
+  while (server_->metrics().Scrape().find(purged) == std::string::npos && absl::Now() < deadline)
+    absl::SleepFor(absl::Milliseconds(20));
+  EXPECT_THAT(server_->metrics().Scrape(), HasSubstr(purged));
 }
 
 TEST_F(AdminServiceTest, RubictlAdminSubcommands) {
