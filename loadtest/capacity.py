@@ -6,6 +6,8 @@ simulated 20-object AOR model from rubi-sim, metrics on loopback) and runs, in
 order, each part a series of rubi-loadgen runs against it:
 
   frames    camera streams at --fps frames/s each (StreamFrames, DROP_OLDEST),
+            each a classroom scene of --faces-per-frame children (default 3)
+            drifting smoothly, so rubid's face tracks follow them;
             1, 2, 3, ... streams until a run misses the goal: frame p99 <
             --frame-p99-ms with no frame dropped or failed; then the robots
             that fit (streams / --cameras) are run as robots with --cameras
@@ -179,7 +181,7 @@ def summarize(k):
 def frames_extra(args, robots, rpc="stream", cameras=None):
     cameras = args.cameras if cameras is None else cameras
     return ["--robots", str(robots), "--cameras", str(cameras), "--fps", str(args.fps),
-            "--frames-rpc", rpc, "--episodes", "0"]
+            "--faces-per-frame", str(args.faces_per_frame), "--frames-rpc", rpc, "--episodes", "0"]
 
 
 def episodes_extra(args, n):
@@ -209,6 +211,8 @@ def main():
     ap.add_argument("--out", required=True)
     ap.add_argument("--cameras", type=int, default=3)
     ap.add_argument("--fps", type=float, default=5)
+    ap.add_argument("--faces-per-frame", type=int, default=3,
+                    help="children in view: rubi-loadgen's classroom scenes (1: single images)")
     ap.add_argument("--frame-p99-ms", type=float, default=250)
     ap.add_argument("--episode-rate", type=float, default=2)
     ap.add_argument("--observe-p99-ms", type=float, default=20)
@@ -229,6 +233,7 @@ def main():
     results = {"started": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
                "loadavg_before": loadavg(), "cores": os.cpu_count(),
                "goal": {"cameras": args.cameras, "fps": args.fps,
+                        "faces_per_frame": args.faces_per_frame,
                         "frame_p99_ms": args.frame_p99_ms, "episode_rate": args.episode_rate,
                         "observe_p99_ms": args.observe_p99_ms},
                "step": args.step_seconds}
@@ -357,6 +362,7 @@ def write_summary(args, res):
     lines = [f"Run {res['started']}, {res['cores']} cores, load average before {res['loadavg_before']}"
              f", after {res['loadavg_after']}; {res['step']} per step.", "",
              f"**Frames**: at most **{res['max_streams']}** camera streams at {args.fps:g} frames/s "
+             f"with {args.faces_per_frame} face(s) in view "
              f"(frame p99 < {args.frame_p99_ms:g} ms, nothing dropped or failed), so "
              f"**{res['capacity_robots']}** robots with {args.cameras} cameras each", "",
              "| camera streams | frames/s | sent | ok | dropped | errors | p50 ms | p99 ms | max ms | goal |",

@@ -144,6 +144,10 @@ absl::Status ValidateOptions(const Options& o) {
     return absl::InvalidArgumentError(
         absl::StrCat("--cameras ", r.cameras, " is out of range 1..16"));
   }
+  if (r.faces_per_frame < 1 || r.faces_per_frame > 4) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--faces-per-frame ", r.faces_per_frame, " is out of range 1..4"));
+  }
   if (r.count > 0 && (r.fps <= 0 || r.fps > 120)) {
     return absl::InvalidArgumentError(absl::StrCat("--fps ", r.fps, " is out of range (0, 120]"));
   }
@@ -231,12 +235,15 @@ absl::Status ApplyScenarioYaml(const std::string& yaml_text, Options* o) {
         absl::StrCat("scenario key arrivals: '", arrivals, "' must be fixed or poisson"));
   }
   if (const YAML::Node n = root["robots"]) {
-    if (s = CheckKeys(n, "robots.", {"count", "cameras", "fps", "rpc", "drop_policy"}); !s.ok())
+    if (s = CheckKeys(n, "robots.",
+                      {"count", "cameras", "fps", "rpc", "drop_policy", "faces_per_frame"});
+        !s.ok())
       return s;
     all({Get(n, "robots.", "count", &o->robots.count),
          Get(n, "robots.", "cameras", &o->robots.cameras), Get(n, "robots.", "fps", &o->robots.fps),
          Get(n, "robots.", "rpc", &o->robots.rpc),
-         Get(n, "robots.", "drop_policy", &o->robots.drop_policy)});
+         Get(n, "robots.", "drop_policy", &o->robots.drop_policy),
+         Get(n, "robots.", "faces_per_frame", &o->robots.faces_per_frame)});
   }
   if (const YAML::Node n = root["episodes"]) {
     if (s = CheckKeys(

@@ -55,6 +55,7 @@ struct RobotTraffic {
   double fps = 5;                           // per camera
   std::string rpc = "stream";               // stream (StreamFrames) | unary (AnalyzeFrame)
   std::string drop_policy = "drop_oldest";  // drop_oldest | wait (stream only)
+  int faces_per_frame = 1;                  // > 1: classroom scenes (ComposeScenes), 2..4
 };
 
 struct EpisodeTraffic {
@@ -96,6 +97,9 @@ struct Options {
   std::string metrics_target;       // rubid's /metrics HOST:PORT; empty: not scraped
   std::vector<std::string> frames;  // encoded images; needed when robots.count > 0
   std::string frames_source;
+  // > 0: `frames` holds scenes of this many consecutive frames (ComposeScenes); camera c sends
+  // scene c % scenes, frame after frame. 0: camera c sends frames c, c + 1, ...
+  int scene_frames = 0;
 };
 
 // "30s", "500ms", "2m", "1m30s" (absl::ParseDuration) or plain seconds ("30").

@@ -159,7 +159,13 @@ void Engine::Teardown(Report* report) {
 
 v1::Frame Engine::MakeFrame(int camera, uint64_t sequence, size_t image) const {
   v1::Frame f;
-  f.mutable_image()->set_encoded(o_.frames[image % o_.frames.size()]);
+  size_t index = image % o_.frames.size();
+  if (o_.scene_frames > 0) {
+    const size_t len = static_cast<size_t>(o_.scene_frames);
+    const size_t scenes = std::max<size_t>(1, o_.frames.size() / len);
+    index = (static_cast<size_t>(camera) % scenes) * len + image % len;
+  }
+  f.mutable_image()->set_encoded(o_.frames[index]);
   f.set_camera_id(absl::StrCat("cam", camera % o_.robots.cameras));
   f.set_robot_id(absl::StrCat("loadgen-robot-", camera / o_.robots.cameras));
   f.set_classroom_id(o_.classroom);

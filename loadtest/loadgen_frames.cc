@@ -100,4 +100,64 @@ FrameSet SyntheticFrames(int count, uint64_t seed) {
   return set;
 }
 
+absl::StatusOr<FrameSet> ComposeScenes(const FrameSet& singles, int faces, int steps,
+                                       int max_scenes) {
+  if (faces < 2 || faces > 4 || steps < 2 || max_scenes < 1) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "scenes of %d faces over %d steps (want 2..4 faces, >= 2 steps)", faces, steps));
+  }
+  std::vector<cv::Mat> images;
+  for (const std::string& bytes : singles.encoded) {
+    const std::vector<uchar> buf(bytes.begin(), bytes.end());
+    cv::Mat img = cv::imdecode(buf, cv::IMREAD_COLOR);
+    if (!img.empty()) images.push_back(std::move(img));
+  }
+  if (static_cast<int>(images.size()) < faces) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "--faces-per-frame %d needs at least %d readable images, the frame set has %d", faces,
+        faces, images.size()));
+  }
+  // Cell origins on the 640x480 canvas: two side by side, three as two over one, four 2x2.
+  static const std::vector<std::vector<cv::Point>> kCells = {
+      {{0, 120}, {320, 120}},
+      {{0, 0}, {320, 0}, {160, 240}},
+      {{0, 0}, {320, 0}, {0, 240}, {320, 240}}};
+  const std::vector<cv::Point>& cells = kCells[static_cast<size_t>(faces - 2)];
+  const cv::Size cell(300, 220);  // 320x240 minus room for the drift
+  const int scenes = std::min(max_scenes, static_cast<int>(images.size()) / faces);
+  FrameSet set;
+  set.scene_frames = steps;
+  for (int k = 0; k < scenes; ++k) {
+    std::vector<cv::Mat> fitted;
+    for (int i = 0; i < faces; ++i) {
+      const cv::Mat& img = images[static_cast<size_t>(k * faces + i)];
+      const double scale = std::min(static_cast<double>(cell.width) / img.cols,
+                                    static_cast<double>(cell.height) / img.rows);
+      cv::Mat resized;
+      cv::resize(img, resized,
+                 cv::Size(std::max(1, static_cast<int>(img.cols * scale)),
+                          std::max(1, static_cast<int>(img.rows * scale))),
+                 0, 0, cv::INTER_AREA);
+      fitted.push_back(std::move(resized));
+    }
+    for (int j = 0; j < steps; ++j) {
+      const int d = j <= steps / 2 ? j : steps - j;  // 0 .. steps/2 .. 1: out and back
+      const int dx = std::min(d, 320 - cell.width), dy = std::min(d / 2, 240 - cell.height);
+      cv::Mat canvas(480, 640, CV_8UC3, cv::Scalar(120, 120, 120));
+      for (int i = 0; i < faces; ++i) {
+        const cv::Mat& f = fitted[static_cast<size_t>(i)];
+        f.copyTo(canvas(cv::Rect(cells[static_cast<size_t>(i)] + cv::Point(dx, dy), f.size())));
+      }
+      std::vector<uchar> jpeg;
+      cv::imencode(".jpg", canvas, jpeg, {cv::IMWRITE_JPEG_QUALITY, 90});
+      set.encoded.emplace_back(jpeg.begin(), jpeg.end());
+    }
+  }
+  set.source = absl::StrFormat(
+      "%d scenes x %d frames of %d faces on 640x480 (drifting up to %d px and back), composed "
+      "from %s",
+      scenes, steps, faces, std::min(steps / 2, 20), singles.source);
+  return set;
+}
+
 }  // namespace rubi::loadgen

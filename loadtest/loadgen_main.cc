@@ -81,6 +81,9 @@ int main(int argc, char** argv) {
                  "JPEG/PNG/PGM images to send (default ../shared/data/faces when present)");
   app.add_option("--max-frames", max_frames, "images kept from --frames-dir");
   app.add_flag("--synthetic-frames", synthetic, "draw frames in-process instead of loading them");
+  app.add_option("--faces-per-frame", o.robots.faces_per_frame,
+                 "2..4: classroom scenes of that many --frames-dir images side by side, the same "
+                 "children per camera drifting smoothly (face tracks follow them)");
   app.add_option("--episodes", o.episodes.concurrent, "concurrent AOR episode chains");
   app.add_option("--episode-rate", o.episodes.calls_per_second, "calls per second per chain");
   app.add_option("--model", o.episodes.model, "object model (default: GetModelInfo's first)");
@@ -138,8 +141,14 @@ int main(int argc, char** argv) {
     } else {
       frames = lg::SyntheticFrames(8, o.seed);
     }
+    if (o.robots.faces_per_frame > 1 && o.robots.faces_per_frame <= 4) {  // else: Run says why
+      auto scenes = lg::ComposeScenes(frames, o.robots.faces_per_frame, 32, 16);
+      if (!scenes.ok()) return Fail(scenes.status());
+      frames = *std::move(scenes);
+    }
     o.frames = std::move(frames.encoded);
     o.frames_source = frames.source;
+    o.scene_frames = frames.scene_frames;
   }
 
   auto report = lg::Run(o);

@@ -1,8 +1,12 @@
 // rubi-loadgen's options (loopback refusal, durations, the YAML scenario),
-// its /metrics parsing and its error-ratio gate, without a server.
+// its classroom scenes, its /metrics parsing and its error-ratio gate,
+// without a server.
 #include <gtest/gtest.h>
 
+#include <opencv2/imgcodecs.hpp>
+
 #include "loadtest/loadgen.h"
+#include "loadtest/loadgen_frames.h"
 #include "loadtest/loadgen_report.h"
 
 namespace rubi::loadgen {
@@ -69,6 +73,11 @@ TEST(LoadgenOptions, RefusesNoTrafficAndFramelessRobots) {
   EXPECT_NE(ValidateOptions(o).message().find("1..16"), std::string::npos);
   o.robots.cameras = 3;
   EXPECT_TRUE(ValidateOptions(o).ok());
+  o.robots.faces_per_frame = 5;
+  EXPECT_NE(ValidateOptions(o).message().find("--faces-per-frame 5 is out of range 1..4"),
+            std::string::npos);
+  o.robots.faces_per_frame = 3;
+  EXPECT_TRUE(ValidateOptions(o).ok());
   o.dashboard.rpcs = {"GetRubiGram", "DropTables"};
   EXPECT_NE(ValidateOptions(o).message().find("'DropTables'"), std::string::npos);
 }
@@ -80,7 +89,7 @@ duration: 45s
 arrivals: fixed
 seed: 9
 classroom: room-2
-robots: {count: 3, cameras: 3, fps: 2.5, rpc: unary}
+robots: {count: 3, cameras: 3, fps: 2.5, rpc: unary, faces_per_frame: 3}
 episodes: {concurrent: 6, calls_per_second: 8, model: coil, arm: right, max_steps: 4}
 dashboard: {qps: 0.5, rpcs: [GetRubiGram, ListPeople]}
 )",
@@ -94,6 +103,7 @@ dashboard: {qps: 0.5, rpcs: [GetRubiGram, ListPeople]}
   EXPECT_EQ(o.robots.cameras, 3);
   EXPECT_DOUBLE_EQ(o.robots.fps, 2.5);
   EXPECT_EQ(o.robots.rpc, "unary");
+  EXPECT_EQ(o.robots.faces_per_frame, 3);
   EXPECT_EQ(o.robots.drop_policy, "drop_oldest");  // untouched default
   EXPECT_EQ(o.episodes.concurrent, 6);
   EXPECT_DOUBLE_EQ(o.episodes.calls_per_second, 8);
@@ -113,6 +123,50 @@ TEST(LoadgenOptions, ScenarioTyposAreErrorsNamingTheKey) {
   EXPECT_NE(s.message().find("episodes.concurrent"), std::string::npos) << s;
   s = ApplyScenarioYaml("duration: forever\n", &o);
   EXPECT_NE(s.message().find("'forever' is not a duration"), std::string::npos) << s;
+}
+
+// Single images (two shades, told apart by their mean) become 640x480 scenes: scene-major, the
+// same images through a scene, drifting out and back so the last frame is one step from the first.
+TEST(LoadgenFrames, ComposeScenesKeepsTheChildrenAndDriftsSmoothly) {
+  FrameSet singles;
+  for (int i = 0; i < 7; ++i) {
+    cv::Mat img(112, 92, CV_8UC3, cv::Scalar::all(20 + 30 * i));
+    std::vector<uchar> png;
+    ASSERT_TRUE(cv::imencode(".png", img, png));
+    singles.encoded.emplace_back(png.begin(), png.end());
+  }
+  singles.source = "7 test images";
+  auto scenes = ComposeScenes(singles, 3, 8, 16);
+  ASSERT_TRUE(scenes.ok()) << scenes.status();
+  EXPECT_EQ(scenes->scene_frames, 8);
+  ASSERT_EQ(scenes->encoded.size(), 2u * 8u);  // 7 images make two scenes of three
+  EXPECT_NE(scenes->source.find("2 scenes x 8 frames of 3 faces"), std::string::npos)
+      << scenes->source;
+  auto decode = [&](size_t i) {
+    const std::vector<uchar> b(scenes->encoded[i].begin(), scenes->encoded[i].end());
+    return cv::imdecode(b, cv::IMREAD_GRAYSCALE);
+  };
+  // The first cell's image is 300 wide scaled from 92x112 to 180x220: its top-left pixel moves
+  // with the drift (0, 1, 2, 3, 4, 3, 2, 1 px right).
+  const int drift[] = {0, 1, 2, 3, 4, 3, 2, 1};
+  for (size_t j = 0; j < 8; ++j) {
+    cv::Mat f = decode(j);
+    ASSERT_EQ(f.size(), cv::Size(640, 480));
+    const int x = drift[j];
+    EXPECT_NEAR(f.at<uchar>(100, x + 5), 20, 3) << "frame " << j;        // image 0 there
+    EXPECT_NEAR(f.at<uchar>(100, 320 + x + 5), 50, 3) << "frame " << j;  // image 1
+    EXPECT_NEAR(f.at<uchar>(300, 160 + x + 5), 80, 3) << "frame " << j;  // image 2
+  }
+  EXPECT_NEAR(decode(8).at<uchar>(100, 5), 110, 3);    // scene 2 starts with image 3
+  EXPECT_NEAR(decode(0).at<uchar>(100, 300), 120, 3);  // grey canvas right of the first cell
+
+  EXPECT_EQ(ComposeScenes(singles, 5, 8, 16).status().code(), absl::StatusCode::kInvalidArgument);
+  FrameSet two;
+  two.encoded = {singles.encoded[0], "not an image"};
+  absl::Status s = ComposeScenes(two, 2, 8, 16).status();
+  EXPECT_NE(s.message().find("needs at least 2 readable images, the frame set has 1"),
+            std::string::npos)
+      << s;
 }
 
 TEST(LoadgenReport, MetricsDeltasAndMeanHandlerTime) {
