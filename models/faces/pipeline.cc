@@ -23,6 +23,37 @@ double MsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
 
+// One result per crop, in order: the crops through `net` as one batch (RunBgrBatch) or one at a
+// time (RunBgr).
+template <typename Net>
+auto RunEach(Net& net, const std::vector<cv::Mat>& crops, bool batch)
+    -> decltype(net.RunBgrBatch(crops)) {
+  if (batch) return net.RunBgrBatch(crops);
+  typename decltype(net.RunBgrBatch(crops))::value_type out;
+  out.reserve(crops.size());
+  for (const cv::Mat& crop : crops) {
+    auto r = net.RunBgr(crop);
+    if (!r.ok()) return r.status();
+    out.push_back(*std::move(r));
+  }
+  return out;
+}
+
+// LandmarksInFrame for every box, batched or one at a time; result[i] is for boxes[i].
+absl::StatusOr<std::vector<std::vector<cv::Point2f>>> LandmarksOfEach(
+    FaceLandmark68Net& net, const cv::Mat& image, const std::vector<cv::Rect2f>& boxes,
+    bool batch) {
+  if (batch) return LandmarksInFrameBatch(net, image, boxes);
+  std::vector<std::vector<cv::Point2f>> out;
+  out.reserve(boxes.size());
+  for (const cv::Rect2f& box : boxes) {
+    auto lm = LandmarksInFrame(net, image, box);
+    if (!lm.ok()) return lm.status();
+    out.push_back(*std::move(lm));
+  }
+  return out;
+}
+
 struct Worker {
   std::unique_ptr<FaceDetector> detector;
   std::unique_ptr<FaceLandmark68Net> landmarks;
@@ -176,9 +207,9 @@ class PipelineImpl : public FacePipeline {
     Worker* worker = nullptr;
   };
 
-  // A frame's faces stage by stage, each stage's crops batched through its net (net_backend.h,
-  // RunBatch): landmarks of every face, the skip-identity hook, identity features, expressions
-  // (and age/gender). Per face the arithmetic is AnalyzeFace's.
+  // A frame's faces stage by stage - landmarks of every face, the skip-identity hook, identity
+  // features, expressions (and age/gender) - each stage's crops through its net one by one or,
+  // with config_.batch_faces, as one batch (RunEach). Per face the arithmetic is AnalyzeFace's.
   absl::Status AnalyzeFaces(Worker& w, const cv::Mat& image, const std::vector<DetectedFace>& dets,
                             const IdentityClassifier* classifier, const AnalyzeOptions& options,
                             FrameResult* result) {
@@ -189,7 +220,7 @@ class PipelineImpl : public FacePipeline {
     auto t0 = std::chrono::steady_clock::now();
     std::vector<cv::Rect2f> boxes;
     for (const DetectedFace& d : dets) boxes.push_back(d.box);
-    auto lms = LandmarksInFrameBatch(*w.landmarks, image, boxes);
+    auto lms = LandmarksOfEach(*w.landmarks, image, boxes, config_.batch_faces);
     if (!lms.ok()) return lms.status();
     for (size_t i = 0; i < faces.size(); ++i) {
       faces[i].detection = dets[i];
@@ -220,7 +251,7 @@ class PipelineImpl : public FacePipeline {
         who.push_back(i);
       }
       if (!crops.empty()) {
-        auto d = w.recognition->RunBgrBatch(crops);
+        auto d = RunEach(*w.recognition, crops, config_.batch_faces);
         if (!d.ok()) return d.status();
         for (size_t k = 0; k < who.size(); ++k) {
           std::vector<float>& f = faces[who[k]].feature;
@@ -264,7 +295,7 @@ class PipelineImpl : public FacePipeline {
         who.push_back(i);
       }
       if (!batch.empty()) {
-        auto p = w.expression->RunBgrBatch(batch);
+        auto p = RunEach(*w.expression, batch, config_.batch_faces);
         if (!p.ok()) return p.status();
         for (size_t k = 0; k < who.size(); ++k) {
           faces[who[k]].expressions = ExpressionsFromFaceApi((*p)[k]);

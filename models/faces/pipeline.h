@@ -181,8 +181,8 @@ enum class DeepFaceCrop {
 };
 
 // Which faces get face-api's age/gender net (one more 112x112 net per face, measured costlier than
-// the landmark net; docs/faces.md, "Age and gender"). kUnknownOnly skips the faces the classifier names (with no classifier every
-// face is unknown). Enrolment never runs it.
+// the landmark net; docs/faces.md, "Age and gender"). kUnknownOnly skips the faces the classifier
+// names (with no classifier every face is unknown). Enrolment never runs it.
 enum class AgeGenderMode { kOff, kUnknownOnly, kAll };
 const char* AgeGenderModeName(AgeGenderMode m);  // "off" / "unknown" / "all"
 absl::StatusOr<AgeGenderMode> ParseAgeGenderMode(std::string_view name);
@@ -195,6 +195,11 @@ struct PipelineConfig {
   AgeGenderMode age_gender = AgeGenderMode::kAll;
   int max_faces = 16;  // per frame, largest first
   int workers = 2;     // concurrent Analyze calls (one net set each)
+  // A frame's face crops through each per-face net (landmarks, descriptor, expressions) as one
+  // batch (net_backend.h RunBatch) instead of one crop at a time. Off: batching gains nothing
+  // measurable with XNNPACK (0.97-1.00x per frame, rubi-faces-scaling, docs/benchmarks.md) and
+  // builds a runtime per batch size. Same results either way (up to float summation order).
+  bool batch_faces = false;
 };
 
 // Per-frame hook between the landmark and the identity stages (models/faces/tracker.h decides

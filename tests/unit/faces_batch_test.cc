@@ -1,6 +1,7 @@
 // Batched per-face nets (faceapi_nets.h RunBgrBatch, net_backend.h RunBatch): a batch gives each
 // crop the result RunBgr gives it alone, in order, also past kMaxBatch (chunks) and with crops
-// of different sizes; on both backends. Needs the face-api weights (scripts/fetch-face-models.sh)
+// of different sizes; on both backends. FacePipeline::Analyze answers the same with
+// PipelineConfig::batch_faces on and off. Needs the face-api weights (scripts/fetch-face-models.sh)
 // and Yale under ${RUBI_SHARED_DIR}/data/faces; skips with the reason otherwise.
 #include <gtest/gtest.h>
 
@@ -13,6 +14,7 @@
 #include <vector>
 
 #include "models/faces/faceapi_nets.h"
+#include "models/faces/pipeline.h"
 
 namespace rubi::faces {
 namespace {
@@ -106,6 +108,55 @@ TEST_P(FacesBatch, ExpressionsMatchOneByOne) {
   auto empty = (*net)->RunBgrBatch({});
   ASSERT_TRUE(empty.ok());
   EXPECT_TRUE(empty->empty());
+}
+
+// Three Yale scenes side by side on a 960x243 frame, as the benchmark frames are laid out.
+TEST_P(FacesBatch, AnalyzeIsTheSameWithAndWithoutBatching) {
+  const char* s = std::getenv("RUBI_SHARED_DIR");
+  const fs::path yale = fs::path(s && *s ? s : RUBI_SHARED_DIR) / "data/faces/yale/png";
+  cv::Mat frame(243, 960, CV_8UC3, cv::Scalar::all(120));
+  const char* names[] = {"subject02.normal", "subject05.happy", "subject09.surprised"};
+  for (int i = 0; i < 3; ++i) {
+    cv::Mat img = cv::imread((yale / (std::string(names[i]) + ".png")).string());
+    ASSERT_FALSE(img.empty()) << names[i];
+    img.copyTo(frame(cv::Rect(320 * i, 0, img.cols, img.rows)));
+  }
+  std::vector<FrameResult> results;
+  for (bool batch : {false, true}) {
+    PipelineConfig c;
+    c.detector.kind = DetectorKind::kTinyFaceDetector;
+    c.detector.faceapi_dir = ModelDir();
+    c.detector.net_backend = GetParam();
+    c.workers = 1;
+    c.batch_faces = batch;
+    auto p = FacePipeline::Create(c);
+    ASSERT_TRUE(p.ok()) << p.status();
+    auto r = (*p)->Analyze(frame, nullptr);
+    ASSERT_TRUE(r.ok()) << r.status();
+    results.push_back(*std::move(r));
+  }
+  const std::vector<AnalyzedFace>& one = results[0].faces;
+  const std::vector<AnalyzedFace>& batched = results[1].faces;
+  ASSERT_EQ(one.size(), 3u);
+  ASSERT_EQ(batched.size(), one.size());
+  for (size_t i = 0; i < one.size(); ++i) {
+    ASSERT_EQ(one[i].landmarks.size(), batched[i].landmarks.size());
+    for (size_t k = 0; k < one[i].landmarks.size(); ++k) {
+      EXPECT_NEAR(one[i].landmarks[k].x, batched[i].landmarks[k].x, 1e-3) << i << " " << k;
+      EXPECT_NEAR(one[i].landmarks[k].y, batched[i].landmarks[k].y, 1e-3) << i << " " << k;
+    }
+    ASSERT_EQ(one[i].feature.size(), 128u) << "face " << i;
+    ASSERT_EQ(batched[i].feature.size(), one[i].feature.size()) << "face " << i;
+    EXPECT_LE(MaxDiff(one[i].feature, batched[i].feature), 1e-4) << "face " << i;
+    const Expressions& a = one[i].expressions;
+    const Expressions& b = batched[i].expressions;
+    EXPECT_LE(MaxDiff(std::vector<float>{a.anger, a.disgust, a.fear, a.joy, a.sadness, a.surprise,
+                                         a.neutral},
+                      std::vector<float>{b.anger, b.disgust, b.fear, b.joy, b.sadness, b.surprise,
+                                         b.neutral}),
+              1e-5)
+        << "face " << i;
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Backends, FacesBatch,

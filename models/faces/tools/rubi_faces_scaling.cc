@@ -3,7 +3,8 @@
 //   1. workers: frames/s of one pipeline (workers = 2) driven by 2 threads (as two open streams
 //      are) vs by 1 thread - goal >= 1.7x on a 2-core box;
 //   2. batching: each per-face net (landmarks, descriptor, expressions) on a frame's N face crops
-//      as one batch (RunBgrBatch) vs one crop at a time (RunBgr).
+//      as one batch (RunBgrBatch) vs one crop at a time (RunBgr), and Analyze on one thread with
+//      PipelineConfig::batch_faces off (the default) vs on.
 // Frames: the benchmark frames (bench_frames.h; 640x480, 1-3 Yale faces). Prints Markdown.
 //   rubi-faces-scaling --shared ../shared --faceapi var/models/face-api
 #include <CLI/CLI.hpp>
@@ -65,7 +66,7 @@ double TimeMs(Fn fn, int reps) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app("Face pipeline: 2 workers vs 1, batched vs one-by-one per-face nets");
+  CLI::App app("Face pipeline: 2 workers vs 1, batched vs one-by-one per-face nets (and Analyze)");
   std::string shared = "../shared", faceapi = "var/models/face-api";
   int slices = 5, frames = 10, faces = 3, reps = 10;
   app.add_option("--shared", shared, "shared folder (data/faces/yale/png)");
@@ -92,6 +93,11 @@ int main(int argc, char** argv) {
   if (!pipeline.ok()) {
     return std::fprintf(stderr, "%s\n", pipeline.status().ToString().c_str()), 1;
   }
+  PipelineConfig cb = c;  // the same with a frame's faces batched through each per-face net
+  cb.batch_faces = true;
+  cb.workers = 1;
+  auto batched = FacePipeline::Create(cb);
+  if (!batched.ok()) return std::fprintf(stderr, "%s\n", batched.status().ToString().c_str()), 1;
   auto lm = FaceLandmark68Net::Create(faceapi);
   auto rec = FaceRecognitionNet::Create(faceapi);
   auto ex = FaceExpressionNet::Create(faceapi);
@@ -109,12 +115,14 @@ int main(int argc, char** argv) {
   }
   const int n = static_cast<int>(first->faces.size());
 
-  double one = 0, two = 0;
+  double one = 0, two = 0, one_batched = 0;
   double lm1 = 0, lmb = 0, rec1 = 0, recb = 0, ex1 = 0, exb = 0;
-  Throughput(**pipeline, frame, 2, 2);  // warm-up: both net sets, every batch size
+  Throughput(**pipeline, frame, 2, 2);  // warm-up: both net sets
+  Throughput(**batched, frame, 1, 2);   // and every batch size
   for (int s = 0; s < slices; ++s) {
     one += Throughput(**pipeline, frame, 1, frames) / slices;
     two += Throughput(**pipeline, frame, 2, frames) / slices;
+    one_batched += Throughput(**batched, frame, 1, frames) / slices;
     lm1 += TimeMs(
         [&] {
           for (const cv::Mat& m : lm_crops) (void)(*lm)->RunBgr(m);
@@ -140,6 +148,11 @@ int main(int argc, char** argv) {
   std::printf(
       "| %d-face frame | 1 thread frames/s | 2 threads frames/s | ratio |\n|---|---|---|---|\n", n);
   std::printf("| Analyze, pipeline workers = 2 | %.1f | %.1f | %.2fx |\n\n", one, two, two / one);
+  std::printf(
+      "| %d-face frame, 1 thread | faces one by one (default) frames/s | batched frames/s | "
+      "one by one vs batched |\n|---|---|---|---|\n",
+      n);
+  std::printf("| Analyze | %.1f | %.1f | %.2fx |\n\n", one, one_batched, one / one_batched);
   std::printf("| net, %d crops | one by one ms | batched ms | speed-up |\n|---|---|---|---|\n", n);
   std::printf("| landmarks | %.2f | %.2f | %.2fx |\n", lm1 / slices, lmb / slices, lm1 / lmb);
   std::printf("| descriptor | %.2f | %.2f | %.2fx |\n", rec1 / slices, recb / slices, rec1 / recb);
