@@ -155,19 +155,62 @@ def kind(report, name):
     return None
 
 
-def loadgen(args, rubid, out, name, extra, duration):
-    """One rubi-loadgen run; returns its JSON report."""
+LOADGEN_MAX_EPISODES = 5000  # rubi-loadgen's limit per process (ValidateOptions, loadgen.cc)
+
+
+def loadgen_cmd(args, rubid, out, name, extra, duration):
     path = os.path.join(out, f"{name}.json")
-    cmd = [args.bins["rubi-loadgen"], "--target", rubid.target,
-           "--metrics", rubid.metrics, "--duration", duration, "--json", path,
-           "--dashboard-qps", "0", "--max-error-ratio", "1", "--seed", "7"] + extra
-    r = subprocess.run(cmd, capture_output=True, text=True)
+    return path, [args.bins["rubi-loadgen"], "--target", rubid.target,
+                  "--metrics", rubid.metrics, "--duration", duration, "--json", path,
+                  "--dashboard-qps", "0", "--max-error-ratio", "1", "--seed", "7"] + extra
+
+
+def loadgen_finish(out, name, path, cmd, proc):
+    stdout, stderr = proc.communicate()
     with open(os.path.join(out, f"{name}.txt"), "w") as f:
-        f.write(" ".join(cmd) + "\n\n" + r.stdout + r.stderr)
-    if r.returncode not in (0, 1) or not os.path.exists(path):
-        sys.exit(f"rubi-loadgen failed ({r.returncode}) in {name}: {r.stderr[-2000:]}")
+        f.write(" ".join(cmd) + "\n\n" + stdout + stderr)
+    if proc.returncode not in (0, 1) or not os.path.exists(path):
+        sys.exit(f"rubi-loadgen failed ({proc.returncode}) in {name}: {stderr[-2000:]}")
     with open(path) as f:
         return json.load(f)
+
+
+def loadgen(args, rubid, out, name, extra, duration):
+    """One rubi-loadgen run; returns its JSON report."""
+    path, cmd = loadgen_cmd(args, rubid, out, name, extra, duration)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return loadgen_finish(out, name, path, cmd, proc)
+
+
+def loadgen_episodes(args, rubid, out, name, n, duration):
+    """n episode chains, from as many concurrent rubi-loadgen processes as its per-process
+    limit needs. One process: its report. Several: per kind the counts summed and each latency
+    percentile the largest of the processes' (an upper bound of the pooled percentile)."""
+    parts = -(-n // LOADGEN_MAX_EPISODES)
+    runs = []
+    for i in range(parts):
+        share = n // parts + (1 if i < n % parts else 0)
+        part = name if parts == 1 else f"{name}-part{i + 1}"
+        path, cmd = loadgen_cmd(args, rubid, out, part, episodes_extra(args, share), duration)
+        cmd[cmd.index("--seed") + 1] = str(7 + i)
+        runs.append((part, path, cmd,
+                     subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                      text=True)))
+    reports = [loadgen_finish(out, part, path, cmd, proc) for part, path, cmd, proc in runs]
+    if parts == 1:
+        return reports[0]
+    merged = {"kinds": [], "processes": parts}
+    for k0 in reports[0]["kinds"]:
+        ks = [kind(r, k0["kind"]) for r in reports if kind(r, k0["kind"])]
+        errors = {}
+        for k in ks:
+            for code, count in k["errors"].items():
+                errors[code] = errors.get(code, 0) + count
+        merged["kinds"].append({
+            "kind": k0["kind"], "errors": errors,
+            **{f: sum(k[f] for k in ks) for f in ("sent", "ok", "dropped", "skipped")},
+            "latency_ms": {q: max(k["latency_ms"][q] for k in ks) for q in k0["latency_ms"]}})
+    return merged
 
 
 def summarize(k):
@@ -281,13 +324,13 @@ def main():
         n = args.episodes_start
 
         def try_episodes(n):
-            r = loadgen(args, rubid, args.out, f"episodes-{n}", episodes_extra(args, n),
-                        args.step_seconds)
+            r = loadgen_episodes(args, rubid, args.out, f"episodes-{n}", n, args.step_seconds)
             ok, obs = observe_pass(args, r)
-            obs.update({"episodes": n, "passed": ok})
+            obs.update({"episodes": n, "passed": ok, "processes": r.get("processes", 1)})
             results["episodes"].append(obs)
-            log(f"episodes: {n} at {args.episode_rate}/s: Observe p99 {obs['p99_ms']:.2f} ms, "
-                f"errors {obs['errors']} -> {'pass' if ok else 'miss'}")
+            log(f"episodes: {n} at {args.episode_rate}/s ({obs['processes']} rubi-loadgen): "
+                f"Observe p99 {obs['p99_ms']:.2f} ms, errors {obs['errors']} -> "
+                f"{'pass' if ok else 'miss'}")
             return ok
 
         while n <= args.episodes_max:
@@ -306,6 +349,7 @@ def main():
                 else:
                     failed = mid
         results["capacity_episodes"] = passed
+        results["episodes_missed_at"] = failed  # None: no step missed up to --episodes-max
 
         # Overload: twice the frame capacity in camera streams, unary then stream.
         over = max(2, 2 * max_streams)
@@ -329,6 +373,7 @@ def main():
         soak_episodes = max(1, int(0.1 * passed))
         results["soak"] = {"cameras": soak_cameras, "episodes": soak_episodes, "minutes": []}
         soak_traffic = ["--robots", str(soak_cameras), "--cameras", "1", "--fps", str(args.fps),
+                        "--faces-per-frame", str(args.faces_per_frame),
                         "--episodes", str(soak_episodes), "--episode-rate", str(args.episode_rate)]
         for minute in range(args.soak_minutes):
             rss.phase = f"soak-{minute}"
@@ -376,13 +421,18 @@ def write_summary(args, res):
                      f"{s['robots'] * args.cameras * args.fps:g} | {s['sent']} | {s['ok']} | "
                      f"{s['dropped']} | {s['errors']} | {s['p50_ms']:.1f} | {s['p99_ms']:.1f} | "
                      f"{s['max_ms']:.1f} | {'pass' if s['passed'] else 'miss'} |")
-    lines += ["", f"**AOR episodes** ({args.episode_rate:g} calls/s each): capacity "
+    bound = "" if res.get("episodes_missed_at") else " at least (no step missed up to --episodes-max)"
+    lines += ["", f"**AOR episodes** ({args.episode_rate:g} calls/s each): capacity{bound} "
               f"**{res['capacity_episodes']}** (Observe p99 < {args.observe_p99_ms:g} ms, no error)",
-              "", "| episodes | Observe sent | errors | p50 ms | p99 ms | max ms | goal |",
-              "|---|---|---|---|---|---|---|"]
+              "", "| episodes | rubi-loadgen processes | Observe sent | errors | p50 ms | p99 ms | "
+              "max ms | goal |", "|---|---|---|---|---|---|---|---|"]
     for s in sorted(res["episodes"], key=lambda s: s["episodes"]):
-        lines.append(f"| {s['episodes']} | {s['sent']} | {s['errors']} | {s['p50_ms']:.2f} | "
-                     f"{s['p99_ms']:.2f} | {s['max_ms']:.1f} | {'pass' if s['passed'] else 'miss'} |")
+        lines.append(f"| {s['episodes']} | {s.get('processes', 1)} | {s['sent']} | {s['errors']} | "
+                     f"{s['p50_ms']:.2f} | {s['p99_ms']:.2f} | {s['max_ms']:.1f} | "
+                     f"{'pass' if s['passed'] else 'miss'} |")
+    if any(s.get("processes", 1) > 1 for s in res["episodes"]):
+        lines += ["", f"(Above {LOADGEN_MAX_EPISODES} episodes the chains come from several "
+                  "concurrent rubi-loadgen processes; p50/p99/max are the largest of theirs.)"]
     o = res["overload"]
     lines += ["", f"**Overload** ({o['streams']} camera streams, 2x capacity), rubid healthy afterwards: "
               f"{o['healthy_after']}", "",
