@@ -23,6 +23,12 @@ if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/faces/CMakeLists.txt)
   add_subdirectory(faces)
 endif()
 
+# libtorch (optional, for DAOR): looked for here, before aor_learn and daor,
+# because imported targets are visible only in the directory that found them
+# and below it, and rubi-train (aor_learn) links rubi_daor (daor) when Torch
+# is there (models/daor/CMakeLists.txt).
+find_package(Torch QUIET)
+
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/aor_learn/CMakeLists.txt)
   add_subdirectory(aor_learn)
 endif()

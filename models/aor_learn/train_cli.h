@@ -30,6 +30,17 @@ struct Args {
   // (docs/aor-results.md, "Choices on validation data").
   double guide_temperature = 10.0;
   bool validate = true, validate_only = false, pool_same_angle = true, bts_replan = false;
+  // BTS on the 10 relative offsets (train: lstm, gnfq and acg of
+  // model-i1-relative): Theorem 1's h capped at this horizon (the tree's leaf
+  // value past it is the last reward, as at every height); 0: no relative BTS.
+  int relative_bts_height = 2;
+  // train: time relative BTS on every 48th root at horizons 1..3 first (the
+  // cost that bounds relative_bts_height; `all` does it on training seed 1).
+  bool relative_bts_probe = false;
+  // all / seeds: also train and evaluate DAOR (models/daor) under every
+  // training seed, rows of the relative tables; only when rubi-train was
+  // built with libtorch (RUBI_HAVE_DAOR).
+  bool daor = true;
   // eval: also the observation-model experiments of docs/aor-results.md
   // (Dirichlet refits, accuracy by wrist position); `all` runs them once.
   bool ablations = true;
@@ -40,6 +51,9 @@ struct Args {
   ProceduralOptions procedural;
   GermsImportOptions germs;
 };
+
+// Table 4.2's horizon: relative actions with revisits, up to this many actions.
+inline constexpr int kStepsActions = 30;
 
 void Log(const std::string& s);
 double Since(std::chrono::steady_clock::time_point t);

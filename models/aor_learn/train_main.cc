@@ -3,14 +3,17 @@
 //   rubi-train coil  --coil DIR --out DATASET [--seed S]
 //   rubi-train train --data DATASET --out OUT [--seed S]
 //   rubi-train eval  --data DATASET --out OUT [--seeds 5] [--docs DIR]
-//   rubi-train all   --coil DIR | --data DATASET --out OUT [--train-seeds 3]
-//                    (coil + train + eval under every training seed, mean +- std)
+//   rubi-train all   --coil DIR | --data DATASET --out OUT [--train-seeds 3] [--no-daor]
+//                    (coil + train + eval under every training seed, mean +- std;
+//                    DAOR too when built with libtorch, models/daor/daor_run.h)
 //   rubi-train make-procedural --out DATASET [--objects N] [--seed S]   (procedural.h)
 //   rubi-train germs --germs DIR --out DATASET                         (germs.h)
 //   rubi-train seeds --data DATASET --out OUT [--train-seeds 3]  (spread over training seeds)
+#include <algorithm>
 #include <chrono>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <random>
 
 #include "CLI/CLI.hpp"
@@ -24,6 +27,9 @@
 #include "models/aor_learn/train_cli.h"
 #include "nlohmann/json.hpp"
 #include "spdlog/spdlog.h"
+#ifdef RUBI_HAVE_DAOR
+#include "models/daor/daor_run.h"
+#endif
 
 namespace fs = std::filesystem;
 using namespace rubi::aor;
@@ -32,25 +38,82 @@ using namespace rubi::aor::learn::cli;
 
 namespace {
 
+#ifdef RUBI_HAVE_DAOR
+// Rows sorted by arm (stable: each arm's rows keep their order), as
+// ResultsMarkdown wants them after rows of both arms were appended.
+void SortByArm(std::vector<EvalResult>* rows) {
+  std::stable_sort(rows->begin(), rows->end(),
+                   [](const EvalResult& x, const EvalResult& y) { return x.arm < y.arm; });
+}
+#endif
+
 // Retrains and evaluates under seeds 1..N (each run's own novel-object split;
 // validation and the observation-model experiments on seed 1 only when
 // `first_extras`), then mean +- std over the training seeds: OUT/seed-K per
 // seed, OUT/train_seeds.md and .csv, and with `docs` the plots of the means.
+// Built with libtorch (RUBI_HAVE_DAOR) and with a.daor, DAOR too under every
+// training seed (OUT/seed-K/coil20-daor; rows of the relative tables).
 absl::Status RunSeeds(Args a, bool first_extras) {
   const auto t0 = std::chrono::steady_clock::now();
   const fs::path root = a.out, docs = a.docs;
   std::vector<EvalTables> runs;
   const bool validate = a.validate;
+  std::string daor_md;
+#ifdef RUBI_HAVE_DAOR
+  std::optional<TrackDataset> daor_ds;
+  if (a.daor) {
+    // A dataset too small for the CNN is refused before anything trains.
+    absl::StatusOr<TrackDataset> ds = ReadTrackDataset(a.data);
+    if (!ds.ok()) return ds.status();
+    if (absl::Status s = daor::CheckDaorDataset(*ds, daor::DaorOptions{}); !s.ok()) {
+      return absl::Status(s.code(), absl::StrCat("DAOR (--no-daor skips it): ", s.message()));
+    }
+    daor_ds = *std::move(ds);
+  }
+  daor_md = a.daor ? absl::StrCat(
+                         "DAOR (chapter 5, models/daor on libtorch): rows `DAOR ...` of the "
+                         "relative-action tables, trained under every training seed with "
+                         "rubi-train-daor's defaults and evaluated through the serving side (the "
+                         "exported CNN on every test image, then Episode on OUT/seed-K/",
+                         daor::DaorOptions{}.name, ").\n")
+                   : std::string("DAOR: skipped (--no-daor); the tables have no DAOR rows.\n");
+#else
+  daor_md =
+      "DAOR: not built (rubi-train was built without libtorch: CMake found no Torch, see "
+      "models/daor/CMakeLists.txt); the tables have no DAOR rows.\n";
+#endif
   for (int k = 1; k <= a.train_seeds; ++k) {
     a.seed = static_cast<uint64_t>(k);
     a.out = root / absl::StrCat("seed-", k);
     a.docs = a.out;
     a.validate = first_extras && k == 1 && validate;
     a.ablations = first_extras && k == 1;
+    a.relative_bts_probe = first_extras && k == 1;
     Log(absl::StrFormat("seeds: training seed %d/%d (%.0fs elapsed)", k, a.train_seeds, Since(t0)));
     absl::Status st = RunTrain(a);
     if (st.ok()) st = RunEval(a, &runs.emplace_back());
     if (!st.ok()) return st;
+#ifdef RUBI_HAVE_DAOR
+    if (a.daor) {
+      const auto td = std::chrono::steady_clock::now();
+      daor::DaorOptions o;
+      o.seed = static_cast<uint64_t>(k);
+      daor::DaorEvalOptions e;
+      e.max_actions = a.max_actions;
+      e.eval_seeds = a.seeds;
+      e.steps = kStepsActions;
+      absl::StatusOr<daor::DaorSeedRun> run =
+          daor::TrainAndEvaluateDaor(*daor_ds, o, a.out / o.name, e, Log);
+      if (!run.ok()) return run.status();
+      EvalTables& t = runs.back();
+      t.relative.insert(t.relative.end(), run->results.begin(), run->results.end());
+      t.steps.insert(t.steps.end(), run->steps.begin(), run->steps.end());
+      SortByArm(&t.relative);
+      SortByArm(&t.steps);
+      absl::StrAppend(&daor_md, run->timing);
+      Log(absl::StrFormat("seeds: DAOR, training seed %d, done (%.1fs)", k, Since(td)));
+    }
+#endif
   }
   // One table at a time, so that a new table (or row) only needs its name here.
   std::string md = absl::StrCat("mean +- std over training seeds 1..", a.train_seeds,
@@ -70,6 +133,7 @@ absl::Status RunSeeds(Args a, bool first_extras) {
     absl::StatusOr<std::vector<EvalResult>> agg = AggregateOverRuns(per_run);
     if (!agg.ok()) return agg.status();
     if (*title != 0) absl::StrAppend(&md, "\n### ", title, "\n");
+    if (member == &EvalTables::relative) absl::StrAppend(&md, "\n", daor_md);
     absl::StrAppend(&md, ResultsMarkdown(*agg));
     if (member == &EvalTables::steps) {
       absl::StrAppend(&md,
@@ -224,6 +288,17 @@ int main(int argc, char** argv) {
                  "pool only over training beliefs at the root's wrist angle (default)");
     sc->add_flag("--bts-replan,!--no-bts-replan", a.bts_replan,
                  "rollout steps after the root replan BTS from the live belief (online BTS)");
+    sc->add_option("--relative-bts-height", a.relative_bts_height,
+                   "horizon of BTS on the 10 relative offsets (lstm, gnfq, acg of "
+                   "model-i1-relative); 0: none")
+        ->check(CLI::Range(0, 5))
+        ->capture_default_str();
+  }
+  train->add_flag("--relative-bts-probe", a.relative_bts_probe,
+                  "first time relative BTS on every 48th root at horizons 1..3");
+  for (auto* sc : {all, seeds}) {
+    sc->add_flag("!--no-daor", a.daor,
+                 "skip DAOR (models/daor, libtorch; only in a build that has it)");
   }
   auto* proc = app.add_subcommand(
       "make-procedural", "render procedural toy objects into a GERMS-like image track dataset");

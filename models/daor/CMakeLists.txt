@@ -11,7 +11,8 @@ if(NOT Torch_FOUND)
 endif()
 message(STATUS "DAOR: libtorch ${Torch_VERSION} found; building rubi-train-daor")
 
-add_library(rubi_daor STATIC ${CMAKE_CURRENT_SOURCE_DIR}/daor.cc)
+add_library(rubi_daor STATIC ${CMAKE_CURRENT_SOURCE_DIR}/daor.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/daor_run.cc)
 target_include_directories(rubi_daor PUBLIC ${PROJECT_SOURCE_DIR})
 # libtorch's headers are not -Wextra clean: include them as system headers.
 target_include_directories(rubi_daor SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
@@ -19,3 +20,11 @@ target_link_libraries(rubi_daor PUBLIC rubi_aor_learn ${TORCH_LIBRARIES})
 
 add_executable(rubi-train-daor ${CMAKE_CURRENT_SOURCE_DIR}/daor_main.cc)
 target_link_libraries(rubi-train-daor PRIVATE rubi_daor CLI11::CLI11 spdlog::spdlog)
+
+# `rubi-train all` trains and evaluates DAOR too (models/daor/daor_run.h, no
+# libtorch headers) when this directory is built; without Torch rubi-train
+# builds without it and its tables say that DAOR was not built.
+if(TARGET rubi-train)
+  target_link_libraries(rubi-train PRIVATE rubi_daor)
+  target_compile_definitions(rubi-train PRIVATE RUBI_HAVE_DAOR=1)
+endif()

@@ -115,6 +115,10 @@ absl::Status CheckDaorDataset(const TrackDataset& ds, const DaorOptions& o) {
     return absl::InvalidArgumentError(
         absl::StrCat("--crop is ", o.crop, "; the DAOR network reads 16 .. 96 pixel crops"));
   }
+  if (!(o.td_into_cnn >= 0.0 && o.td_into_cnn <= 1.0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("td_into_cnn is ", o.td_into_cnn, "; it is a share of the gradient, 0 .. 1"));
+  }
   if (o.iterations < 0 || o.warmup_epochs < 0 || o.episodes < 1 || o.episode_actions < 1 ||
       o.batch < 1) {
     return absl::InvalidArgumentError(
@@ -311,7 +315,11 @@ absl::StatusOr<DaorTrained> TrainDaor(const TrackDataset& ds, const DaorOptions&
           Augment(frames->x.index_select(0, torch::tensor(idx, torch::kInt64)), rng);
       const torch::Tensor logits = net.Logits(x);
       ce = ce + torch::nn::functional::cross_entropy(logits, y);
-      const torch::Tensor belief = torch::softmax(logits, 1);
+      const torch::Tensor b_ce = torch::softmax(logits, 1);
+      // Same value; the TD gradient into the CNN scaled by td_into_cnn.
+      const torch::Tensor belief =
+          o.td_into_cnn == 1.0 ? b_ce
+                               : b_ce * o.td_into_cnn + b_ce.detach() * (1.0 - o.td_into_cnn);
       const torch::Tensor slot_t = torch::tensor(slots, torch::kInt64);
       views.push_back(belief);
       view_slots.push_back(slot_t);

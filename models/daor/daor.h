@@ -40,34 +40,12 @@
 #include "models/aor/object_model.h"
 #include "models/aor_learn/dataset.h"
 #include "models/aor_learn/learners.h"
+#include "models/daor/daor_options.h"
 
 // libtorch's headers are not -Wextra clean; they are system headers here.
 #include <torch/torch.h>
 
 namespace rubi::aor::daor {
-
-struct DaorOptions {
-  int crop = 64;               // network input side (64 .. 96)
-  int warmup_epochs = 8;       // classification-only passes before the joint phase
-  int iterations = 100;        // joint iterations (each: `episodes` sequences)
-  int episodes = 16;           // interaction sequences per iteration
-  int episode_actions = 5;     // actions per sequence (thesis: 5)
-  int batch = 128;             // warm-up minibatch (thesis: 128)
-  double lr = 2e-3;            // Adam, network weights
-  double alpha_lr = 1e-2;      // Adam, log alpha
-  double weight_decay = 1e-4;  // L2 on the network weights
-  double gamma = 0.9;          // discount of eq. 5.3
-  double epsilon_start = 0.9, epsilon_end = 0.1;
-  int min_frames_per_label = 16;  // CheckDaorDataset's floor
-  uint64_t seed = 1;
-  int threads = 2;
-  std::string name = "coil20-daor";
-};
-
-// FailedPrecondition naming the label and the count when some label has
-// fewer than min_frames_per_label training frames, a training track has
-// fewer than 2 frames, or crop is outside 16 .. 96 (InvalidArgument).
-absl::Status CheckDaorDataset(const learn::TrackDataset& ds, const DaorOptions& o);
 
 struct DaorNetImpl : torch::nn::Module {
   DaorNetImpl(int crop, int num_labels, int num_actions);

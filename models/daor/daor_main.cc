@@ -19,7 +19,7 @@
 #include "absl/strings/str_format.h"
 #include "models/aor_learn/coil.h"
 #include "models/aor_learn/eval.h"
-#include "models/daor/daor.h"
+#include "models/daor/daor_run.h"
 #include "spdlog/spdlog.h"
 
 namespace {
@@ -34,6 +34,7 @@ double Since(std::chrono::steady_clock::time_point t) {
 struct Args {
   fs::path coil, data, out;
   int seeds = 3, eval_seeds = 3, max_actions = 5;
+  bool validate = false;
   daor::DaorOptions train;
 };
 
@@ -59,73 +60,39 @@ absl::Status Run(const Args& a) {
   }
   absl::StatusOr<learn::TrackDataset> ds = Dataset(a);
   if (!ds.ok()) return ds.status();
+  if (a.validate) {
+    // Choices are made here, on held-out training grasps, never on the test set.
+    ds = daor::DaorValidationSplit(*ds);
+    if (!ds.ok()) return ds.status();
+    spdlog::info(
+        "daor: --validate: the last training grasp of every object and arm is the "
+        "evaluation split; the test tracks are not used");
+  }
   // Refuse a dataset the CNN cannot learn from before anything else runs.
   if (absl::Status s = daor::CheckDaorDataset(*ds, a.train); !s.ok()) return s;
   std::vector<std::vector<learn::EvalResult>> runs;
   std::string timings;
+  daor::DaorEvalOptions e;
+  e.max_actions = a.max_actions;
+  e.eval_seeds = a.eval_seeds;
   for (int seed = 1; seed <= a.seeds; ++seed) {
     daor::DaorOptions o = a.train;
     o.seed = static_cast<uint64_t>(seed);
-    const auto t0 = std::chrono::steady_clock::now();
-    absl::StatusOr<daor::DaorTrained> t =
-        daor::TrainDaor(*ds, o, [](const std::string& s) { spdlog::info("{}", s); });
-    if (!t.ok()) return t.status();
-    const double train_s = Since(t0);
     const fs::path dir =
         seed == 1 ? a.out / o.name : a.out / "seeds" / absl::StrCat(o.name, "-s", seed);
-    std::error_code ec;
-    fs::create_directories(dir.parent_path(), ec);
-    const std::string card = absl::StrFormat(
-        "# %s\n\nDAOR (dissertation chapter 5) trained by rubi-train-daor on %s, seed %d: a "
-        "%dx%d grey-crop CNN, a Dirichlet belief layer over %d action slots and a Q-network on "
-        "the eq. 5.9 state, trained jointly (cross entropy + TD, eq. 5.10; alpha by eq. 5.11).\n\n"
-        "- warm-up %d epochs (%.1f s), joint %d iterations x %d sequences of %d actions "
-        "(%.1f s), %d threads\n- single-view accuracy on the training frames: %.3f\n",
-        o.name, ds->dir.string(), seed, o.crop, o.crop, t->model.actions.size() + 1,
-        o.warmup_epochs, t->warmup_seconds, o.iterations, o.episodes, o.episode_actions,
-        t->joint_seconds, o.threads, t->train_accuracy);
-    if (absl::Status s = daor::SaveDaorModelDir(*t, dir, card); !s.ok()) return s;
-    // Everything below goes through the serving side: the exported files.
-    const auto t1 = std::chrono::steady_clock::now();
-    absl::StatusOr<std::shared_ptr<const ObjectModel>> model = LoadObjectModel(dir);
-    if (!model.ok()) return model.status();
-    absl::StatusOr<std::vector<BeliefTrack>> test = learn::TestBeliefs(*ds, dir);
-    if (!test.ok()) return test.status();
-    std::vector<learn::EvalRow> rows = {
-        learn::Row("DAOR (Q-net on the eq. 5.9 state, Dirichlet)", *model, &*test, "daor",
-                   BeliefUpdateKind::kDirichlet),
-        learn::Row("DAOR CNN, random, Dirichlet", *model, &*test, "random",
-                   BeliefUpdateKind::kDirichlet),
-        learn::Row("DAOR CNN, random, naive Bayes", *model, &*test, "random",
-                   BeliefUpdateKind::kNaiveBayes),
-        learn::Row("DAOR CNN, sequential, naive Bayes", *model, &*test, "sequential",
-                   BeliefUpdateKind::kNaiveBayes),
-    };
-    std::vector<learn::EvalResult> results;
-    for (int arm = 0; arm < kNumArms; ++arm) {
-      for (const auto& r : rows) {
-        absl::StatusOr<learn::EvalResult> res =
-            learn::Evaluate(r, static_cast<Arm>(arm), a.max_actions, a.eval_seeds);
-        if (!res.ok()) return res.status();
-        results.push_back(*std::move(res));
-      }
-    }
-    spdlog::info(
-        "daor: seed {}: trained in {:.1f} s, evaluated in {:.1f} s; DAOR left arm "
-        "{:.3f} -> {:.3f}",
-        seed, train_s, Since(t1), results[0].mean.front(), results[0].mean.back());
-    timings += absl::StrFormat(
-        "- seed %d: training %.1f s (warm-up %.1f s, joint %.1f s), "
-        "evaluation %.1f s\n",
-        seed, train_s, t->warmup_seconds, t->joint_seconds, Since(t1));
-    runs.push_back(std::move(results));
+    absl::StatusOr<daor::DaorSeedRun> run = daor::TrainAndEvaluateDaor(
+        *ds, o, dir, e, [](const std::string& s) { spdlog::info("{}", s); });
+    if (!run.ok()) return run.status();
+    timings += run->timing;
+    runs.push_back(std::move(run->results));
   }
   absl::StatusOr<std::vector<learn::EvalResult>> agg = learn::AggregateOverRuns(runs);
   if (!agg.ok()) return agg.status();
   const std::string md = absl::StrCat(
-      "Accuracy after 0..", a.max_actions, " actions on the test tracks, mean (std) over ", a.seeds,
-      " training seeds:\n\n", learn::ResultsMarkdown(*agg), "\n", timings,
-      absl::StrFormat("- total wall time %.1f s\n", Since(t_all)));
+      "Accuracy after 0..", a.max_actions, " actions on the ",
+      a.validate ? "validation tracks (held-out training grasps)" : "test tracks",
+      ", mean (std) over ", a.seeds, " training seeds:\n\n", learn::ResultsMarkdown(*agg), "\n",
+      timings, absl::StrFormat("- total wall time %.1f s\n", Since(t_all)));
   std::ofstream(a.out / "daor-results.md") << md;
   if (absl::Status s = learn::WriteResultsCsv(*agg, a.out / "daor-results.csv"); !s.ok()) {
     return s;
@@ -158,6 +125,13 @@ int main(int argc, char** argv) {
   app.add_option("--min-frames-per-label", a.train.min_frames_per_label)
       ->check(CLI::Range(1, 100000));
   app.add_option("--threads", a.train.threads)->check(CLI::Range(1, 64));
+  app.add_option("--td-into-cnn", a.train.td_into_cnn,
+                 "share of the TD gradient that reaches the CNN in the joint phase (1: eq. 5.10)")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
+  app.add_flag("--validate", a.validate,
+               "evaluate on held-out training grasps (the last of every object and arm) instead "
+               "of the test tracks, for choices");
   app.add_option("--name", a.train.name, "model name");
   CLI11_PARSE(app, argc, argv);
   if (a.coil.empty() && a.data.empty()) {

@@ -9,11 +9,15 @@
 //   - rubid refuses an incomplete DAOR directory, one from another label set
 //     and one whose network does not match its declared input, naming file
 //     and key;
-//   - a dataset too small for the CNN is refused before training starts.
+//   - a dataset too small for the CNN is refused before training starts;
+//   - TrainAndEvaluateDaor (rubi-train-daor's and `rubi-train all`'s seed
+//     run) writes a model rubid loads and reports its rows for both arms.
 #include "models/daor/daor.h"
 
 #include <fstream>
 #include <iterator>
+#include <map>
+#include <utility>
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -21,6 +25,7 @@
 #include "models/aor/nn.h"
 #include "models/aor_learn/observation.h"
 #include "models/aor_learn/procedural.h"
+#include "models/daor/daor_run.h"
 #include "nlohmann/json.hpp"
 #include "tests/server/rubid_test_util.h"
 
@@ -354,6 +359,88 @@ TEST_F(DaorTest, DatasetTooSmallForTheCnnIsRefusedBeforeTraining) {
 
   daor::DaorOptions o = *options_;
   o.crop = 8;
+  EXPECT_EQ(daor::TrainDaor(*dataset_, o).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST_F(DaorTest, TrainAndEvaluateWritesTheModelAndReportsEveryRowForBothArms) {
+  daor::DaorOptions o = *options_;
+  o.warmup_epochs = 1;
+  o.iterations = 2;
+  o.seed = 2;
+  daor::DaorEvalOptions e;
+  e.max_actions = 3;
+  e.eval_seeds = 2;
+  e.steps = 6;
+  std::vector<std::string> log;
+  const fs::path dir = *tmp_ / "runs" / "daor4-s2";
+  auto run = daor::TrainAndEvaluateDaor(*dataset_, o, dir, e,
+                                        [&](const std::string& s) { log.push_back(s); });
+  ASSERT_TRUE(run.ok()) << run.status();
+  // The directory is what rubid serves.
+  auto model = aor::LoadObjectModel(dir);
+  ASSERT_TRUE(model.ok()) << model.status();
+  EXPECT_EQ((*model)->default_policy, "daor");
+  EXPECT_TRUE(fs::exists(dir / "observation_classifier.json"));
+  EXPECT_THAT(ReadBytes(dir / "MODEL_CARD.md"), HasSubstr("seed 2"));
+  const std::vector<std::string> names = {daor::kDaorRow, daor::kDaorRandomDirichletRow,
+                                          daor::kDaorRandomNbRow, daor::kDaorSequentialNbRow};
+  ASSERT_EQ(run->results.size(), 2 * names.size());
+  for (size_t i = 0; i < run->results.size(); ++i) {
+    const learn::EvalResult& r = run->results[i];
+    EXPECT_EQ(r.name, names[i % names.size()]);
+    EXPECT_EQ(r.arm, static_cast<int>(i / names.size()));
+    EXPECT_EQ(r.mean.size(), 4u);  // 0..3 actions
+    EXPECT_TRUE(r.learned) << r.name;
+  }
+  // The first view is the same CNN belief under the same fusion.
+  EXPECT_DOUBLE_EQ(run->results[0].mean[0], run->results[1].mean[0]);
+  EXPECT_DOUBLE_EQ(run->results[2].mean[0], run->results[3].mean[0]);
+  ASSERT_EQ(run->steps.size(), 2u);
+  for (int arm = 0; arm < 2; ++arm) {
+    EXPECT_EQ(run->steps[arm].name, daor::kDaorRevisitsRow);
+    EXPECT_EQ(run->steps[arm].arm, arm);
+    EXPECT_EQ(run->steps[arm].mean.size(), 7u);  // 0..6 actions
+    EXPECT_DOUBLE_EQ(run->steps[arm].mean[0], run->results[arm * names.size()].mean[0]);
+  }
+  EXPECT_GT(run->train_seconds, 0);
+  EXPECT_THAT(run->timing, HasSubstr("seed 2: training"));
+  EXPECT_THAT(log.back(), HasSubstr("daor: seed 2: trained"));
+
+  // Bad evaluation options are refused before anything trains.
+  log.clear();
+  e.max_actions = 0;
+  auto bad = daor::TrainAndEvaluateDaor(*dataset_, o, *tmp_ / "runs" / "bad", e,
+                                        [&](const std::string& s) { log.push_back(s); });
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_TRUE(log.empty());
+  EXPECT_FALSE(fs::exists(*tmp_ / "runs" / "bad"));
+}
+
+TEST_F(DaorTest, ValidationSplitHoldsOutTheLastTrainingGraspAndDropsTheTestTracks) {
+  auto v = daor::DaorValidationSplit(*dataset_);
+  ASSERT_TRUE(v.ok()) << v.status();
+  std::map<std::pair<int, int>, std::pair<int, int>> counts;  // (label, arm) -> (train, val)
+  for (const auto& t : v->tracks) {
+    auto& c = counts[{t.label, static_cast<int>(t.arm)}];
+    (t.split == learn::Split::kTrain ? c.first : c.second) += 1;
+    bool was_training = false;
+    for (const auto& orig : dataset_->tracks)
+      if (orig.id == t.id) was_training = orig.split == learn::Split::kTrain;
+    EXPECT_TRUE(was_training) << t.id << " is not one of the dataset's training tracks";
+  }
+  ASSERT_EQ(counts.size(), 8u);  // 4 objects x 2 arms
+  for (const auto& [key, c] : counts) {
+    EXPECT_EQ(c.first, 1) << "label " << key.first << " arm " << key.second;
+    EXPECT_EQ(c.second, 1) << "label " << key.first << " arm " << key.second;
+  }
+  // One training grasp per (object, arm) leaves nothing to hold out.
+  auto again = daor::DaorValidationSplit(*v);
+  ASSERT_FALSE(again.ok());
+  EXPECT_EQ(again.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(again.status().message(), HasSubstr("1 training grasp(s)"));
+
+  daor::DaorOptions o = *options_;
+  o.td_into_cnn = 1.5;
   EXPECT_EQ(daor::TrainDaor(*dataset_, o).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
