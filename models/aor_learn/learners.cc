@@ -365,7 +365,9 @@ BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train, co
   std::mt19937_64 rng(o.seed + 101);
   const auto start = std::chrono::steady_clock::now();
   double total_nodes = 0;
-  for (size_t r = 0; r < imgs.size(); ++r) {
+  const size_t stride = static_cast<size_t>(std::max(1, o.root_stride));
+  for (size_t r = 0; r < imgs.size(); r += stride) {
+    ++res.roots;
     // delta(b0): the root and its nearest neighbours within delta.
     std::vector<std::pair<double, size_t>> nb;
     const double root_angle = train[imgs[r].track].frames[imgs[r].frame].angle;
@@ -470,15 +472,15 @@ BtsResult RunBts(const ObjectModel& m, const std::vector<BeliefTrack>& train, co
       }
       if (!ro.actions.empty()) res.rollouts.push_back(std::move(ro));
     }
-    if (progress && ((r + 1) % 500 == 0 || r + 1 == imgs.size())) {
+    if (progress && (res.roots % 500 == 0 || r + stride >= imgs.size())) {
       progress(absl::StrFormat("bts: %d/%d roots, mean tree %.1f nodes, %s", r + 1, imgs.size(),
-                               total_nodes / (r + 1), Eta(start, (r + 1.0) / imgs.size())));
+                               total_nodes / res.roots, Eta(start, (r + 1.0) / imgs.size())));
     }
   }
-  res.mean_nodes = total_nodes / std::max<size_t>(1, imgs.size());
+  res.mean_nodes = total_nodes / std::max(1, res.roots);
   res.ms_per_root =
       1000.0 * std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() /
-      std::max<size_t>(1, imgs.size());
+      std::max(1, res.roots);
   for (size_t t = 0; t < train.size(); ++t) {
     for (size_t f = 0; f < train[t].frames.size(); ++f) {
       res.image_weight[t][f] =

@@ -70,6 +70,10 @@ struct BtsOptions {
   // where the wrist is, so beliefs elsewhere answer another question.
   bool pool_same_angle = false;
   int rollouts_per_root = 2;
+  // Every root_stride-th training frame is a root (1: all of them); the pools
+  // still draw on every frame. For timing probes (rubi-train's relative-action
+  // BTS at several heights) on a subset of the roots.
+  int root_stride = 1;
   // Rollout steps after the root take their Q from OnlineBtsQ at the
   // rollout's live state (the pool_nearest training frames at its wrist angle
   // nearest its fused posterior) instead of the root trees' nearest node. That
@@ -107,6 +111,7 @@ struct BtsResult {
   std::vector<std::vector<double>> root_q;       // per root, pooled Q (NaN: not allowed)
   std::vector<std::vector<float>> image_weight;  // eq. 6.15 per track, per frame (>= 0)
   int informative_roots = 0;  // roots whose actions do not all have the same value
+  int roots = 0;              // roots expanded (every root_stride-th frame)
   double mean_nodes = 0, max_nodes = 0, ms_per_root = 0;
   int height = 0;
   double delta = 0;

@@ -75,6 +75,122 @@ absl::Status TrainGuidedPolicies(const ObjectModel& model, const std::vector<Bel
   return absl::OkStatus();
 }
 
+// The BTS-trained policies on the 10 relative offsets, into
+// rel.learned_policies ("lstm", "gnfq", "acg"): BTS with Theorem 1's h capped
+// at a.relative_bts_height (10 offsets branch twice as wide as the 5
+// positions, and a tree of height h holds ~10^h leaves per pooled belief);
+// with a.relative_bts_probe, first the time of that BTS on every 48th root at
+// horizons 1..5.
+absl::Status RunRelativeBts(const Args& a, ObjectModel& rel, const std::vector<BeliefTrack>& train,
+                            const BtsOptions& bo, const LstmOptions& lo, nlohmann::json* report) {
+  const int C = rel.num_labels(), A = static_cast<int>(rel.actions.size());
+  nlohmann::json rj;
+  size_t frames = 0;  // every training frame is a root
+  for (const auto& t : train) frames += t.frames.size();
+  if (a.relative_bts_probe) {
+    nlohmann::json pj = nlohmann::json::array();
+    for (int h = 1; h <= 5; ++h) {
+      BtsOptions po = bo;
+      po.max_height = h;
+      po.root_stride = 48;
+      const auto tp = std::chrono::steady_clock::now();
+      const BtsResult pr = RunBts(rel, train, po);
+      const double per_tree = pr.ms_per_root / std::max(1, po.pool_nearest);
+      Log(absl::StrFormat(
+          "relative bts probe: horizon %d, %d roots x %d pooled trees: %.2f ms per root (%.3f ms "
+          "per tree), mean %.0f nodes per root (max %.0f); all %d roots would take %.0f s (%.1fs)",
+          h, pr.roots, po.pool_nearest, pr.ms_per_root, per_tree, pr.mean_nodes, pr.max_nodes,
+          frames, pr.ms_per_root * frames / 1000, Since(tp)));
+      pj.push_back({{"horizon", h},
+                    {"roots", pr.roots},
+                    {"ms_per_root", pr.ms_per_root},
+                    {"ms_per_tree", per_tree},
+                    {"mean_nodes", pr.mean_nodes},
+                    {"max_nodes", pr.max_nodes}});
+    }
+    rj["probe"] = pj;
+  }
+  BtsOptions rbo = bo;
+  rbo.max_height = a.relative_bts_height;
+  auto ti = std::chrono::steady_clock::now();
+  const BtsResult rb = RunBts(rel, train, rbo);
+  Log(absl::StrFormat(
+      "relative bts: horizon %d, %d rollouts, %d/%d roots with unequal action values, mean tree "
+      "%.1f nodes (max %.0f), %.2f ms/root (%.1fs)",
+      rb.height, rb.rollouts.size(), rb.informative_roots, rb.root_q.size(), rb.mean_nodes,
+      rb.max_nodes, rb.ms_per_root, Since(ti)));
+  ti = std::chrono::steady_clock::now();
+  LearnedPolicy lp;
+  lp.kind = LearnedPolicy::Kind::kLstm;
+  lp.description = absl::StrCat("LSTM 3x", lo.hidden, " on BTS rollouts (horizon ", rb.height,
+                                "), 10 relative offsets");
+  LstmTrainStats ls;
+  lp.lstm =
+      std::make_shared<LstmWeights>(TrainLstmPolicy(rb.rollouts, C, A, rbo.input, lo, Log, &ls));
+  rel.learned_policies["lstm"] = lp;
+  Log(absl::StrFormat(
+      "lstm (relative actions) trained: imitation of BTS's best actions %.3f (%.1fs)", ls.imitation,
+      Since(ti)));
+  ti = std::chrono::steady_clock::now();
+  absl::Status gst =
+      TrainGuidedPolicies(rel, train, rbo, a.seed, a.guide_temperature, &rel.learned_policies, &rj);
+  if (!gst.ok()) return gst;
+  Log(absl::StrFormat("gnfq and acg (relative actions) trained, guide temperature %.1f (%.1fs)",
+                      a.guide_temperature, Since(ti)));
+  rj["height"] = rb.height;
+  rj["mean_nodes"] = rb.mean_nodes;
+  rj["max_nodes"] = rb.max_nodes;
+  rj["ms_per_root"] = rb.ms_per_root;
+  rj["rollouts"] = rb.rollouts.size();
+  rj["informative_roots"] = rb.informative_roots;
+  rj["lstm_imitation_train"] = ls.imitation;
+  (*report)["relative_bts"] = rj;
+  return absl::OkStatus();
+}
+
+// The horizon of relative-action BTS on held-out grasps (never the test set):
+// for H = 1..4, BTS on the relative model, an LSTM on the rollouts whose roots
+// are not held out, and it and random through Episode on the held-out tracks.
+// Logged and into (*vj)["relative_bts_height"]; the criterion is the sum over
+// both arms and actions 1..max_actions of lstm minus random.
+absl::Status ValidateRelativeHeights(const Args& a, const ObjectModel& rel,
+                                     const std::vector<BeliefTrack>& train, const BtsOptions& bo,
+                                     const LstmOptions& lo, nlohmann::json* vj) {
+  nlohmann::json hj;
+  for (int h = 1; h <= 4; ++h) {
+    const auto th = std::chrono::steady_clock::now();
+    BtsOptions rbo = bo;
+    rbo.max_height = h;
+    const BtsResult rb = RunBts(rel, train, rbo);
+    absl::StatusOr<ValidationReport> v =
+        ValidateLstm(rel, train, rb.rollouts, rbo.input, lo, ValidationKind::kGrasps, a.max_actions,
+                     a.seeds, rbo);
+    if (!v.ok()) return v.status();
+    double sum = 0;
+    std::string line;
+    for (int arm = 0; arm < kNumArms; ++arm) {
+      absl::StrAppend(&line, " ", ArmName(static_cast<Arm>(arm)));
+      for (int n = 1; n <= a.max_actions; ++n) {
+        const double d = 100 * (v->lstm[arm][n] - v->random[arm][n]);
+        sum += d;
+        absl::StrAppend(&line, absl::StrFormat(" %+.1f", d));
+      }
+      absl::StrAppend(&line, ";");
+    }
+    Log(absl::StrFormat(
+        "validation (held-out grasps), relative bts horizon %d: lstm minus random after 1..%d "
+        "actions:%s sum %+.1f; bts %.2f ms/root (%.1fs)",
+        h, a.max_actions, line, sum, rb.ms_per_root, Since(th)));
+    hj[absl::StrCat("h", h)] = {{"lstm", v->lstm},
+                                {"random", v->random},
+                                {"sum_minus_random", sum},
+                                {"ms_per_root", rb.ms_per_root},
+                                {"imitation_val", v->imitation_val}};
+  }
+  (*vj)["relative_bts_height"] = hj;
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::Status RunTrain(const Args& a) {
@@ -155,7 +271,8 @@ absl::Status RunTrain(const Args& a) {
       policies["dql"] = dql;
       Log(absl::StrFormat("dql trained (%.1fs)", Since(ti)));
       // Chapters 4-5's 10 relative offsets: the same classifier and beliefs,
-      // DQL only (BTS over 10 actions x 5 levels is not tractable here).
+      // DQL, and (RunRelativeBts) the BTS-trained lstm, gnfq and acg on a
+      // depth-limited tree (10 offsets x 5 levels is not tractable here).
       ti = std::chrono::steady_clock::now();
       ModelBuildOptions mr = mo;
       mr.absolute_actions = false;
@@ -166,13 +283,22 @@ absl::Status RunTrain(const Args& a) {
       rdql.qnet = std::make_shared<QNetworkWeights>(TrainDql(rel, fit.train, dqo, Log));
       rel.learned_policies["dql"] = rdql;
       rel.default_policy = "dql";
-      absl::Status rst = SaveModelDir(
-          rel, fit.classifier, a.out / "model-i1-relative",
-          absl::StrCat("# ", rel.name,
-                       "\n\nIteration-1 classifier with the 10 relative offsets "
-                       "+-pi/64 ... +-pi/4 (targets clamped to the range); policy dql.\n"));
+      Log(absl::StrFormat("dql (relative actions) trained (%.1fs)", Since(ti)));
+      if (a.relative_bts_height > 0) {
+        absl::Status bst = RunRelativeBts(a, rel, fit.train, bo, lo, &report);
+        if (!bst.ok()) return bst;
+      }
+      std::string rel_policies;
+      for (const auto& [pn, pol] : rel.learned_policies) absl::StrAppend(&rel_policies, " ", pn);
+      ti = std::chrono::steady_clock::now();
+      absl::Status rst =
+          SaveModelDir(rel, fit.classifier, a.out / "model-i1-relative",
+                       absl::StrCat("# ", rel.name,
+                                    "\n\nIteration-1 classifier with the 10 relative offsets "
+                                    "+-pi/64 ... +-pi/4 (targets clamped to the range); policies",
+                                    rel_policies, " (default dql).\n"));
       if (!rst.ok()) return rst;
-      Log(absl::StrFormat("dql (relative actions) trained, wrote %s (%.1fs)",
+      Log(absl::StrFormat("relative actions: wrote %s (%.1fs)",
                           (a.out / "model-i1-relative").string(), Since(ti)));
     }
     ti = std::chrono::steady_clock::now();
@@ -224,6 +350,14 @@ absl::Status RunTrain(const Args& a) {
                      {"imitation_train", v->imitation_train},
                      {"imitation_val", v->imitation_val},
                      {"epoch_loss", v->epoch_loss}};
+      }
+      {
+        // --relative-bts-height's default was chosen here (docs/aor-results.md).
+        ModelBuildOptions mr = mo;
+        mr.absolute_actions = false;
+        const ObjectModel relv = BuildObjectModel(*ds, fit.train, mr);
+        absl::Status hst = ValidateRelativeHeights(a, relv, fit.train, bo, lo, &vj);
+        if (!hst.ok()) return hst;
       }
       report["validation"] = vj;
       if (a.validate_only) {
@@ -501,9 +635,9 @@ absl::Status RunEval(const Args& a, EvalTables* out) {
       novel_res.push_back(*res);
     }
   }
-  // The 10 relative offsets (model-i1-relative, same classifier as model-i1).
-  // BTS over 10 offsets is not tractable here, so the BTS-guided learners
-  // (lstm, gnfq, acg) have no relative row.
+  // The 10 relative offsets (model-i1-relative, same classifier as model-i1):
+  // the BTS-trained learners (lstm, gnfq, acg) where train ran relative BTS
+  // (--relative-bts-height > 0).
   std::vector<EvalResult> rel_res, steps_res;
   auto rel = LoadObjectModel(a.out / "model-i1-relative");
   if (!rel.ok()) return rel.status();
@@ -513,12 +647,19 @@ absl::Status RunEval(const Args& a, EvalTables* out) {
       Row("sequential (relative)", *rel, &tests[0], "sequential"),
       Row("infogain (relative)", *rel, &tests[0], "infogain"),
       Row("dql (relative)", *rel, &tests[0], "dql"),
-      Row("random DR (relative, revisits)", *rel, &tests[0], "random", BeliefUpdateKind::kDirichlet,
-          false),
-      Row("random DN (relative, non-repeated)", *rel, &tests[0], "random",
-          BeliefUpdateKind::kDirichlet, true),
   };
-  const int kSteps = 30;
+  for (const char* p : {"gnfq", "acg", "lstm"}) {
+    if ((*rel)->learned_policies.count(p) > 0) {
+      rel_rows.push_back(Row(absl::StrCat(p, " (relative)"), *rel, &tests[0], p));
+    }
+  }
+  // Table 4.2 (below): every naive-Bayes row so far.
+  const size_t num_steps_rows = rel_rows.size();
+  rel_rows.push_back(Row("random DR (relative, revisits)", *rel, &tests[0], "random",
+                         BeliefUpdateKind::kDirichlet, false));
+  rel_rows.push_back(Row("random DN (relative, non-repeated)", *rel, &tests[0], "random",
+                         BeliefUpdateKind::kDirichlet, true));
+  const int kSteps = kStepsActions;
   for (int arm = 0; arm < kNumArms; ++arm) {
     for (const auto& r : rel_rows) {
       auto res = Evaluate(r, static_cast<Arm>(arm), a.max_actions, a.seeds);
@@ -526,7 +667,7 @@ absl::Status RunEval(const Args& a, EvalTables* out) {
       rel_res.push_back(*res);
     }
     // Table 4.2: up to 30 actions, GERMS-style (revisits allowed).
-    for (size_t i = 0; i < 5; ++i) {
+    for (size_t i = 0; i < num_steps_rows; ++i) {
       EvalRow r = rel_rows[i];
       r.non_repeated = false;
       if (!r.random_views) r.name = absl::StrCat(r.name, ", revisits");

@@ -259,6 +259,56 @@ TEST(BtsTest, OnlineQPlansWithTheTrainingHypothesisNotTheTestTrack) {
   EXPECT_TRUE(std::isnan(q[1]));
 }
 
+TEST(BtsTest, MaxHeightCapsTheHorizonAtTheLastReward) {
+  // rubi-train's relative-action BTS caps Theorem 1's h (2 here); at 1 only
+  // the immediate reward counts (OnlineQPlansWithTheTrainingHypothesis... with
+  // one level left), and rollouts stop after one action.
+  const ObjectModel m = ToyModel({0.0, kPi});
+  const std::vector<BeliefTrack> train = {
+      Track(0, {{0.0, {0.4f, 0.6f}}, {kPi / 2, {0.45f, 0.55f}}, {kPi, {0.9f, 0.1f}}})};
+  BtsOptions o;
+  o.gamma = 0.5;
+  o.reward = 10;
+  o.epsilon = 12;
+  o.max_height = 1;
+  const std::vector<double> q = BtsRootQ(m, train, 0, 1, o);
+  ASSERT_EQ(q.size(), 2u);
+  EXPECT_DOUBLE_EQ(q[0], -10.0);
+  EXPECT_DOUBLE_EQ(q[1], 10.0);
+  const BtsResult r = RunBts(m, train, o);
+  EXPECT_EQ(r.height, 1);
+  ASSERT_FALSE(r.rollouts.empty());
+  for (const Rollout& ro : r.rollouts) EXPECT_EQ(ro.actions.size(), 1u);
+}
+
+TEST(BtsTest, RootStrideExpandsEveryKthRootWithTheSamePools) {
+  // The timing probe's subset of roots: every second frame is a root, and
+  // each keeps the Q it has in the full run (its pool still draws on every
+  // frame, here track 1's look-alike at pi for the root at pi/2).
+  const ObjectModel m = ToyModel({0.0, kPi});
+  const std::vector<BeliefTrack> train = {
+      Track(0, {{0.0, {0.4f, 0.6f}}, {kPi / 2, {0.45f, 0.55f}}, {kPi, {0.9f, 0.1f}}}),
+      Track(0, {{0.0, {0.9f, 0.1f}}, {kPi, {0.45f, 0.55f}}})};
+  BtsOptions o;
+  o.gamma = 0.5;
+  o.reward = 10;
+  o.epsilon = 12;
+  o.rollouts_per_root = 0;
+  const BtsResult full = RunBts(m, train, o);
+  ASSERT_EQ(full.roots, 5);
+  o.root_stride = 2;
+  const BtsResult part = RunBts(m, train, o);
+  ASSERT_EQ(part.roots, 3);
+  ASSERT_EQ(part.root_q.size(), 3u);
+  for (size_t i = 0; i < part.root_q.size(); ++i) {
+    for (size_t a = 0; a < 2; ++a) {
+      const double x = part.root_q[i][a], y = full.root_q[2 * i][a];
+      EXPECT_TRUE((std::isnan(x) && std::isnan(y)) || x == y)
+          << "root " << 2 * i << " action " << a;
+    }
+  }
+}
+
 TEST(DqlTest, BeatsRandomOnAToyWhereOnlyOnePoseIsInformative) {
   ObjectModel m = ToyModel({0.0, kPi / 2, kPi});
   std::vector<BeliefTrack> train;
