@@ -15,7 +15,9 @@
 //   -> dense 128 + ReLU -> dense 64 + ReLU -> dense A     = Q(s, a)
 // Cost (eq. 5.10): cross entropy of every observed view (5.1) + the squared
 // TD error of every transition (5.3, reward +1 / -1 when the fused label is
-// right / wrong, eq. 5.12); the TD error reaches the convolutions through B.
+// right / wrong, eq. 5.12); with DaorOptions::td_into_cnn 1 the TD error
+// reaches the convolutions through B as eq. 5.10 says; the default (0, chosen
+// on held-out grasps) trains the CNN on the cross entropy only.
 // alpha is learnt in the same session by gradient descent on the negative
 // Dirichlet log-likelihood of the observed beliefs (eq. 5.11), initialised by
 // a maximum-likelihood fit after a short classification warm-up.

@@ -126,7 +126,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 100000));
   app.add_option("--threads", a.train.threads)->check(CLI::Range(1, 64));
   app.add_option("--td-into-cnn", a.train.td_into_cnn,
-                 "share of the TD gradient that reaches the CNN in the joint phase (1: eq. 5.10)")
+                 "share of the TD gradient that reaches the CNN in the joint phase (1: eq. 5.10 as "
+                 "written)")
       ->check(CLI::Range(0.0, 1.0))
       ->capture_default_str();
   app.add_flag("--validate", a.validate,

@@ -27,7 +27,10 @@ struct DaorOptions {
   // Share of the TD error's gradient (eq. 5.10) that reaches the CNN through
   // the view belief B in the joint phase: 1 = eq. 5.10 as written, 0 = the
   // CNN learns from the cross entropy only (the Q-network still from TD).
-  double td_into_cnn = 1.0;
+  // 0 chosen on held-out training grasps among 1, 0.1, 0 (rubi-train-daor
+  // --validate; docs/aor-results.md, DAOR): with 1 the cross entropy rose in
+  // the joint phase and single-view accuracy fell.
+  double td_into_cnn = 0.0;
   int min_frames_per_label = 16;  // CheckDaorDataset's floor
   uint64_t seed = 1;
   int threads = 2;
