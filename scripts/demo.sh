@@ -71,7 +71,8 @@ if [[ $mode == coil ]]; then
     echo "== rubi-train coil: the GERMS-like image benchmark into $dir/coil-data"
     "$rubi_train" coil --coil "$coil" --out "$dir/coil-data" --seed "$seed"
     echo "== rubi-train train: observation model, DQL, BTS + LSTM, i2, i3 (about 2 minutes)"
-    "$rubi_train" train --data "$dir/coil-data" --out "$dir/coil-train" --seed "$seed"
+    "$rubi_train" train --data "$dir/coil-data" --out "$dir/coil-train" --seed "$seed" \
+      --relative-bts-height 0
   fi
   echo "== trained in $((SECONDS - start_s)) s"
 elif [[ $mode == procedural ]]; then
@@ -90,7 +91,8 @@ elif [[ $mode == procedural ]]; then
        echo "== rubi-train train: observation model, DQL, BTS + LSTM, i2, i3 (demo size:" \
             "LSTM 2 epochs, no validation split; about a minute on an idle 2-core machine)" &&
        "$rubi_train" train --data "$dir/procedural-data" --out "$dir/procedural-train" \
-         --seed "$seed" --name procedural-aor --lstm-epochs 2 --no-validate; then
+         --seed "$seed" --name procedural-aor --lstm-epochs 2 --no-validate \
+         --relative-bts-height 0; then
       :
     else
       echo "== training on procedural objects FAILED (above); falling back to the simulated world"

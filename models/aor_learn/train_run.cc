@@ -351,7 +351,7 @@ absl::Status RunTrain(const Args& a) {
                      {"imitation_val", v->imitation_val},
                      {"epoch_loss", v->epoch_loss}};
       }
-      {
+      if (a.relative_bts_height > 0) {  // 0: no relative BTS, so no horizon to choose
         // --relative-bts-height's default was chosen here (docs/aor-results.md).
         ModelBuildOptions mr = mo;
         mr.absolute_actions = false;
