@@ -181,14 +181,27 @@ BeliefTrack Track(int label, std::vector<std::pair<double, std::vector<float>>> 
   return t;
 }
 
-TEST(BtsTest, RootValuesOfTwoObjectTwoActionToy) {
-  const ObjectModel m = ToyModel({0.0, kPi});
-  const std::vector<BeliefTrack> train = {
-      Track(0, {{0.0, {0.4f, 0.6f}}, {kPi / 2, {0.45f, 0.55f}}, {kPi, {0.9f, 0.1f}}})};
+// The BTS tests' training track of object 0: frames at 0, pi/2 (wrong belief), pi.
+BeliefTrack ToyTrack() {
+  return Track(0, {{0.0, {0.4f, 0.6f}}, {kPi / 2, {0.45f, 0.55f}}, {kPi, {0.9f, 0.1f}}});
+}
+
+// A second track of object 0 whose frame at pi looks like ToyTrack's at pi/2.
+BeliefTrack LookAlikeTrack() { return Track(0, {{0.0, {0.9f, 0.1f}}, {kPi, {0.45f, 0.55f}}}); }
+
+// gamma 0.5, reward 10, epsilon 12 (Theorem 1: h = 2, delta = 0.15).
+BtsOptions ToyBtsOptions() {
   BtsOptions o;
   o.gamma = 0.5;
   o.reward = 10;
-  o.epsilon = 12;  // Theorem 1: h = ceil(log_0.5(0.3)) = 2, delta = 0.15
+  o.epsilon = 12;
+  return o;
+}
+
+TEST(BtsTest, RootValuesOfTwoObjectTwoActionToy) {
+  const ObjectModel m = ToyModel({0.0, kPi});
+  const std::vector<BeliefTrack> train = {ToyTrack()};
+  BtsOptions o = ToyBtsOptions();  // Theorem 1: h = ceil(log_0.5(0.3)) = 2, delta = 0.15
   ASSERT_EQ(BtsHeight(o), 2);
   EXPECT_DOUBLE_EQ(BtsDelta(o), 0.15);
   // From pi/2 (belief wrong): going to 0 is wrong again (-10), then pi fixes it
@@ -209,13 +222,8 @@ TEST(BtsTest, SameAnglePoolingIgnoresLookAlikeBeliefsAtOtherAngles) {
   // pool_same_angle no other belief sits at pi/2: the root keeps its own
   // (-5, 15) of RootValuesOfTwoObjectTwoActionToy.
   const ObjectModel m = ToyModel({0.0, kPi});
-  const std::vector<BeliefTrack> train = {
-      Track(0, {{0.0, {0.4f, 0.6f}}, {kPi / 2, {0.45f, 0.55f}}, {kPi, {0.9f, 0.1f}}}),
-      Track(0, {{0.0, {0.9f, 0.1f}}, {kPi, {0.45f, 0.55f}}})};
-  BtsOptions o;
-  o.gamma = 0.5;
-  o.reward = 10;
-  o.epsilon = 12;
+  const std::vector<BeliefTrack> train = {ToyTrack(), LookAlikeTrack()};
+  BtsOptions o = ToyBtsOptions();
   o.rollouts_per_root = 0;
   const BtsResult pooled = RunBts(m, train, o);
   ASSERT_EQ(pooled.root_q.size(), 5u);
@@ -235,14 +243,10 @@ TEST(BtsTest, OnlineQPlansWithTheTrainingHypothesisNotTheTestTrack) {
   // (0.45, 0.55) x (0.4, 0.6), still wrong (-10); pi gives (0.405, 0.055),
   // right (+10).
   const ObjectModel m = ToyModel({0.0, kPi});
-  const std::vector<BeliefTrack> train = {
-      Track(0, {{0.0, {0.4f, 0.6f}}, {kPi / 2, {0.45f, 0.55f}}, {kPi, {0.9f, 0.1f}}})};
+  const std::vector<BeliefTrack> train = {ToyTrack()};
   const BeliefTrack test =
       Track(1, {{0.0, {0.1f, 0.9f}}, {kPi / 2, {0.45f, 0.55f}}, {kPi, {0.2f, 0.8f}}});
-  BtsOptions o;
-  o.gamma = 0.5;
-  o.reward = 10;
-  o.epsilon = 12;
+  BtsOptions o = ToyBtsOptions();
   SimState s;
   s.Start(&test, 1);
   const std::vector<double> q2 = OnlineBtsQ(m, train, s, o, 2);
@@ -264,12 +268,8 @@ TEST(BtsTest, MaxHeightCapsTheHorizonAtTheLastReward) {
   // the immediate reward counts (OnlineQPlansWithTheTrainingHypothesis... with
   // one level left), and rollouts stop after one action.
   const ObjectModel m = ToyModel({0.0, kPi});
-  const std::vector<BeliefTrack> train = {
-      Track(0, {{0.0, {0.4f, 0.6f}}, {kPi / 2, {0.45f, 0.55f}}, {kPi, {0.9f, 0.1f}}})};
-  BtsOptions o;
-  o.gamma = 0.5;
-  o.reward = 10;
-  o.epsilon = 12;
+  const std::vector<BeliefTrack> train = {ToyTrack()};
+  BtsOptions o = ToyBtsOptions();
   o.max_height = 1;
   const std::vector<double> q = BtsRootQ(m, train, 0, 1, o);
   ASSERT_EQ(q.size(), 2u);
@@ -286,13 +286,8 @@ TEST(BtsTest, RootStrideExpandsEveryKthRootWithTheSamePools) {
   // each keeps the Q it has in the full run (its pool still draws on every
   // frame, here track 1's look-alike at pi for the root at pi/2).
   const ObjectModel m = ToyModel({0.0, kPi});
-  const std::vector<BeliefTrack> train = {
-      Track(0, {{0.0, {0.4f, 0.6f}}, {kPi / 2, {0.45f, 0.55f}}, {kPi, {0.9f, 0.1f}}}),
-      Track(0, {{0.0, {0.9f, 0.1f}}, {kPi, {0.45f, 0.55f}}})};
-  BtsOptions o;
-  o.gamma = 0.5;
-  o.reward = 10;
-  o.epsilon = 12;
+  const std::vector<BeliefTrack> train = {ToyTrack(), LookAlikeTrack()};
+  BtsOptions o = ToyBtsOptions();
   o.rollouts_per_root = 0;
   const BtsResult full = RunBts(m, train, o);
   ASSERT_EQ(full.roots, 5);
