@@ -158,11 +158,11 @@ def kind(report, name):
 LOADGEN_MAX_EPISODES = 5000  # rubi-loadgen's limit per process (ValidateOptions, loadgen.cc)
 
 
-def loadgen_cmd(args, rubid, out, name, extra, duration):
+def loadgen_cmd(args, rubid, out, name, extra, duration, seed=7):
     path = os.path.join(out, f"{name}.json")
     return path, [args.bins["rubi-loadgen"], "--target", rubid.target,
                   "--metrics", rubid.metrics, "--duration", duration, "--json", path,
-                  "--dashboard-qps", "0", "--max-error-ratio", "1", "--seed", "7"] + extra
+                  "--dashboard-qps", "0", "--max-error-ratio", "1", "--seed", str(seed)] + extra
 
 
 def loadgen_finish(out, name, path, cmd, proc):
@@ -191,8 +191,8 @@ def loadgen_episodes(args, rubid, out, name, n, duration):
     for i in range(parts):
         share = n // parts + (1 if i < n % parts else 0)
         part = name if parts == 1 else f"{name}-part{i + 1}"
-        path, cmd = loadgen_cmd(args, rubid, out, part, episodes_extra(args, share), duration)
-        cmd[cmd.index("--seed") + 1] = str(7 + i)
+        path, cmd = loadgen_cmd(args, rubid, out, part, episodes_extra(args, share), duration,
+                                seed=7 + i)
         runs.append((part, path, cmd,
                      subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                       text=True)))
