@@ -272,7 +272,7 @@ absl::Status RunTrain(const Args& a) {
       Log(absl::StrFormat("dql trained (%.1fs)", Since(ti)));
       // Chapters 4-5's 10 relative offsets: the same classifier and beliefs,
       // DQL, and (RunRelativeBts) the BTS-trained lstm, gnfq and acg on a
-      // depth-limited tree (10 offsets x 5 levels is not tractable here).
+      // depth-limited tree (--relative-bts-height, chosen on held-out grasps).
       ti = std::chrono::steady_clock::now();
       ModelBuildOptions mr = mo;
       mr.absolute_actions = false;
